@@ -1,0 +1,243 @@
+"""The Python API: ``slice_model`` runs the whole pipeline and returns frozen results."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import MemoryEstimateError, ParameterError, PointsliceError
+from .model import Model, load_model
+from .params import Refine, SliceParams
+from .sampling import SamplingPlan, plan_sampling, sample
+from .slicing.layer import Grid, Layer, LayerDebug, StageTimes, slice_layer
+
+#: Working bytes per slab point while a layer is processed (points, cells, sort, moments).
+BYTES_PER_SLAB_POINT = 200
+
+
+class Cancelled(PointsliceError):
+    """The caller's cancel callback asked to stop."""
+
+
+@dataclass(frozen=True, eq=False)
+class SliceResult:
+    """A sliced model.
+
+    Attributes
+    ----------
+    params : SliceParams
+    model : Model
+        As sliced (placed on the build plate); ``model.scale`` and ``model.translate`` map the
+        source coordinates to these.
+    bbox : (2, 3) float64
+    layers : tuple of Layer
+    n_points : int
+        Points sampled (summed over chunks; a point near a chunk edge may count twice).
+    times : dict
+        Seconds per stage, summed over workers.
+    debug : dict
+        Layer index -> LayerDebug, for the layers asked for.
+    """
+
+    params: SliceParams
+    model: Model
+    bbox: np.ndarray
+    layers: tuple
+    n_points: int
+    times: dict
+    debug: dict
+
+
+def plane_heights(zmin, zmax, layer_height):
+    """(k,) float64: z0 + (i + 1/2) lambda for every plane below the model's top."""
+    k = int(np.ceil((zmax - zmin) / layer_height - 0.5))
+    return zmin + (np.arange(max(k, 0)) + 0.5) * layer_height
+
+
+def available_memory():
+    """Bytes of memory available now (MemAvailable), or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _chunks(plan: SamplingPlan, z, eps, budget):
+    """Consecutive layer ranges whose slabs hold about ``budget`` points each."""
+    edges = np.r_[z - eps, z[-1] + eps]
+    per_layer = plan.points_in_z(edges)
+    out, start, acc = [], 0, 0.0
+    for i, n in enumerate(per_layer):
+        if i > start and acc + n > budget:
+            out.append((start, i))
+            start, acc = i, 0.0
+        acc += n
+    out.append((start, len(z)))
+    return out, per_layer
+
+
+# Worker state, set once per process (fork shares it copy-on-write).
+_STATE: dict = {}
+
+
+def _init(model, plan, params, grid, z):
+    _STATE.update(model=model, plan=plan, params=params, grid=grid, z=z)
+
+
+def _run_chunk(span):
+    st = _STATE
+    params: SliceParams = st["params"]
+    z = st["z"]
+    eps = params.epsilon
+    times = StageTimes()
+    lo, hi = span
+    t0 = time.perf_counter()
+    pts = sample(st["model"], st["plan"], z[lo] - eps, z[hi - 1] + eps)
+    times.sampling += time.perf_counter() - t0
+    zs = pts[:, 2]
+    layers, debug = [], {}
+    for i in range(lo, hi):
+        a, b = np.searchsorted(zs, [z[i] - eps, z[i] + eps], side="left")
+        layer, dbg = slice_layer(
+            pts[a:b], z[i], i, st["grid"], refine_mode=params.refine.value,
+            tolerance=params.tolerance, degree=params.degree, times=times,
+            debug=i in params.debug_layers,
+        )
+        layers.append(layer)
+        if dbg is not None:
+            debug[i] = dbg
+    return layers, debug, len(pts), times
+
+
+def _warm_up():
+    """Compile (or load from cache) the numba kernel before workers fork."""
+    from .slicing.boundary import trace_outer
+
+    trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
+
+
+def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=False):
+    """Load and place the model, check the parameters against it, and plan the sampling.
+
+    Returns
+    -------
+    model, params, plan, bbox, z
+    """
+    params = params or SliceParams()
+    if not isinstance(model, Model):
+        model = load_model(model, scale=scale, center=center)
+    bbox = model.bbox()
+    size = bbox[1] - bbox[0]
+    if params.epsilon > max(size[0], size[1]):
+        raise ParameterError(
+            f"epsilon {params.epsilon:g} mm is larger than the model ({size[0]:.3g} x {size[1]:.3g} mm)"
+        )
+    z = plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height)
+    if len(z) == 0:
+        raise ParameterError(
+            f"layer-height {params.layer_height:g} mm is larger than the model's height "
+            f"{size[2]:.3g} mm: no layer to slice"
+        )
+    estimate = plan_sampling(model, params.spacing, estimate_only=True)
+    avail = available_memory()
+    slab = estimate.densest_slab(2 * params.epsilon)
+    need = slab * BYTES_PER_SLAB_POINT
+    if avail is not None and (need > avail / 2 or estimate.n_points > 1e11):
+        raise MemoryEstimateError(
+            f"epsilon {params.epsilon:g} mm needs about {estimate.n_points:.3g} points "
+            f"({estimate.n_points * 24 / 2**30:.3g} GiB as a cloud; up to {slab:.3g} points, "
+            f"{need / 2**30:.3g} GiB, in one layer) for {model.source or 'this model'}, "
+            f"with {avail / 2**30:.3g} GiB available: use a larger epsilon"
+        )
+    plan = plan_sampling(model, params.spacing)
+    return model, params, plan, bbox, z
+
+
+def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SliceParams | None = None,
+                scale=1.0, center=False, progress=None, cancel=None, **options) -> SliceResult:
+    """Slice a model into layers of fitted B-spline contours.
+
+    Parameters
+    ----------
+    model : str, Path, Model or None
+        Built-in name, file path or model; default the built-in teapot.
+    layer_height, epsilon : float
+        lambda and eps, mm.
+    params : SliceParams, optional
+        All parameters at once (then ``layer_height``, ``epsilon`` and ``options`` are ignored).
+    scale, center :
+        Placement of a model read from a name or file.
+    progress : callable(done, total), optional
+        Called as layers complete.
+    cancel : callable() -> bool, optional
+        Polled between chunks; True stops the work with :class:`Cancelled`.
+    **options :
+        Other :class:`SliceParams` fields (refine, density, fit_tolerance, degree, jobs, ...).
+
+    Returns
+    -------
+    SliceResult
+    """
+    if params is None:
+        params = SliceParams(layer_height=layer_height, epsilon=epsilon, **options)
+    model, params, plan, bbox, z = prepare(model, params, scale, center)
+    grid = Grid.around(bbox, params.epsilon)
+    spans, _ = _chunks(plan, z, params.epsilon, params.chunk_points)
+    _warm_up()
+    times = StageTimes()
+    results = {}
+    debug: dict[int, LayerDebug] = {}
+    n_points = 0
+    done = 0
+    jobs = min(params.workers, len(spans))
+
+    def collect(res):
+        nonlocal n_points, done
+        layers, dbg, n, t = res
+        for layer in layers:
+            results[layer.index] = layer
+        debug.update(dbg)
+        n_points += n
+        times.add(t)
+        done += len(layers)
+        if progress is not None:
+            progress(done, len(z))
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled")
+
+    if jobs <= 1:
+        _init(model, plan, params, grid, z)
+        try:
+            for span in spans:
+                collect(_run_chunk(span))
+        finally:
+            _STATE.clear()
+    else:
+        ctx = mp.get_context("fork")
+        with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init,
+                                 initargs=(model, plan, params, grid, z)) as pool:
+            futures = [pool.submit(_run_chunk, s) for s in spans]
+            try:
+                for f in futures:
+                    collect(f.result())
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    layers = tuple(results[i] for i in range(len(z)))
+    return SliceResult(params, model, bbox, layers, n_points, times.as_dict(), debug)
+
+
+__all__ = ["Cancelled", "Layer", "Refine", "SliceParams", "SliceResult", "plane_heights", "prepare", "slice_model"]

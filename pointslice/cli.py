@@ -1,0 +1,161 @@
+"""Command-line interface: a thin layer over :func:`pointslice.slice_model`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .errors import PointsliceError
+
+EXIT_BAD_INPUT = 2
+
+
+def _positive(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        return v
+
+    return parse
+
+
+def _layers(text):
+    try:
+        return tuple(int(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--debug-layers: expected comma-separated integers, got {text!r}") from None
+
+
+def _check_writable(outdir: Path):
+    """Fail before the work, not after it, when the output folder cannot be written."""
+    import tempfile
+
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=outdir):
+            pass
+    except OSError as exc:
+        raise PointsliceError(f"{outdir}: cannot write output here ({exc.strerror or exc})") from None
+
+
+def _progress_bar(total_hint=None):
+    """A tqdm bar on a terminal; nothing when stderr is piped."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total_hint, unit="layer", desc="slicing", leave=False)
+
+    def update(done, total):
+        bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    return update, bar.close
+
+
+def cmd_slice(args):
+    from . import slice_model
+    from .export import write_layers_json
+    from .params import SliceParams
+
+    outdir = Path(args.output)
+    _check_writable(outdir)
+    debug_dir = Path(args.debug) if args.debug else None
+    if debug_dir:
+        _check_writable(debug_dir)
+    params = SliceParams(
+        layer_height=args.layer_height,
+        epsilon=args.epsilon,
+        density=args.density,
+        refine=args.refine,
+        fit_tolerance=args.fit_tolerance,
+        degree=args.degree,
+        jobs=args.jobs,
+        debug_layers=args.debug_layers or (),
+    )
+    if debug_dir and not args.debug_layers:
+        # a handful of layers spread over the height, chosen once the height is known
+        from .api import prepare
+
+        _, _, _, bbox, z = prepare(args.model, params, args.scale, args.center)
+        picks = sorted({int(round(f * (len(z) - 1))) for f in (0.05, 0.25, 0.5, 0.75, 0.95)})
+        params = SliceParams(**{**params.__dict__, "debug_layers": tuple(picks)})
+    update, close = _progress_bar()
+    t0 = time.perf_counter()
+    try:
+        result = slice_model(args.model, params=params, scale=args.scale, center=args.center, progress=update)
+    finally:
+        close()
+    elapsed = time.perf_counter() - t0
+    path = write_layers_json(result, outdir / "layers.json")
+    n_contours = sum(len(layer.contours) for layer in result.layers)
+    n_open = sum(not c.closed for layer in result.layers for c in layer.contours)
+    empty = [layer.index for layer in result.layers if not layer.contours]
+    print(
+        f"{result.model.source}: {len(result.layers)} layers, {n_contours} contours "
+        f"({n_open} open), {result.n_points:,} points, {elapsed:.2f} s -> {path}"
+    )
+    if empty:
+        shown = ", ".join(map(str, empty[:10])) + (" ..." if len(empty) > 10 else "")
+        print(f"warning: {len(empty)} layer(s) without contours: {shown}", file=sys.stderr)
+    if debug_dir:
+        from .evaluation.debug import write_layer_figures
+
+        count = 0
+        for i, dbg in sorted(result.debug.items()):
+            count += len(write_layer_figures(result.layers[i], dbg, debug_dir))
+        print(f"debug: {count} images of layers {sorted(result.debug)} -> {debug_dir}")
+    return 0
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(
+        prog="pointslice",
+        description="Slice free-form CAD models into 3-D printing layers by way of a point cloud.",
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("slice", help="slice a model into layers (writes DIR/layers.json)")
+    s.add_argument("model", nargs="?", default="teapot",
+                   help="built-in name (teapot, sphere, torus, cylinder) or file (.bpt); default teapot")
+    s.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    s.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1, help="lambda, mm (default 0.1)")
+    s.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05,
+                   help="eps, the printer's addressability, mm (default 0.05)")
+    s.add_argument("--density", type=_positive("--density"), default=0.7,
+                   help="sample spacing as a fraction of eps, below 1 (default 0.7)")
+    s.add_argument("--refine", default="plane", choices=["plane", "none"],
+                   help="boundary samples: plane crossing from the points (default) or cell centres (the paper)")
+    s.add_argument("--fit-tolerance", type=_positive("--fit-tolerance"), default=None,
+                   help="max fit error, mm (default eps/5, or eps with --refine none)")
+    s.add_argument("--degree", type=int, default=3, help="degree of the fitted curves (default 3)")
+    s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
+    s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
+    s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")
+    s.add_argument("--debug", metavar="DIR", help="write images of each stage for some layers to DIR")
+    s.add_argument("--debug-layers", type=_layers, metavar="I,J,...", help="layers for --debug")
+    s.set_defaults(func=cmd_slice)
+    return ap
+
+
+def main(argv=None):
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except PointsliceError as exc:
+        print(f"pointslice: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("pointslice: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Stage 1: models as rational B-spline surfaces, from built-in shapes or files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import ModelError
+from .builtin import BUILTINS, cylinder, read_bpt, revolve, sphere, teapot, torus
+from .model import Model
+from .surface import Surface, basis_matrix
+
+
+def _read_bpt_file(path: Path) -> Model:
+    return Model(read_bpt(path.read_text(errors="replace"), str(path)), source=str(path))
+
+
+#: Readers keyed by lower-case file extension.
+READERS = {".bpt": _read_bpt_file}
+
+
+def load_model(source=None, scale=1.0, center=False) -> Model:
+    """Read a model and place it on the build plate (lowest point at z = 0).
+
+    Parameters
+    ----------
+    source : str or Path or Model, optional
+        A built-in name (``teapot``, ``sphere``, ``torus``, ``cylinder``), a file path, or a
+        model already built. Default: the teapot.
+    scale : float
+        Multiplies the source coordinates (after the built-in's own scale).
+    center : bool
+        Also centre the model on x = y = 0.
+    """
+    if isinstance(source, Model):
+        model = source
+    else:
+        name = "teapot" if source is None else str(source)
+        if name.lower() in BUILTINS and not Path(name).exists():
+            model = BUILTINS[name.lower()]()
+        else:
+            path = Path(name)
+            ext = path.suffix.lower()
+            if ext not in READERS:
+                if not path.suffix and not path.exists():
+                    raise ModelError(
+                        f"{name}: not a built-in model (built-ins: {', '.join(BUILTINS)})"
+                    )
+                raise ModelError(
+                    f"{name}: unknown file type {ext or '(none)'!r}; "
+                    f"supported: {', '.join(sorted(READERS))}"
+                )
+            if not path.is_file():
+                raise ModelError(f"{name}: no such file")
+            model = READERS[ext](path)
+    if not scale > 0:
+        raise ModelError(f"--scale must be positive, got {scale}")
+    if scale != 1.0:
+        model = model.transformed(scale=scale)
+    return model.on_build_plate(center=center)
+
+
+__all__ = [
+    "BUILTINS",
+    "READERS",
+    "Model",
+    "Surface",
+    "basis_matrix",
+    "cylinder",
+    "load_model",
+    "read_bpt",
+    "revolve",
+    "sphere",
+    "teapot",
+    "torus",
+]

@@ -1,0 +1,78 @@
+"""The model: surfaces in millimetres plus the map from the source data's coordinates."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import ModelError
+from .surface import Surface
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A collection of B-spline surfaces, in millimetres.
+
+    Attributes
+    ----------
+    surfaces : tuple of Surface
+    source : str
+        Built-in name or file path.
+    scale : float
+        Source coordinates are multiplied by ``scale`` ...
+    translate : (3,) float64
+        ... then shifted by ``translate`` to give these surfaces.
+    notes : tuple of str
+        Warnings gathered while reading (skipped faces and the like).
+    """
+
+    surfaces: tuple
+    source: str = ""
+    scale: float = 1.0
+    translate: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    notes: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "surfaces", tuple(self.surfaces))
+        object.__setattr__(self, "translate", np.asarray(self.translate, dtype=np.float64))
+        if not self.surfaces:
+            raise ModelError(f"{self.source or 'model'}: no surfaces to slice")
+
+    def transformed(self, scale=1.0, translate=(0.0, 0.0, 0.0)):
+        """Scale about the origin, then translate; the recorded source transform follows."""
+        translate = np.asarray(translate, dtype=np.float64)
+        surfaces = tuple(s.transformed(scale=scale, translate=translate) for s in self.surfaces)
+        return replace(
+            self,
+            surfaces=surfaces,
+            scale=self.scale * scale,
+            translate=self.translate * scale + translate,
+        )
+
+    def bbox(self, per_span=9):
+        """(2, 3) float64: bounding box from a grid of points on every knot span.
+
+        Good to far below a layer height for placement; the control hull would overstate it.
+        """
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        for s in self.surfaces:
+            su, sv = s.spans()
+            u = np.unique(np.concatenate([np.linspace(a, b, per_span) for a, b in su]))
+            v = np.unique(np.concatenate([np.linspace(a, b, per_span) for a, b in sv]))
+            pts = s.evaluate_grid(u, v).reshape(-1, 3)
+            lo = np.minimum(lo, pts.min(0))
+            hi = np.maximum(hi, pts.max(0))
+        return np.stack([lo, hi])
+
+    def on_build_plate(self, center=False):
+        """Moved so that its lowest point is at z = 0 (and centred in x, y if asked)."""
+        box = self.bbox()
+        shift = np.array([0.0, 0.0, -box[0, 2]])
+        if center:
+            shift[:2] = -(box[0, :2] + box[1, :2]) / 2
+        return self.transformed(translate=shift)
+
+
+__all__ = ["Model", "Surface"]

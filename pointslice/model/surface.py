@@ -1,0 +1,243 @@
+"""Rational tensor-product B-spline surfaces, evaluated as sparse basis matrices.
+
+A surface of degree (p, q) with clamped knot vectors U, V, control points P (nu, nv, 3) and
+weights w (nu, nv) is evaluated in homogeneous coordinates Pw = (w P, w):
+
+    S(u, v) = sum_ij N_ip(u) N_jq(v) Pw_ij   (then divided by its last coordinate)
+
+The basis values at a set of parameters form a sparse matrix (scipy's
+``BSpline.design_matrix``, p + 1 non-zeros per row); a grid is two such matrices and a
+``tensordot``, a scattered set is their row-wise Kronecker product. Nothing loops over points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.interpolate import BSpline
+
+from ..errors import ModelError
+
+
+def basis_matrix(x, knots, degree, deriv=0):
+    """Sparse B-spline basis values (or first derivatives) at parameters ``x``.
+
+    Parameters
+    ----------
+    x : (m,) float64
+        Parameters, clipped into the base interval.
+    knots : (n + degree + 1,) float64
+        Clamped knot vector.
+    degree : int
+    deriv : {0, 1}
+
+    Returns
+    -------
+    (m, n) scipy.sparse.csr_array
+    """
+    t = np.asarray(knots, dtype=np.float64)
+    x = np.clip(np.asarray(x, dtype=np.float64), t[degree], t[-degree - 1])
+    if deriv == 0:
+        return BSpline.design_matrix(x, t, degree)
+    # N'_{i,p} = p/(t_{i+p}-t_i) N_{i,p-1} - p/(t_{i+p+1}-t_{i+1}) N_{i+1,p-1}: the basis of
+    # the hodograph on t[1:-1] times a difference matrix.
+    n = len(t) - degree - 1
+    if degree == 0:
+        return sp.csr_array((len(x), n))
+    low = BSpline.design_matrix(x, t[1:-1], degree - 1)
+    span = t[degree + 1 : n + degree] - t[1:n]
+    scale = np.divide(degree, span, out=np.zeros_like(span), where=span > 0)
+    rows = np.repeat(np.arange(n - 1), 2)
+    cols = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1).ravel()
+    vals = np.stack([-scale, scale], axis=1).ravel()
+    diff = sp.csr_array((vals, (rows, cols)), shape=(n - 1, n))
+    return (low @ diff).tocsr()
+
+
+def _rowwise_kron(a, b):
+    """Row-wise Kronecker product of two CSR matrices with a fixed count of entries per row."""
+    m = a.shape[0]
+    ka = a.indptr[1] - a.indptr[0] if m else 0
+    kb = b.indptr[1] - b.indptr[0] if m else 0
+    ai = a.indices.reshape(m, ka)
+    bi = b.indices.reshape(m, kb)
+    data = (a.data.reshape(m, ka, 1) * b.data.reshape(m, 1, kb)).ravel()
+    cols = (ai[:, :, None] * b.shape[1] + bi[:, None, :]).ravel()
+    indptr = np.arange(m + 1) * (ka * kb)
+    return sp.csr_array((data, cols, indptr), shape=(m, a.shape[1] * b.shape[1]))
+
+
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """A rational tensor-product B-spline surface, optionally trimmed.
+
+    Attributes
+    ----------
+    degree : (int, int)
+        Degrees (p, q) in u and v.
+    knots_u : (nu + p + 1,) float64
+    knots_v : (nv + q + 1,) float64
+        Clamped knot vectors.
+    control : (nu, nv, 3) float64
+        Control points in millimetres.
+    weights : (nu, nv) float64
+        Positive weights (ones for a polynomial surface).
+    trims : tuple of (k, 2) float64
+        Closed trim loops in (u, v); the first is the outer loop, the rest are holes.
+        Empty for an untrimmed surface.
+    name : str
+        Where the surface came from (face number, patch name), for messages.
+    """
+
+    degree: tuple[int, int]
+    knots_u: np.ndarray
+    knots_v: np.ndarray
+    control: np.ndarray
+    weights: np.ndarray
+    trims: tuple = field(default=())
+    name: str = ""
+
+    def __post_init__(self):
+        p, q = (int(d) for d in self.degree)
+        ku = np.asarray(self.knots_u, dtype=np.float64)
+        kv = np.asarray(self.knots_v, dtype=np.float64)
+        cp = np.asarray(self.control, dtype=np.float64)
+        w = np.ones(cp.shape[:2]) if self.weights is None else np.asarray(self.weights, float)
+        where = f"surface {self.name!r}" if self.name else "surface"
+        if p < 1 or q < 1:
+            raise ModelError(f"{where}: degrees must be at least 1, got {(p, q)}")
+        if cp.ndim != 3 or cp.shape[2] != 3:
+            raise ModelError(f"{where}: control points must have shape (nu, nv, 3), got {cp.shape}")
+        nu, nv = cp.shape[:2]
+        if len(ku) != nu + p + 1 or len(kv) != nv + q + 1:
+            raise ModelError(
+                f"{where}: knot vectors of length {len(ku)}, {len(kv)} do not match "
+                f"{nu} x {nv} control points of degree {(p, q)}"
+            )
+        if np.any(np.diff(ku) < 0) or np.any(np.diff(kv) < 0):
+            raise ModelError(f"{where}: knot vectors must be non-decreasing")
+        if ku[-p - 1] <= ku[p] or kv[-q - 1] <= kv[q]:
+            raise ModelError(f"{where}: empty parameter domain")
+        if w.shape != (nu, nv) or not np.all(w > 0):
+            raise ModelError(f"{where}: weights must be positive, one per control point")
+        if not (np.all(np.isfinite(cp)) and np.all(np.isfinite(w))):
+            raise ModelError(f"{where}: control points or weights are not finite")
+        object.__setattr__(self, "degree", (p, q))
+        object.__setattr__(self, "knots_u", ku)
+        object.__setattr__(self, "knots_v", kv)
+        object.__setattr__(self, "control", cp)
+        object.__setattr__(self, "weights", w)
+        object.__setattr__(self, "trims", tuple(np.asarray(t, float) for t in self.trims))
+
+    # -- construction ---------------------------------------------------------------------
+    @classmethod
+    def bezier(cls, control, weights=None, name=""):
+        """A (rational) Bezier patch: a B-spline with no interior knots."""
+        cp = np.asarray(control, dtype=np.float64)
+        p, q = cp.shape[0] - 1, cp.shape[1] - 1
+        ku = np.r_[np.zeros(p + 1), np.ones(p + 1)]
+        kv = np.r_[np.zeros(q + 1), np.ones(q + 1)]
+        return cls((p, q), ku, kv, cp, weights, name=name)
+
+    def transformed(self, matrix=None, translate=(0.0, 0.0, 0.0), scale=1.0):
+        """The same surface under x -> scale * (matrix @ x) + translate (rigid/similar maps only)."""
+        cp = self.control * scale
+        if matrix is not None:
+            cp = cp @ np.asarray(matrix, float).T
+        cp = cp + np.asarray(translate, float)
+        return Surface(self.degree, self.knots_u, self.knots_v, cp, self.weights, self.trims, self.name)
+
+    # -- properties -----------------------------------------------------------------------
+    @property
+    def homogeneous(self):
+        """(nu, nv, 4) float64: control points as (w x, w y, w z, w)."""
+        return np.concatenate([self.control * self.weights[..., None], self.weights[..., None]], -1)
+
+    @property
+    def domain(self):
+        """((u0, u1), (v0, v1)): the base parameter rectangle."""
+        p, q = self.degree
+        return (self.knots_u[p], self.knots_u[-p - 1]), (self.knots_v[q], self.knots_v[-q - 1])
+
+    @property
+    def is_rational(self):
+        return not np.allclose(self.weights, self.weights.flat[0])
+
+    def spans(self):
+        """Non-empty knot spans: ((a, b) pairs in u, (c, d) pairs in v) as two (k, 2) arrays."""
+        out = []
+        for t, d in ((self.knots_u, self.degree[0]), (self.knots_v, self.degree[1])):
+            k = np.unique(t[d : len(t) - d])
+            out.append(np.stack([k[:-1], k[1:]], axis=1))
+        return out[0], out[1]
+
+    # -- evaluation -----------------------------------------------------------------------
+    def evaluate_homogeneous(self, u, v, du=0, dv=0):
+        """Homogeneous points (or their partial derivatives) at scattered parameters.
+
+        Parameters
+        ----------
+        u, v : (m,) float64
+        du, dv : {0, 1}
+            Order of the partial derivative in u and v.
+
+        Returns
+        -------
+        (m, 4) float64
+        """
+        p, q = self.degree
+        bu = basis_matrix(u, self.knots_u, p, du)
+        bv = basis_matrix(v, self.knots_v, q, dv)
+        return _rowwise_kron(bu, bv) @ self.homogeneous.reshape(-1, 4)
+
+    def evaluate(self, u, v):
+        """Points at scattered parameters.
+
+        Parameters
+        ----------
+        u, v : (m,) float64
+
+        Returns
+        -------
+        (m, 3) float64
+        """
+        h = self.evaluate_homogeneous(np.atleast_1d(u), np.atleast_1d(v))
+        return h[:, :3] / h[:, 3:]
+
+    def derivatives(self, u, v):
+        """Points and first partial derivatives at scattered parameters (quotient rule).
+
+        Returns
+        -------
+        S, Su, Sv : (m, 3) float64 each
+        """
+        u, v = np.atleast_1d(u), np.atleast_1d(v)
+        h = self.evaluate_homogeneous(u, v)
+        hu = self.evaluate_homogeneous(u, v, du=1)
+        hv = self.evaluate_homogeneous(u, v, dv=1)
+        w = h[:, 3:]
+        s = h[:, :3] / w
+        return s, (hu[:, :3] - hu[:, 3:] * s) / w, (hv[:, :3] - hv[:, 3:] * s) / w
+
+    def evaluate_grid(self, u, v):
+        """Points on the tensor grid u x v: two sparse basis matrices and a tensordot.
+
+        Parameters
+        ----------
+        u : (a,) float64
+        v : (b,) float64
+
+        Returns
+        -------
+        (a, b, 3) float64
+        """
+        p, q = self.degree
+        bu = basis_matrix(u, self.knots_u, p)
+        bv = basis_matrix(v, self.knots_v, q)
+        pw = self.homogeneous
+        nu, nv = pw.shape[:2]
+        tmp = (bu @ pw.reshape(nu, nv * 4)).reshape(len(u), nv, 4)
+        h = np.tensordot(tmp, bv.toarray(), axes=([1], [1])).transpose(0, 2, 1)
+        return h[..., :3] / h[..., 3:]

@@ -1,0 +1,307 @@
+"""Point clouds with a guaranteed density (the paper's Section 3).
+
+Every knot span of a surface is a rational Bezier patch. We split it into sub-patches, get
+each sub-patch's Bezier control points exactly (interpolating the homogeneous surface at
+(p+1) x (q+1) nodes: it is a polynomial of that degree there), and bound its partial
+derivatives from the control net. For a rational patch S = A / w in local parameters
+(s, t) in [0, 1]^2 (Floater-style, derived from the quotient rule):
+
+    S_s = (p / w) sum_ij B_i^{p-1}(s) B_j^q(t) [w_{i+1,j} (P_{i+1,j} - P_ij)
+                                              + (w_{i+1,j} - w_ij) (P_ij - S)]
+    |S_s| <= p / w_min * (w_max * max |P_{i+1,j} - P_ij| + max |w_{i+1,j} - w_ij| * D)
+
+with D the diagonal of the control net's bounding box (S lies in the hull). A grid with
+steps h_s <= delta / M_s and h_t <= delta / M_t puts every surface point within
+M_s h_s / 2 + M_t h_t / 2 <= delta of a node (walk along s, then along t). Sub-division makes
+the bound tight (weights even out, the net converges to the surface), so the cloud is not
+much denser than it must be; collapsed edges only make M small, never infinite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+
+from ..model import Model, Surface
+
+#: Target count of grid nodes along each direction of a sub-patch.
+NODES_PER_SUBPATCH = 32
+MAX_SPLIT = 512
+PRESPLIT = 4
+
+
+def bernstein(s, degree):
+    """(len(s), degree + 1) float64: Bernstein polynomials of ``degree`` at ``s``."""
+    s = np.asarray(s, dtype=np.float64)[:, None]
+    i = np.arange(degree + 1)[None, :]
+    c = np.array([comb(degree, k) for k in range(degree + 1)], dtype=np.float64)
+    return c * s**i * (1 - s) ** (degree - i)
+
+
+def bezier_control(surface: Surface, rects):
+    """Exact homogeneous Bezier control nets of a surface over parameter rectangles.
+
+    Parameters
+    ----------
+    surface : Surface
+    rects : (r, 4) float64
+        (u0, u1, v0, v1), each inside one knot span.
+
+    Returns
+    -------
+    (r, p + 1, q + 1, 4) float64
+    """
+    p, q = surface.degree
+    rects = np.asarray(rects, dtype=np.float64)
+    su = np.linspace(0, 1, p + 1)
+    sv = np.linspace(0, 1, q + 1)
+    u = rects[:, 0:1] + su[None, :] * (rects[:, 1:2] - rects[:, 0:1])  # (r, p+1)
+    v = rects[:, 2:3] + sv[None, :] * (rects[:, 3:4] - rects[:, 2:3])  # (r, q+1)
+    uu = np.broadcast_to(u[:, :, None], (len(rects), p + 1, q + 1)).ravel()
+    vv = np.broadcast_to(v[:, None, :], (len(rects), p + 1, q + 1)).ravel()
+    vals = surface.evaluate_homogeneous(uu, vv).reshape(len(rects), p + 1, q + 1, 4)
+    ainv_u = np.linalg.inv(bernstein(su, p))
+    ainv_v = np.linalg.inv(bernstein(sv, q))
+    return np.einsum("ai,rijc,bj->rabc", ainv_u, vals, ainv_v)
+
+
+def derivative_bounds(control):
+    """Upper bounds of |S_s| and |S_t| over each Bezier patch in local parameters.
+
+    Parameters
+    ----------
+    control : (r, p + 1, q + 1, 4) float64
+        Homogeneous Bezier control nets.
+
+    Returns
+    -------
+    ms, mt : (r,) float64
+    """
+    p, q = control.shape[1] - 1, control.shape[2] - 1
+    w = control[..., 3]
+    pts = control[..., :3] / w[..., None]
+    wmin, wmax = w.min(axis=(1, 2)), w.max(axis=(1, 2))
+    diag = np.linalg.norm(pts.max(axis=(1, 2)) - pts.min(axis=(1, 2)), axis=-1)
+
+    def bound(axis, deg):
+        dp = np.linalg.norm(np.diff(pts, axis=axis), axis=-1).max(axis=(1, 2))
+        dw = np.abs(np.diff(w, axis=axis)).max(axis=(1, 2))
+        return deg / wmin * (wmax * dp + dw * diag)
+
+    return bound(1, p), bound(2, q)
+
+
+def _nodes(bound, spacing):
+    return np.maximum(2, np.ceil(bound / spacing * (1 + 1e-12)).astype(np.int64) + 1)
+
+
+def _split(rects, nu, nv):
+    """Split each rectangle into nu x nv equal ones."""
+    out = []
+    for (u0, u1, v0, v1), a, b in zip(rects, nu, nv):
+        us = np.linspace(u0, u1, a + 1)
+        vs = np.linspace(v0, v1, b + 1)
+        uu, vv = np.meshgrid(np.arange(a), np.arange(b), indexing="ij")
+        uu, vv = uu.ravel(), vv.ravel()
+        out.append(np.column_stack([us[uu], us[uu + 1], vs[vv], vs[vv + 1]]))
+    return np.concatenate(out) if out else np.empty((0, 4))
+
+
+@dataclass(frozen=True, eq=False)
+class PatchSet:
+    """The sub-patches of one surface and their sampling grids.
+
+    Attributes
+    ----------
+    surface : int
+        Index into the model's surfaces.
+    rects : (r, 4) float64
+        Parameter rectangles (u0, u1, v0, v1).
+    control : (r, p + 1, q + 1, 4) float64
+        Homogeneous Bezier control nets.
+    nodes : (r, 2) int64
+        Grid nodes in s and t.
+    zrange : (r, 2) float64
+        z extent of each control net (bounds the patch: weights are positive).
+    """
+
+    surface: int
+    rects: np.ndarray
+    control: np.ndarray
+    nodes: np.ndarray
+    zrange: np.ndarray
+
+    @property
+    def counts(self):
+        return self.nodes[:, 0] * self.nodes[:, 1]
+
+
+@dataclass(frozen=True, eq=False)
+class SamplingPlan:
+    """Where and how densely to sample a model, known before any point exists.
+
+    Attributes
+    ----------
+    spacing : float
+        delta: every surface point lies within this distance of a sample.
+    patches : tuple of PatchSet
+    """
+
+    spacing: float
+    patches: tuple
+
+    @property
+    def n_points(self) -> int:
+        return int(sum(ps.counts.sum() for ps in self.patches))
+
+    def points_in_z(self, edges):
+        """Estimated points reaching each z interval (for chunking and memory checks).
+
+        Parameters
+        ----------
+        edges : (k + 1,) float64
+            Interval edges, increasing.
+
+        Returns
+        -------
+        (k,) float64
+        """
+        edges = np.asarray(edges, float)
+        out = np.zeros(len(edges) - 1)
+        for ps in self.patches:
+            lo = np.searchsorted(edges, ps.zrange[:, 0], side="right") - 1
+            hi = np.searchsorted(edges, ps.zrange[:, 1], side="left")
+            lo = np.clip(lo, 0, len(out) - 1)
+            hi = np.clip(hi, 1, len(out))
+            # spread each sub-patch's count evenly over the intervals it can reach
+            share = ps.counts / (hi - lo)
+            delta = np.zeros(len(out) + 1)
+            np.add.at(delta, lo, share)
+            np.add.at(delta, hi, -share)
+            out += np.cumsum(delta)[:-1]
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class SamplingEstimate:
+    """Point counts per knot span, from bounds alone (nothing is sampled or subdivided).
+
+    Attributes
+    ----------
+    counts : (s,) float64
+    zrange : (s, 2) float64
+    """
+
+    counts: np.ndarray
+    zrange: np.ndarray
+
+    @property
+    def n_points(self) -> float:
+        return float(self.counts.sum())
+
+    def densest_slab(self, height):
+        """An upper estimate of the points in any one slab of this height."""
+        ext = np.maximum(self.zrange[:, 1] - self.zrange[:, 0], height)
+        return float((self.counts * np.minimum(1.0, 2 * height / ext)).sum())
+
+
+def plan_sampling(model: Model, spacing: float, estimate_only=False):
+    """Sub-patches and grid sizes that sample ``model`` with every point within ``spacing``.
+
+    With ``estimate_only``, return a :class:`SamplingEstimate` (cheap: one bound per span),
+    so that a model too large to sample can be refused before any memory is spent.
+    """
+    sets = []
+    est_counts, est_z = [], []
+    for k, surf in enumerate(model.surfaces):
+        su, sv = surf.spans()
+        ii, jj = np.meshgrid(np.arange(len(su)), np.arange(len(sv)), indexing="ij")
+        spans = np.column_stack([su[ii.ravel()], sv[jj.ravel()]])
+        # A first bound on a fixed 4 x 4 split is far tighter than one on the whole span
+        # (weights and the net even out), so the final split is not driven by a loose bound.
+        pre = PRESPLIT
+        ms, mt = derivative_bounds(bezier_control(surf, _split(spans, [pre] * len(spans), [pre] * len(spans))))
+        ms = ms.reshape(len(spans), pre * pre).max(axis=1) * pre
+        mt = mt.reshape(len(spans), pre * pre).max(axis=1) * pre
+        if estimate_only:
+            ctrl = bezier_control(surf, spans)
+            zc = ctrl[..., 2] / ctrl[..., 3]
+            est_counts.append(_nodes(ms, spacing).astype(float) * _nodes(mt, spacing))
+            est_z.append(np.column_stack([zc.min(axis=(1, 2)), zc.max(axis=(1, 2))]))
+            continue
+        split_u = np.clip(np.ceil(_nodes(ms, spacing) / NODES_PER_SUBPATCH), 1, MAX_SPLIT)
+        split_v = np.clip(np.ceil(_nodes(mt, spacing) / NODES_PER_SUBPATCH), 1, MAX_SPLIT)
+        rects = _split(spans, split_u.astype(int), split_v.astype(int))
+        ctrl = bezier_control(surf, rects)
+        ms, mt = derivative_bounds(ctrl)
+        z = ctrl[..., 2] / ctrl[..., 3]
+        sets.append(
+            PatchSet(
+                surface=k,
+                rects=rects,
+                control=ctrl,
+                nodes=np.column_stack([_nodes(ms, spacing), _nodes(mt, spacing)]),
+                zrange=np.column_stack([z.min(axis=(1, 2)), z.max(axis=(1, 2))]),
+            )
+        )
+    if estimate_only:
+        return SamplingEstimate(np.concatenate(est_counts), np.concatenate(est_z))
+    return SamplingPlan(spacing=float(spacing), patches=tuple(sets))
+
+
+def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
+    """Sample the sub-patches that reach [zlo, zhi] and keep the points inside it.
+
+    Parameters
+    ----------
+    model : Model
+    plan : SamplingPlan
+    zlo, zhi : float
+
+    Returns
+    -------
+    (n, 3) float64
+        Points sorted by z.
+    """
+    chunks = []
+    cache = {}
+    for ps in plan.patches:
+        surf = model.surfaces[ps.surface]
+        p, q = surf.degree
+        sel = np.nonzero((ps.zrange[:, 1] >= zlo) & (ps.zrange[:, 0] <= zhi))[0]
+        for r in sel:
+            a, b = ps.nodes[r]
+            key = (p, a)
+            if key not in cache:
+                cache[key] = bernstein(np.linspace(0, 1, a), p)
+            bs = cache[key]
+            key = (q, b)
+            if key not in cache:
+                cache[key] = bernstein(np.linspace(0, 1, b), q)
+            bt = cache[key]
+            # (a, p+1) @ (p+1, 4 (q+1)) then (4 a, q+1) @ (q+1, b): two plain matmuls
+            h = bs @ ps.control[r].transpose(0, 2, 1).reshape(p + 1, -1)
+            h = (h.reshape(a * 4, q + 1) @ bt.T).reshape(a, 4, b)
+            pts = (h[:, :3] / h[:, 3:]).transpose(0, 2, 1).reshape(-1, 3)
+            if surf.trims:
+                pts = pts[_inside_trims(surf, ps.rects[r], a, b)]
+            chunks.append(pts)
+    pts = np.concatenate(chunks) if chunks else np.empty((0, 3))
+    keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
+    pts = pts[keep]
+    return pts[np.argsort(pts[:, 2], kind="stable")]
+
+
+def _inside_trims(surf: Surface, rect, a, b):
+    """Mask of the (a x b) grid nodes of ``rect`` that lie inside the surface's trim loops."""
+    from matplotlib.path import Path
+
+    u = np.linspace(rect[0], rect[1], a)
+    v = np.linspace(rect[2], rect[3], b)
+    uv = np.column_stack([np.repeat(u, b), np.tile(v, a)])
+    inside = Path(surf.trims[0]).contains_points(uv)
+    for hole in surf.trims[1:]:
+        inside &= ~Path(hole).contains_points(uv)
+    return inside

@@ -1,0 +1,179 @@
+"""Boundary cells of a curve and their order (the paper's Section 6).
+
+The paper floods the outside of each curve 4-connected from a corner of its grown bounding
+box and keeps the BLACK cells the flood touches. Walking those cells in order is the same as
+tracing the curve's outer border with Moore-neighbour tracing (Jacob's stopping rule), which
+visits exactly the BLACK cells that face the outside, in order, and costs the length of the
+border instead of the area of the box. It is the one sequential loop of the pipeline, so it
+is compiled with numba (cached on disk).
+
+Corner cells (a cell whose predecessor and successor are its 4-neighbours at a right angle)
+are removed as in the paper, which leaves a one-cell-thin chain.
+
+An open surface cuts the plane in an open band: its outer border runs up one side and back
+down the other, enclosing next to no area. Such a curve is reported open, ordered end to end
+along its longest path (two breadth-first searches over the 8-neighbour graph).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from scipy.sparse import csgraph
+
+# clockwise in (row, col) with rows growing downwards: W, NW, N, NE, E, SE, S, SW
+_DY = np.array([0, -1, -1, -1, 0, 1, 1, 1], np.int64)
+_DX = np.array([-1, -1, 0, 1, 1, 1, 0, -1], np.int64)
+
+
+@njit(cache=True)
+def _moore(mask, sy, sx, limit):
+    dy = _DY
+    dx = _DX
+    out = np.empty((limit, 2), np.int64)
+    out[0, 0] = sy
+    out[0, 1] = sx
+    n = 1
+    cy, cx = sy, sx
+    by, bx = sy, sx - 1
+    sby, sbx = by, bx
+    while n < limit:
+        d = 0
+        for k in range(8):
+            if dy[k] == by - cy and dx[k] == bx - cx:
+                d = k
+                break
+        found = False
+        for k in range(1, 9):
+            nd = (d + k) % 8
+            ny = cy + dy[nd]
+            nx = cx + dx[nd]
+            if mask[ny, nx]:
+                pd = (d + k - 1) % 8
+                by = cy + dy[pd]
+                bx = cx + dx[pd]
+                cy, cx = ny, nx
+                found = True
+                break
+        if not found:
+            break
+        if cy == sy and cx == sx and by == sby and bx == sbx:
+            break
+        out[n, 0] = cy
+        out[n, 1] = cx
+        n += 1
+    return out[:n]
+
+
+def trace_outer(cells):
+    """Ordered outer border of an 8-connected set of cells.
+
+    Parameters
+    ----------
+    cells : (m, 2) int64
+        (ix, iy) of one curve's BLACK cells.
+
+    Returns
+    -------
+    (k, 2) int64
+        Border cells in order (a cell where the curve pinches appears twice).
+    """
+    lo = cells.min(axis=0) - 1
+    local = cells - lo
+    mask = np.zeros((local[:, 1].max() + 2, local[:, 0].max() + 2), np.bool_)
+    mask[local[:, 1], local[:, 0]] = True
+    # start at the left-most cell (lowest row among those): its west neighbour is outside
+    order = np.lexsort((local[:, 1], local[:, 0]))
+    sx, sy = local[order[0]]
+    path = _moore(mask, int(sy), int(sx), 4 * len(cells) + 8)
+    return path[:, ::-1] + lo
+
+
+def remove_corners(chain):
+    """Drop corner cells of a closed chain (three cells forming a right angle).
+
+    Removing every corner at once would cut a diagonal staircase apart; removing them one by
+    one along the chain is the same as removing every other one in each run of corners.
+    """
+    if len(chain) <= 4:
+        return chain
+    prev = np.roll(chain, 1, axis=0)
+    nxt = np.roll(chain, -1, axis=0)
+    d1 = np.abs(prev - chain).sum(1)
+    d2 = np.abs(nxt - chain).sum(1)
+    dd = np.abs(prev - nxt)
+    corner = (d1 == 1) & (d2 == 1) & (dd[:, 0] == 1) & (dd[:, 1] == 1)
+    if corner.all() or not corner.any():
+        return chain[~corner] if not corner.all() else chain
+    # rotate so that the chain starts on a non-corner, then count position within each run
+    start = int(np.argmin(corner))
+    c = np.roll(corner, -start)
+    idx = np.arange(len(c))
+    run_start = np.maximum.accumulate(np.where(~c, idx + 1, 0))
+    drop = c & ((idx - run_start) % 2 == 0)
+    return np.roll(chain, -start, axis=0)[~drop]
+
+
+def dedupe_closed(chain):
+    """Remove consecutive repeats (and a repeat of the first cell at the end)."""
+    if len(chain) < 2:
+        return chain
+    keep = np.any(chain != np.roll(chain, 1, axis=0), axis=1)
+    if not keep.any():
+        return chain[:1]
+    return chain[keep]
+
+
+def enclosed_area(chain):
+    """Shoelace area of a closed chain, in cells (positive when counter-clockwise in x, y)."""
+    x, y = chain[:, 0].astype(float), chain[:, 1].astype(float)
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def longest_path(graph, nodes):
+    """Node indices of a longest shortest path in the sub-graph on ``nodes`` (ends first/last)."""
+    sub = graph[nodes][:, nodes]
+    order = csgraph.breadth_first_order(sub, 0, directed=False, return_predecessors=False)
+    a = order[-1]
+    order, pred = csgraph.breadth_first_order(sub, a, directed=False, return_predecessors=True)
+    b = order[-1]
+    path = [b]
+    while path[-1] != a:
+        path.append(pred[path[-1]])
+    return np.asarray(nodes)[np.array(path[::-1])]
+
+
+#: A traced border enclosing less area than this many cells per border cell is an open band.
+OPEN_AREA_PER_CELL = 1.0
+#: Curves no wider than this (cells) are always closed: too small to tell a band from a ring.
+SMALL_EXTENT = 6
+
+
+def order_curve(cells):
+    """Order one curve's cells into a chain.
+
+    Parameters
+    ----------
+    cells : (m, 2) int64
+        (ix, iy) of the curve's BLACK cells.
+
+    Returns
+    -------
+    chain : (k, 2) int64
+        Closed: the outer border with corners removed. Open: a longest path, end to end.
+    closed : bool
+    """
+    from .cells import neighbour_graph
+
+    border = dedupe_closed(trace_outer(cells))
+    extent = (cells.max(axis=0) - cells.min(axis=0)).max()
+    area = abs(enclosed_area(border))
+    if extent <= SMALL_EXTENT or area > OPEN_AREA_PER_CELL * len(np.unique(border, axis=0)):
+        return remove_corners(border), True
+    lo = cells.min(axis=0)
+    local = cells - lo + 1
+    width = int(local[:, 0].max() + 2)
+    keys = local[:, 1] * width + local[:, 0]
+    srt = np.argsort(keys)
+    graph = neighbour_graph(keys[srt], width)
+    return cells[srt[longest_path(graph, np.arange(len(cells)))]], False

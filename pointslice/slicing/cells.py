@@ -1,0 +1,128 @@
+"""Layer cells (the paper's Section 4) and their separation into curves (Section 5).
+
+Everything here works on sparse integer cells: a cell is a key ``iy * width + ix`` on the
+model's eps grid, so a layer costs its own points and cells, never the area of the build
+plate. Colours are bit codes: ``ABOVE = 1`` (RED), ``BELOW = 2`` (BLUE), both (BLACK).
+
+Degenerate cases, by construction:
+- a point exactly on the plane (dz = 0) counts as above, so a flat face lying on the plane
+  marks its cells RED and the walls below it BLUE; the RED/BLUE transition along its rim
+  still gives BLACK cells there;
+- a surface tangent to the plane from one side gives RED (or BLUE) cells only and, unless
+  it touches the other colour, no BLACK cells: it does not cut the plane.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+GRAY, RED, BLUE, BLACK = 0, 1, 2, 3
+
+
+def _lookup(sorted_keys, query):
+    """Index of each query key in ``sorted_keys``, or -1 where absent."""
+    pos = np.searchsorted(sorted_keys, query)
+    pos = np.minimum(pos, len(sorted_keys) - 1)
+    found = sorted_keys[pos] == query if len(sorted_keys) else np.zeros(len(query), bool)
+    return np.where(found, pos, -1)
+
+
+@dataclass(frozen=True, eq=False)
+class LayerCells:
+    """The cells of one layer.
+
+    Attributes
+    ----------
+    width : int
+        Row length of the key space (cells per row of the model grid).
+    keys : (m,) int64
+        Sorted keys of all cells holding points (GRAY in the paper).
+    colour : (m,) uint8
+        RED, BLUE or BLACK per cell, after the RED/BLUE transitions were marked BLACK.
+    first_black : (m,) bool
+        BLACK because points lie above and below in the cell itself (the paper's Fig. 5).
+    point_cell : (n,) int64
+        Index into ``keys`` of each slab point.
+    """
+
+    width: int
+    keys: np.ndarray
+    colour: np.ndarray
+    first_black: np.ndarray
+    point_cell: np.ndarray
+
+    @property
+    def black_keys(self):
+        return self.keys[self.colour == BLACK]
+
+    def xy(self, keys):
+        """(k, 2) int64 cell indices (ix, iy) of ``keys``."""
+        return np.column_stack([keys % self.width, keys // self.width])
+
+
+def classify(ix, iy, above, width) -> LayerCells:
+    """Colour the cells of one layer from its slab points.
+
+    Parameters
+    ----------
+    ix, iy : (n,) int64
+        Cell indices of the slab points (>= 1 and < width - 1: the grid has a margin).
+    above : (n,) bool
+        Point at or above the plane.
+    width : int
+    """
+    keys = iy * width + ix
+    uk, inv = np.unique(keys, return_inverse=True)
+    n_above = np.bincount(inv[above], minlength=len(uk))
+    n_below = np.bincount(inv[~above], minlength=len(uk))
+    colour = (n_above > 0).astype(np.uint8) * RED + (n_below > 0).astype(np.uint8) * BLUE
+    first = colour == BLACK
+    # RED next to BLUE in x or y: the surface passes between the two, both become BLACK
+    for step in (1, width):
+        nb = _lookup(uk, uk + step)
+        ok = nb >= 0
+        a = np.nonzero(ok)[0]
+        b = nb[ok]
+        t = ((colour[a] == RED) & (colour[b] == BLUE)) | ((colour[a] == BLUE) & (colour[b] == RED))
+        colour = colour.copy()
+        colour[a[t]] = BLACK
+        colour[b[t]] = BLACK
+    return LayerCells(width=width, keys=uk, colour=colour, first_black=first, point_cell=inv)
+
+
+def neighbour_graph(keys, width):
+    """8-neighbour adjacency of a sorted set of cell keys.
+
+    Returns
+    -------
+    (m, m) scipy.sparse.csr_array, symmetric
+    """
+    rows, cols = [], []
+    for step in (1, width - 1, width, width + 1):
+        nb = _lookup(keys, keys + step)
+        ok = nb >= 0
+        rows.append(np.nonzero(ok)[0])
+        cols.append(nb[ok])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    g = sp.csr_array((np.ones(len(r), np.int8), (r, c)), shape=(len(keys), len(keys)))
+    return (g + g.T).tocsr()
+
+
+def separate(black_keys, width):
+    """Split BLACK cells into curves: 8-connected components (the paper's 3 x 3 mask).
+
+    Returns
+    -------
+    graph : (m, m) csr_array
+        8-neighbour adjacency.
+    labels : (m,) int32
+        Component of each cell, 0 .. count - 1.
+    """
+    graph = neighbour_graph(black_keys, width)
+    _, labels = csgraph.connected_components(graph, directed=False)
+    return graph, labels

@@ -136,8 +136,7 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
     model, params, plan, bbox, z
     """
     params = params or SliceParams()
-    if not isinstance(model, Model):
-        model = load_model(model, scale=scale, center=center)
+    model = load_model(model, scale=scale, center=center)
     bbox = model.bbox()
     size = bbox[1] - bbox[0]
     if params.epsilon > max(size[0], size[1]):

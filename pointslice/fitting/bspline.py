@@ -27,6 +27,8 @@ from scipy.sparse.linalg import spsolve
 
 MAX_ROUNDS = 30
 SMOOTH = 4  # cells over which the chain is smoothed to measure turning
+TURN_PER_SPAN = np.pi / 8
+MAX_SAMPLES_PER_SPAN = 400
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,21 +80,29 @@ def _chord_params(q, closed):
 
 
 def _complexity_knots(q, u, total, closed, spans):
-    """Base knots (spans + 1, from 0 to total) at equal shares of length plus turning."""
+    """Base knots (spans + 1, from 0 to total) at equal shares of length plus turning.
+
+    Turning is measured between tangents a few samples apart, at a stride that keeps the
+    noise of cell-sized steps from adding up.
+    """
     m = len(q)
-    k = min(SMOOTH, max(1, m // 8))
+    k = max(SMOOTH, m // 256)
+    idx = np.arange(0, m, k)
     if closed:
-        ext = np.vstack([q[-k:], q, q[:k]])
-        tang = ext[2 * k :] - ext[: -2 * k]
-        uu = np.r_[u, total]
+        tang = q[(idx + k) % m] - q[(idx - k) % m]
+        uu = np.r_[u[idx], total]
         tang = np.vstack([tang, tang[:1]])
     else:
-        idx = np.arange(m)
         tang = q[np.minimum(idx + k, m - 1)] - q[np.maximum(idx - k, 0)]
-        uu = u
+        uu = u[idx]
     ang = np.unwrap(np.arctan2(tang[:, 1], tang[:, 0]))
     turn = np.r_[0.0, np.cumsum(np.abs(np.diff(ang)))]
+    if spans is None:
+        # a span per TURN_PER_SPAN of turning, and at least one per MAX_SAMPLES_PER_SPAN samples
+        spans = max(4 if closed else 1, int(np.ceil(turn[-1] / TURN_PER_SPAN)), int(np.ceil(m / MAX_SAMPLES_PER_SPAN)))
     g = uu / total + turn / max(turn[-1], 1e-12)
+    if not closed:
+        g, uu = np.r_[g, g[-1]], np.r_[uu, total]
     b = np.interp(np.linspace(0, g[-1], spans + 1), g, uu)
     b[0], b[-1] = 0.0, total
     return np.unique(b)
@@ -131,7 +141,7 @@ def _polyline(q, closed, n):
     return Contour(False, 1, np.r_[u[0], u, u[-1]], q.copy(), 0.0, n)
 
 
-def fit_chain(points, closed, tolerance, degree=3):
+def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None):
     """Approximate an ordered chain by a B-spline within ``tolerance``.
 
     Parameters
@@ -143,6 +153,10 @@ def fit_chain(points, closed, tolerance, degree=3):
     tolerance : float
         Bound on max |Q_i - C(u_i)|, mm.
     degree : int
+    hard_tolerance : float, optional
+        Where noise in the samples keeps ``tolerance`` out of reach with a reasonable count of
+        knots, the best fit is still accepted if it is within this bound; otherwise (and by
+        default) the chain falls back to its polyline.
 
     Returns
     -------
@@ -160,21 +174,25 @@ def fit_chain(points, closed, tolerance, degree=3):
     u, total = _chord_params(q, closed)
     if total <= 0:
         return _polyline(q[:1], closed, n_in)
-    length_cells = len(q)
-    spans = max(degree + 1 if closed else 1, int(np.ceil(length_cells / 40)))
-    base = _complexity_knots(q, u, total, closed, spans)
+    base = _complexity_knots(q, u, total, closed, None)
+    best = None
     for _ in range(MAX_ROUNDS):
         a, t = _design(u, base, degree, closed)
         c = _solve(a, q)
         err = np.linalg.norm(a @ c - q, axis=1)
         worst = float(err.max())
+        if best is None or worst < best[0]:
+            best = (worst, t, c)
         if worst <= tolerance:
-            ctrl = np.vstack([c, c[:degree]]) if closed else c
-            return Contour(closed, degree, t, ctrl, worst, n_in)
+            break
         bad = np.unique(np.searchsorted(base, u[err > tolerance], side="right") - 1)
         bad = bad[(bad >= 0) & (bad < len(base) - 1)]
         mids = 0.5 * (base[bad] + base[bad + 1])
         base = np.unique(np.r_[base, mids])
-        if len(base) - 1 > len(q) // 2:
+        if len(base) - 1 > len(q) // 4:
             break
+    worst, t, c = best
+    if worst <= max(tolerance, hard_tolerance or 0.0):
+        ctrl = np.vstack([c, c[:degree]]) if closed else c
+        return Contour(closed, degree, t, ctrl, worst, n_in)
     return _polyline(q, closed, n_in)

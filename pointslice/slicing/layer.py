@@ -150,7 +150,7 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
             mm = mm[::-1]
             chain = chain[::-1]
         tm = time.perf_counter()
-        contours.append(fit_chain(mm, closed, tolerance, degree))
+        contours.append(fit_chain(mm, closed, tolerance, degree, hard_tolerance=eps))
         te = time.perf_counter()
         tb += tm - ta
         tf += te - tm

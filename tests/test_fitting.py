@@ -1,0 +1,59 @@
+"""The fit keeps its tolerance; it gets cheaper as the tolerance grows."""
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from pointslice.fitting import fit_chain
+
+
+def circle(n, r=30.0, noise=0.0, seed=0):
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    p = np.c_[np.cos(th), np.sin(th)] * r
+    return p + np.random.default_rng(seed).normal(0, noise, p.shape)
+
+
+@pytest.mark.parametrize("tol", [0.002, 0.01, 0.05])
+def test_tolerance_holds_on_noisy_circle(tol):
+    q = circle(3000, noise=0.005)
+    c = fit_chain(q, True, tol)
+    assert c.max_error <= tol
+    # the stored curve, evaluated by scipy, passes within tol of every sample
+    k = c.degree
+    s = BSpline(c.knots, c.control_points, k)(np.linspace(c.knots[k], c.knots[-k - 1], 200000))
+    from scipy.spatial import cKDTree
+
+    step = np.linalg.norm(np.diff(s, axis=0), axis=1).max()
+    assert cKDTree(s).query(q)[0].max() <= tol + step
+
+
+def test_periodic_curve_closes_smoothly():
+    c = fit_chain(circle(800), True, 0.001)
+    sp = BSpline(c.knots, c.control_points, c.degree)
+    a, b = c.knots[3], c.knots[-4]
+    assert np.allclose(sp(a), sp(b))
+    assert np.allclose(sp(a, 1), sp(b, 1))
+
+
+def test_control_points_drop_as_tolerance_grows():
+    th = np.linspace(0, 2 * np.pi, 4000, endpoint=False)
+    r = 30 + 5 * np.cos(5 * th)  # a five-petal flower, samples as noisy as refined ones
+    q = np.c_[np.cos(th) * r, np.sin(th) * r] + np.random.default_rng(0).normal(0, 0.0005, (4000, 2))
+    counts = [fit_chain(q, True, tol).n_control for tol in (0.002, 0.01, 0.05)]
+    assert counts[0] > counts[1] > counts[2]
+    assert counts[2] <= len(q) / 10
+
+
+def test_open_chain():
+    q = circle(1000)[:400]
+    c = fit_chain(q, False, 0.001)
+    assert not c.closed
+    ends = c.spline()([c.knots[3], c.knots[-4]])
+    assert np.linalg.norm(ends - q[[0, -1]], axis=1).max() < 0.001
+
+
+def test_tiny_chains_fall_back_to_polylines():
+    c = fit_chain(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), True, 0.01)
+    assert c.degree == 1 and c.max_error == 0.0
+    pts = c.sample(7)
+    assert np.allclose(pts[0], pts[-1])

@@ -1,0 +1,96 @@
+"""Surface evaluation against analytic shapes and finite differences; knot insertion."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pointslice.model import Surface, cylinder, sphere, torus
+from pointslice.sampling import bernstein, bezier_control
+
+
+def test_sphere_points_on_sphere():
+    s = sphere(20).surfaces[0]
+    rng = np.random.default_rng(0)
+    p = s.evaluate(rng.random(5000), rng.random(5000))
+    assert np.abs(np.linalg.norm(p, axis=1) - 20).max() < 1e-12
+
+
+def test_torus_points_on_torus():
+    s = torus(30, 10).surfaces[0]
+    rng = np.random.default_rng(1)
+    p = s.evaluate(rng.random(5000), rng.random(5000))
+    r = np.hypot(p[:, 0], p[:, 1])
+    assert np.abs(np.hypot(r - 30, p[:, 2]) - 10).max() < 1e-12
+
+
+def test_cylinder_is_closed_solid_parts():
+    m = cylinder(10, 20)
+    side = m.surfaces[0].evaluate_grid(np.linspace(0, 1, 9), np.linspace(0, 1, 5))
+    assert np.allclose(np.hypot(side[..., 0], side[..., 1]), 10)
+    box = m.bbox()
+    assert np.allclose(box, [[-10, -10, 0], [10, 10, 20]])
+
+
+def test_grid_matches_scattered():
+    s = torus().surfaces[0]
+    u = np.linspace(0, 1, 13)
+    v = np.linspace(0, 1, 7)
+    g = s.evaluate_grid(u, v)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    assert np.allclose(g.reshape(-1, 3), s.evaluate(uu.ravel(), vv.ravel()), atol=1e-12)
+
+
+def test_derivatives_match_finite_differences():
+    s = sphere(20).surfaces[0]
+    rng = np.random.default_rng(2)
+    u = rng.uniform(0.05, 0.95, 300)
+    v = rng.uniform(0.05, 0.95, 300)
+    _, su, sv = s.derivatives(u, v)
+    h = 1e-6
+    fu = (s.evaluate(u + h, v) - s.evaluate(u - h, v)) / (2 * h)
+    fv = (s.evaluate(u, v + h) - s.evaluate(u, v - h)) / (2 * h)
+    assert np.allclose(su, fu, atol=1e-5 * 20)
+    assert np.allclose(sv, fv, atol=1e-5 * 20)
+
+
+def test_bezier_extraction_reproduces_span():
+    s = torus().surfaces[0]
+    rect = np.array([[0.25, 0.5, 0.5, 0.75], [0.3, 0.4, 0.1, 0.2]])
+    ctrl = bezier_control(s, rect)
+    t = np.linspace(0, 1, 11)
+    for r, c in zip(rect, ctrl):
+        h = np.einsum("ai,ijc,bj->abc", bernstein(t, 2), c, bernstein(t, 2))
+        pts = h[..., :3] / h[..., 3:]
+        u = r[0] + t * (r[1] - r[0])
+        v = r[2] + t * (r[3] - r[2])
+        assert np.allclose(pts, s.evaluate_grid(u, v), atol=1e-10)
+
+
+def insert_knot(surf: Surface, x):
+    """Boehm's knot insertion in u (independent of the evaluation code under test)."""
+    p = surf.degree[0]
+    t = surf.knots_u
+    pw = surf.homogeneous
+    k = np.searchsorted(t, x, side="right") - 1
+    new = np.empty((pw.shape[0] + 1,) + pw.shape[1:])
+    for i in range(pw.shape[0] + 1):
+        if i <= k - p:
+            new[i] = pw[i]
+        elif i > k:
+            new[i] = pw[i - 1]
+        else:
+            a = (x - t[i]) / (t[i + p] - t[i])
+            new[i] = a * pw[i] + (1 - a) * pw[i - 1]
+    knots = np.insert(t, k + 1, x)
+    w = new[..., 3]
+    return Surface(surf.degree, knots, surf.knots_v, new[..., :3] / w[..., None], w)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(0.01, 0.99))
+def test_knot_insertion_changes_nothing(x):
+    s = sphere(20).surfaces[0]
+    s2 = insert_knot(s, x)
+    rng = np.random.default_rng(3)
+    u, v = rng.random(200), rng.random(200)
+    assert np.allclose(s.evaluate(u, v), s2.evaluate(u, v), atol=1e-10)

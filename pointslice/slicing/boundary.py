@@ -168,7 +168,8 @@ def order_curve(cells):
     border = dedupe_closed(trace_outer(cells))
     extent = (cells.max(axis=0) - cells.min(axis=0)).max()
     area = abs(enclosed_area(border))
-    if extent <= SMALL_EXTENT or area > OPEN_AREA_PER_CELL * len(np.unique(border, axis=0)):
+    distinct = len(np.unique(border[:, 1] * (border[:, 0].max() + 1) + border[:, 0]))
+    if extent <= SMALL_EXTENT or area > OPEN_AREA_PER_CELL * distinct:
         return remove_corners(border), True
     lo = cells.min(axis=0)
     local = cells - lo + 1

@@ -33,6 +33,49 @@ def cell_moments(cells: LayerCells, lx, ly, lz):
     return np.stack([np.bincount(inv, weights=c, minlength=m) for c in cols], axis=1)
 
 
+_OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
+
+
+def smallest_eigen(cov):
+    """Eigenvalues (ascending) and the unit eigenvector of the smallest, for many 3 x 3 SPD matrices.
+
+    Closed form (trigonometric solution of the characteristic cubic, eigenvector from the
+    largest cross product of two rows of A - lambda I): whole-array arithmetic, several times
+    faster than a batched LAPACK call on millions of tiny matrices.
+
+    Parameters
+    ----------
+    cov : (k, 3, 3) float64
+
+    Returns
+    -------
+    vals : (k, 3) float64
+    vec : (k, 3) float64
+    """
+    a00, a01, a02 = cov[:, 0, 0], cov[:, 0, 1], cov[:, 0, 2]
+    a11, a12, a22 = cov[:, 1, 1], cov[:, 1, 2], cov[:, 2, 2]
+    q = (a00 + a11 + a22) / 3
+    p1 = a01**2 + a02**2 + a12**2
+    p2 = (a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2 * p1
+    p = np.sqrt(p2 / 6)
+    ps = np.where(p > 0, p, 1.0)
+    b00, b11, b22 = (a00 - q) / ps, (a11 - q) / ps, (a22 - q) / ps
+    b01, b02, b12 = a01 / ps, a02 / ps, a12 / ps
+    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    phi = np.arccos(np.clip(det / 2, -1, 1)) / 3
+    big = q + 2 * p * np.cos(phi)
+    small = q + 2 * p * np.cos(phi + 2 * np.pi / 3)
+    mid = 3 * q - big - small
+    m = cov - small[:, None, None] * np.eye(3)
+    c = np.stack([np.cross(m[:, 0], m[:, 1]), np.cross(m[:, 0], m[:, 2]), np.cross(m[:, 1], m[:, 2])], 1)
+    norms = np.linalg.norm(c, axis=2)
+    best = norms.argmax(axis=1)
+    vec = c[np.arange(len(c)), best]
+    n = norms[np.arange(len(c)), best]
+    vec = np.where(n[:, None] > 0, vec / np.where(n > 0, n, 1)[:, None], [0.0, 0.0, 1.0])
+    return np.stack([small, mid, big], axis=1), vec
+
+
 def refine(chain_keys, cells: LayerCells, moments):
     """Sub-cell positions of boundary cells, in cell units of the model grid.
 
@@ -51,34 +94,34 @@ def refine(chain_keys, cells: LayerCells, moments):
         Where the plane fit was used.
     """
     w = cells.width
-    acc = np.zeros((len(chain_keys), 10))
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            idx = _lookup(cells.keys, chain_keys + dy * w + dx)
-            ok = idx >= 0
-            n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz = moments[idx[ok]].T
-            acc[ok] += np.column_stack(
-                [
-                    n,
-                    sx + n * dx,
-                    sy + n * dy,
-                    sz,
-                    sxx + 2 * dx * sx + n * dx * dx,
-                    sxy + dy * sx + dx * sy + n * dx * dy,
-                    sxz + dx * sz,
-                    syy + 2 * dy * sy + n * dy * dy,
-                    syz + dy * sz,
-                    szz,
-                ]
-            )
+    nb = chain_keys[:, None] + _OFFSETS[:, 1] * w + _OFFSETS[:, 0]  # (k, 9)
+    idx = _lookup(cells.keys, nb.ravel()).reshape(nb.shape)
+    mom = np.where((idx >= 0)[..., None], moments[np.maximum(idx, 0)], 0.0)  # (k, 9, 10)
+    dx = _OFFSETS[:, 0].astype(float)[None, :]
+    dy = _OFFSETS[:, 1].astype(float)[None, :]
+    n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz = np.moveaxis(mom, 2, 0)
+    # moments of the neighbours' points in the centre cell's frame (x -> x + dx, y -> y + dy)
+    acc = np.stack(
+        [
+            n,
+            sx + n * dx,
+            sy + n * dy,
+            sz,
+            sxx + 2 * dx * sx + n * dx * dx,
+            sxy + dy * sx + dx * sy + n * dx * dy,
+            sxz + dx * sz,
+            syy + 2 * dy * sy + n * dy * dy,
+            syz + dy * sz,
+            szz,
+        ],
+        axis=1,
+    ).sum(axis=2)
     n = np.maximum(acc[:, 0], 1)
     mean = acc[:, 1:4] / n[:, None]
     cov = np.empty((len(n), 3, 3))
-    iu = [(0, 0, 4), (0, 1, 5), (0, 2, 6), (1, 1, 7), (1, 2, 8), (2, 2, 9)]
-    for i, j, c in iu:
+    for i, j, c in ((0, 0, 4), (0, 1, 5), (0, 2, 6), (1, 1, 7), (1, 2, 8), (2, 2, 9)):
         cov[:, i, j] = cov[:, j, i] = acc[:, c] / n - mean[:, i] * mean[:, j]
-    vals, vecs = np.linalg.eigh(cov)
-    normal = vecs[:, :, 0]
+    vals, normal = smallest_eigen(cov)
     nxy = normal[:, :2]
     slope = np.linalg.norm(nxy, axis=1)
     # the plane's trace on z = 0: nxy . p = nxy . mean_xy + nz * mean_z; nearest p to the centre

@@ -122,10 +122,22 @@ def _design(u, base, degree, closed):
     return a, t
 
 
-def _solve(a, q):
+def _solve(a, q, closed):
+    """Least squares with a faint second-difference penalty on the control polygon.
+
+    The penalty (1e-6 of the data term's scale) changes nothing where a span holds data, but
+    keeps a span with too few samples from swinging out between them.
+    """
     ata = (a.T @ a).tocsc()
-    reg = 1e-10 * max(ata.diagonal().max(), 1e-300)
-    ata = ata + sp.identity(ata.shape[0], format="csc") * reg
+    n = ata.shape[0]
+    if n >= 3:
+        i = np.arange(n if closed else n - 2)
+        rows = np.repeat(i, 3)
+        cols = (np.stack([i, i + 1, i + 2], axis=1) % n).ravel()
+        vals = np.tile([1.0, -2.0, 1.0], len(i))
+        d = sp.csr_array((vals, (rows, cols)), shape=(len(i), n))
+        ata = ata + (d.T @ d).tocsc() * (1e-6 * ata.diagonal().mean())
+    ata = ata + sp.identity(n, format="csc") * (1e-12 * max(ata.diagonal().max(), 1e-300))
     c = spsolve(ata, a.T @ q)
     return np.asarray(c).reshape(-1, q.shape[1])
 
@@ -178,7 +190,7 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None):
     best = None
     for _ in range(MAX_ROUNDS):
         a, t = _design(u, base, degree, closed)
-        c = _solve(a, q)
+        c = _solve(a, q, closed)
         err = np.linalg.norm(a @ c - q, axis=1)
         worst = float(err.max())
         if best is None or worst < best[0]:

@@ -14,8 +14,15 @@ def _read_bpt_file(path: Path) -> Model:
     return Model(read_bpt(path.read_text(errors="replace"), str(path)), source=str(path))
 
 
+def _read_occ_file(path: Path) -> Model:
+    from .occ import read_occ
+
+    return read_occ(path)
+
+
 #: Readers keyed by lower-case file extension.
 READERS = {".bpt": _read_bpt_file}
+READERS.update({ext: _read_occ_file for ext in (".step", ".stp", ".iges", ".igs", ".brep", ".brp", ".rle")})
 
 
 def load_model(source=None, scale=1.0, center=False) -> Model:

@@ -125,6 +125,9 @@ class PatchSet:
         Grid nodes in s and t.
     zrange : (r, 2) float64
         z extent of each control net (bounds the patch: weights are positive).
+    edge_points : (e, 3) float64
+        Samples along the trim loops of a trimmed surface, spaced at most delta / 2 apart, so
+        that the density holds up to the trim: grid nodes just outside a loop are dropped.
     """
 
     surface: int
@@ -132,10 +135,29 @@ class PatchSet:
     control: np.ndarray
     nodes: np.ndarray
     zrange: np.ndarray
+    edge_points: np.ndarray = None
+    trim_state: np.ndarray = None  # per rect: 0 outside the trims, 1 inside, 2 crossed (None: untrimmed)
+    region: object = None  # prepared shapely polygon of the trims, for the crossed rects
 
     @property
     def counts(self):
         return self.nodes[:, 0] * self.nodes[:, 1]
+
+
+def trim_edge_points(surf: Surface, spacing):
+    """(e, 3) float64 points along a surface's trim loops, at most ``spacing / 2`` apart."""
+    out = []
+    for loop in surf.trims:
+        uv = np.vstack([loop, loop[:1]])
+        p = surf.evaluate(uv[:, 0], uv[:, 1])
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        n = np.maximum(1, np.ceil(seg / (spacing / 2)).astype(np.int64))
+        start = np.repeat(np.arange(len(seg)), n)
+        frac = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        t = (frac / np.repeat(n, n))[:, None]
+        q = uv[start] * (1 - t) + uv[start + 1] * t
+        out.append(surf.evaluate(q[:, 0], q[:, 1]))
+    return np.concatenate(out) if out else np.empty((0, 3))
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,7 +176,8 @@ class SamplingPlan:
 
     @property
     def n_points(self) -> int:
-        return int(sum(ps.counts.sum() for ps in self.patches))
+        """Grid nodes (before trimming) plus trim-edge samples."""
+        return int(sum(ps.counts.sum() + len(ps.edge_points) for ps in self.patches))
 
     def points_in_z(self, edges):
         """Estimated points reaching each z interval (for chunking and memory checks).
@@ -173,10 +196,11 @@ class SamplingPlan:
         for ps in self.patches:
             lo = np.searchsorted(edges, ps.zrange[:, 0], side="right") - 1
             hi = np.searchsorted(edges, ps.zrange[:, 1], side="left")
+            inside = (hi > 0) & (lo < len(out))
             lo = np.clip(lo, 0, len(out) - 1)
             hi = np.clip(hi, 1, len(out))
             # spread each sub-patch's count evenly over the intervals it can reach
-            share = ps.counts / (hi - lo)
+            share = np.where(inside, ps.counts / np.maximum(hi - lo, 1), 0.0)
             delta = np.zeros(len(out) + 1)
             np.add.at(delta, lo, share)
             np.add.at(delta, hi, -share)
@@ -244,6 +268,8 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
                 control=ctrl,
                 nodes=np.column_stack([_nodes(ms, spacing), _nodes(mt, spacing)]),
                 zrange=np.column_stack([z.min(axis=(1, 2)), z.max(axis=(1, 2))]),
+                edge_points=trim_edge_points(surf, spacing) if surf.trims else np.empty((0, 3)),
+                **(_classify_rects(surf, rects) if surf.trims else {}),
             )
         )
     if estimate_only:
@@ -270,7 +296,13 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
     for ps in plan.patches:
         surf = model.surfaces[ps.surface]
         p, q = surf.degree
-        sel = np.nonzero((ps.zrange[:, 1] >= zlo) & (ps.zrange[:, 0] <= zhi))[0]
+        reach = (ps.zrange[:, 1] >= zlo) & (ps.zrange[:, 0] <= zhi)
+        if ps.trim_state is not None:
+            reach &= ps.trim_state > 0
+        sel = np.nonzero(reach)[0]
+        if ps.edge_points is not None and len(ps.edge_points):
+            ez = ps.edge_points[:, 2]
+            chunks.append(ps.edge_points[(ez >= zlo) & (ez <= zhi)])
         for r in sel:
             a, b = ps.nodes[r]
             key = (p, a)
@@ -285,8 +317,8 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
             h = bs @ ps.control[r].transpose(0, 2, 1).reshape(p + 1, -1)
             h = (h.reshape(a * 4, q + 1) @ bt.T).reshape(a, 4, b)
             pts = (h[:, :3] / h[:, 3:]).transpose(0, 2, 1).reshape(-1, 3)
-            if surf.trims:
-                pts = pts[_inside_trims(surf, ps.rects[r], a, b)]
+            if ps.trim_state is not None and ps.trim_state[r] == 2:
+                pts = pts[_inside_region(ps.region, ps.rects[r], a, b)]
             chunks.append(pts)
     pts = np.concatenate(chunks) if chunks else np.empty((0, 3))
     keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
@@ -294,14 +326,35 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
     return pts[np.argsort(pts[:, 2], kind="stable")]
 
 
-def _inside_trims(surf: Surface, rect, a, b):
-    """Mask of the (a x b) grid nodes of ``rect`` that lie inside the surface's trim loops."""
-    from matplotlib.path import Path
+def trim_region(surf: Surface):
+    """The trimmed domain as a valid shapely polygon (outer loop minus holes), prepared."""
+    import shapely
+
+    outer = shapely.Polygon(surf.trims[0])
+    if not outer.is_valid:
+        outer = shapely.make_valid(outer)
+    region = outer
+    for hole in surf.trims[1:]:
+        h = shapely.Polygon(hole)
+        region = region.difference(h if h.is_valid else shapely.make_valid(h))
+    shapely.prepare(region)
+    return region
+
+
+def _classify_rects(surf: Surface, rects):
+    """Which sub-patch rectangles lie inside, outside or across the trim loops."""
+    import shapely
+
+    region = trim_region(surf)
+    boxes = shapely.box(rects[:, 0], rects[:, 2], rects[:, 1], rects[:, 3])
+    state = np.where(shapely.contains(region, boxes), 1, np.where(shapely.intersects(region, boxes), 2, 0))
+    return {"trim_state": state.astype(np.int8), "region": region}
+
+
+def _inside_region(region, rect, a, b):
+    """Mask of the (a x b) grid nodes of ``rect`` inside the trimmed region (row-major)."""
+    import shapely
 
     u = np.linspace(rect[0], rect[1], a)
     v = np.linspace(rect[2], rect[3], b)
-    uv = np.column_stack([np.repeat(u, b), np.tile(v, a)])
-    inside = Path(surf.trims[0]).contains_points(uv)
-    for hole in surf.trims[1:]:
-        inside &= ~Path(hole).contains_points(uv)
-    return inside
+    return shapely.contains_xy(region, np.repeat(u, b), np.tile(v, a))

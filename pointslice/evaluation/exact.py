@@ -1,0 +1,81 @@
+"""Two-sided comparison with OpenCascade's exact plane sections (the ``cad`` extra)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def exact_section(shape, z, deflection=0.001):
+    """Polylines (list of (k, 2) float64) of the exact section of ``shape`` by the plane at ``z``.
+
+    ``BRepAlgoAPI_Section`` with the plane, each edge discretised within ``deflection``.
+    """
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Section
+    from OCP.GCPnts import GCPnts_QuasiUniformDeflection
+    from OCP.gp import gp_Dir, gp_Pln, gp_Pnt
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    sec = BRepAlgoAPI_Section(shape, gp_Pln(gp_Pnt(0, 0, float(z)), gp_Dir(0, 0, 1)), False)
+    sec.Approximation(False)
+    sec.Build()
+    lines = []
+    ex = TopExp_Explorer(sec.Shape(), TopAbs_EDGE)
+    while ex.More():
+        curve = BRepAdaptor_Curve(TopoDS.Edge(ex.Current()))
+        d = GCPnts_QuasiUniformDeflection(curve, deflection)
+        if d.IsDone() and d.NbPoints() > 0:
+            pts = [d.Value(i) for i in range(1, d.NbPoints() + 1)]
+            lines.append(np.array([(p.X(), p.Y()) for p in pts], dtype=np.float64))
+        ex.Next()
+    return lines
+
+
+def densify(points, step):
+    """Insert points along a polyline so that no segment is longer than ``step``."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    n = np.maximum(1, np.ceil(seg / step).astype(np.int64))
+    start = np.repeat(np.arange(len(seg)), n)
+    t = ((np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n))[:, None]
+    return np.vstack([points[start] * (1 - t) + points[start + 1] * t, points[-1:]])
+
+
+@dataclass(frozen=True)
+class TwoSided:
+    """Distances in the plane between a layer's contours and the exact section, mm.
+
+    ``to_exact``: from contour points to the exact section; ``to_contours``: the other way.
+    """
+
+    z: float
+    to_exact_max: float
+    to_exact_mean: float
+    to_contours_max: float
+    to_contours_mean: float
+
+    @property
+    def max(self):
+        return max(self.to_exact_max, self.to_contours_max)
+
+
+def compare_layer(layer, exact_lines, step=0.005):
+    """Two-sided distances between a layer's fitted contours and the exact section.
+
+    Both sides are polylines densified to ``step`` (the contours sampled, the exact edges
+    discretised within a deflection far below it), so distances between them are distances
+    between the curves to within ``step / 2``.
+    """
+    has_exact = any(len(e) for e in exact_lines)
+    if not layer.contours or not has_exact:
+        inf = float("inf") if (has_exact or layer.contours) else 0.0
+        return TwoSided(layer.z, inf, inf, inf, inf)
+    curve = np.vstack([densify(c.sample(spacing=step), step) for c in layer.contours])
+    exact = np.vstack([densify(e, step) if len(e) > 1 else e for e in exact_lines])
+    d1 = cKDTree(exact).query(curve)[0]
+    d2 = cKDTree(curve).query(exact)[0]
+    return TwoSided(layer.z, float(d1.max()), float(d1.mean()), float(d2.max()), float(d2.mean()))

@@ -1,0 +1,230 @@
+"""STEP, IGES and OpenCascade BRep files through cadquery-ocp (the ``cad`` extra).
+
+Every face becomes a trimmed B-spline surface, face by face:
+- closed faces are split first (``ShapeUpgrade_ShapeDivideClosed``): NurbsConvert throws on a
+  torus face spanning a full period;
+- ``BRepBuilderAPI_NurbsConvert`` converts the face together with its p-curves, so the trim
+  loops stay in the new surface's parameters; a Bezier face it leaves as Bezier is converted
+  with ``GeomConvert`` (same parameters);
+- the face's wires, read through their p-curves, become (u, v) polygons: the outer wire first,
+  then the holes;
+- a face that fails is skipped and reported (with its area), and the rest go on.
+STEP and IGES come out in millimetres; BRep files carry no unit and are taken as millimetres.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ModelError, require
+from .model import Model
+from .surface import Surface
+
+#: p-curve points per edge used to polygonise trim loops (more for long edges)
+MIN_EDGE_POINTS = 16
+MAX_EDGE_POINTS = 2000
+
+
+@contextlib.contextmanager
+def _quiet():
+    """OCC's IGES reader prints to the C stdout; keep it off the user's terminal."""
+    try:
+        fd = os.dup(1)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(fd, 1)
+        os.close(fd)
+
+
+def read_shape(path: Path):
+    """The TopoDS_Shape of a STEP, IGES or BRep file."""
+    require("OCP", "cad")
+    ext = path.suffix.lower()
+    if ext in (".step", ".stp", ".iges", ".igs"):
+        from OCP.IFSelect import IFSelect_RetDone
+
+        if ext in (".step", ".stp"):
+            from OCP.STEPControl import STEPControl_Reader as Reader
+        else:
+            from OCP.IGESControl import IGESControl_Reader as Reader
+        reader = Reader()
+        with _quiet():
+            status = reader.ReadFile(str(path))
+            if status != IFSelect_RetDone:
+                raise ModelError(f"{path}: not a readable {ext[1:].upper()} file (status {status})")
+            reader.TransferRoots()
+            shape = reader.OneShape()
+    else:
+        from OCP.BRep import BRep_Builder
+        from OCP.BRepTools import BRepTools
+        from OCP.TopoDS import TopoDS_Shape
+
+        shape = TopoDS_Shape()
+        try:
+            ok = BRepTools.Read_s(shape, str(path), BRep_Builder())
+        except Exception as exc:  # OCC raises its own exception types
+            raise ModelError(f"{path}: not a readable BRep file ({exc})") from None
+        if not ok:
+            raise ModelError(f"{path}: not a readable BRep file")
+    if shape is None or shape.IsNull():
+        raise ModelError(f"{path}: the file holds no shape")
+    return shape
+
+
+def _faces(shape):
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    ex = TopExp_Explorer(shape, TopAbs_FACE)
+    while ex.More():
+        yield TopoDS.Face(ex.Current())
+        ex.Next()
+
+
+def _bspline_of(face):
+    """The Geom_BSplineSurface of a converted face (not periodic), or None."""
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.GeomAbs import GeomAbs_BezierSurface, GeomAbs_BSplineSurface
+    from OCP.GeomConvert import GeomConvert
+
+    ad = BRepAdaptor_Surface(face, False)
+    kind = ad.GetType()
+    if kind == GeomAbs_BSplineSurface:
+        bs = ad.BSpline()
+    elif kind == GeomAbs_BezierSurface:
+        bs = GeomConvert.SurfaceToBSplineSurface_s(ad.Bezier())
+    else:
+        return None
+    bs = bs.Copy()
+    if bs.IsUPeriodic():
+        bs.SetUNotPeriodic()
+    if bs.IsVPeriodic():
+        bs.SetVNotPeriodic()
+    return bs
+
+
+def _surface_arrays(bs):
+    nu, nv = bs.NbUPoles(), bs.NbVPoles()
+    ctrl = np.empty((nu, nv, 3))
+    w = np.empty((nu, nv))
+    for i in range(nu):
+        for j in range(nv):
+            p = bs.Pole(i + 1, j + 1)
+            ctrl[i, j] = (p.X(), p.Y(), p.Z())
+            w[i, j] = bs.Weight(i + 1, j + 1)
+    ku = bs.UKnotSequence()
+    kv = bs.VKnotSequence()
+    ku = np.array([ku.Value(i) for i in range(ku.Lower(), ku.Upper() + 1)])
+    kv = np.array([kv.Value(i) for i in range(kv.Lower(), kv.Upper() + 1)])
+    return (bs.UDegree(), bs.VDegree()), ku, kv, ctrl, w
+
+
+def _wire_polygon(wire, face):
+    """(k, 2) float64: a wire's p-curves, in order, as one (u, v) polygon."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d
+    from OCP.BRepTools import BRepTools_WireExplorer
+    from OCP.GCPnts import GCPnts_AbscissaPoint
+    from OCP.TopAbs import TopAbs_REVERSED
+
+    pts = []
+    ex = BRepTools_WireExplorer(wire, face)
+    while ex.More():
+        edge = ex.Current()
+        c2 = BRepAdaptor_Curve2d(edge, face)
+        t0, t1 = c2.FirstParameter(), c2.LastParameter()
+        try:
+            length = GCPnts_AbscissaPoint.Length_s(BRepAdaptor_Curve(edge))
+        except Exception:
+            length = 0.0
+        n = int(np.clip(length / 0.05, MIN_EDGE_POINTS, MAX_EDGE_POINTS))
+        ts = np.linspace(t0, t1, n)
+        if edge.Orientation() == TopAbs_REVERSED:
+            ts = ts[::-1]
+        for t in ts[:-1]:
+            p = c2.Value(float(t))
+            pts.append((p.X(), p.Y()))
+        ex.Next()
+    return np.array(pts, dtype=np.float64).reshape(-1, 2)
+
+
+def _trims(face):
+    from OCP.BRepTools import BRepTools
+    from OCP.TopAbs import TopAbs_WIRE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    outer = BRepTools.OuterWire_s(face)
+    loops = []
+    if not outer.IsNull():
+        loops.append(_wire_polygon(outer, face))
+    ex = TopExp_Explorer(face, TopAbs_WIRE)
+    while ex.More():
+        w = TopoDS.Wire(ex.Current())
+        if not w.IsSame(outer):
+            loops.append(_wire_polygon(w, face))
+        ex.Next()
+    return [lp for lp in loops if len(lp) >= 3]
+
+
+def _area(face):
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    props = GProp_GProps()
+    try:
+        BRepGProp.SurfaceProperties_s(face, props)
+        return abs(props.Mass())
+    except Exception:
+        return float("nan")
+
+
+def shape_to_surfaces(shape, source="shape"):
+    """Trimmed B-spline surfaces of every face, and notes on the faces skipped."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_NurbsConvert
+    from OCP.ShapeUpgrade import ShapeUpgrade_ShapeDivideClosed
+    from OCP.TopoDS import TopoDS
+
+    try:
+        div = ShapeUpgrade_ShapeDivideClosed(shape)
+        div.Perform()
+        shape = div.Result()
+    except Exception:
+        pass  # convert as it is; faces that then fail are reported below
+    surfaces, skipped = [], []
+    for k, face in enumerate(_faces(shape)):
+        try:
+            conv = TopoDS.Face(BRepBuilderAPI_NurbsConvert(face, True).Shape())
+            bs = _bspline_of(conv)
+            if bs is None:
+                raise ValueError("no B-spline surface after conversion")
+            deg, ku, kv, ctrl, w = _surface_arrays(bs)
+            loops = _trims(conv)
+            surfaces.append(Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=f"face {k}"))
+        except Exception as exc:  # OCC's exceptions are not Python's; report and go on
+            skipped.append((k, _area(face), str(exc) or type(exc).__name__))
+    notes = []
+    if skipped:
+        area = sum(a for _, a, _ in skipped if np.isfinite(a))
+        faces = ", ".join(str(k) for k, _, _ in skipped[:20])
+        notes.append(f"{source}: skipped {len(skipped)} face(s) that could not be converted "
+                     f"({faces}{' ...' if len(skipped) > 20 else ''}; {area:.4g} mm^2 in all)")
+    return surfaces, notes
+
+
+def read_occ(path: Path) -> Model:
+    shape = read_shape(path)
+    surfaces, notes = shape_to_surfaces(shape, str(path))
+    if not surfaces:
+        raise ModelError(f"{path}: no surfaces could be read" + (f" ({notes[0]})" if notes else ""))
+    return Model(surfaces, source=str(path), notes=tuple(notes))

@@ -28,6 +28,7 @@ _DX = np.array([-1, -1, 0, 1, 1, 1, 0, -1], np.int64)
 
 @njit(cache=True)
 def _moore(mask, sy, sx, limit):
+    """Moore-neighbour tracing; stops when the first move (start -> second cell) repeats."""
     dy = _DY
     dx = _DX
     out = np.empty((limit, 2), np.int64)
@@ -36,7 +37,7 @@ def _moore(mask, sy, sx, limit):
     n = 1
     cy, cx = sy, sx
     by, bx = sy, sx - 1
-    sby, sbx = by, bx
+    fy, fx = -1, -1  # the second cell of the trace
     while n < limit:
         d = 0
         for k in range(8):
@@ -44,6 +45,7 @@ def _moore(mask, sy, sx, limit):
                 d = k
                 break
         found = False
+        ny, nx = cy, cx
         for k in range(1, 9):
             nd = (d + k) % 8
             ny = cy + dy[nd]
@@ -52,13 +54,16 @@ def _moore(mask, sy, sx, limit):
                 pd = (d + k - 1) % 8
                 by = cy + dy[pd]
                 bx = cx + dx[pd]
-                cy, cx = ny, nx
                 found = True
                 break
         if not found:
             break
-        if cy == sy and cx == sx and by == sby and bx == sbx:
+        if cy == sy and cx == sx and ny == fy and nx == fx:
+            n -= 1  # drop the start, visited again as the last cell
             break
+        if n == 1:
+            fy, fx = ny, nx
+        cy, cx = ny, nx
         out[n, 0] = cy
         out[n, 1] = cx
         n += 1

@@ -1,0 +1,109 @@
+"""Real CAD files from ../shared/models, against OpenCascade's exact sections."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pointslice import slice_model
+
+MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
+if not MODELS.is_dir():
+    MODELS = Path("../shared/models").resolve()
+
+pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
+pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
+
+from pointslice.evaluation.exact import compare_layer, exact_section  # noqa: E402
+from pointslice.model.occ import read_shape  # noqa: E402
+
+EPS = 0.05
+
+
+def placed_shape(path, result):
+    """The file's shape moved the way pointslice placed it (scale, then translate)."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
+    from OCP.gp import gp_Trsf, gp_Vec
+
+    shape = read_shape(path)
+    if result.model.scale != 1.0:
+        t = gp_Trsf()
+        t.SetScaleFactor(result.model.scale)
+        shape = BRepBuilderAPI_Transform(shape, t, True).Shape()
+    t = gp_Trsf()
+    t.SetTranslation(gp_Vec(*map(float, result.model.translate)))
+    return BRepBuilderAPI_Transform(shape, t, True).Shape()
+
+
+def need(name):
+    path = MODELS / name
+    if not path.exists():
+        pytest.skip(f"{path} not present")
+    return path
+
+
+@pytest.mark.parametrize(
+    "name, scale, layer_height",
+    [
+        ("occ_bottle.brep", 1.0, 1.0),
+        ("propeller.rle", 0.1, 1.0),
+        ("screw.step", 1.0, 0.7),
+        ("hammer.iges", 1 / 200, 2.0),
+    ],
+)
+def test_brep_layers_match_exact_section(name, scale, layer_height):
+    path = need(name)
+    r = slice_model(str(path), layer_height=layer_height, epsilon=EPS, scale=scale, jobs=2)
+    shape = placed_shape(path, r)
+    assert len(r.layers) >= 10
+    checked = 0
+    for layer in r.layers:
+        exact = exact_section(shape, layer.z)
+        if not exact:
+            continue
+        assert layer.contours, f"{name}: layer {layer.index} is empty"
+        c = compare_layer(layer, exact)
+        # both ways within eps: every exact point near a contour, every contour point near the section
+        assert c.to_contours_max < EPS, (name, layer.index, c)
+        assert c.to_exact_max < EPS, (name, layer.index, c)
+        checked += 1
+    assert checked >= 0.9 * len(r.layers)
+
+
+@pytest.mark.parametrize("name, scale", [("occ_bottle.brep", 1.0), ("propeller.rle", 0.1), ("screw.step", 1.0)])
+def test_closed_solids_give_closed_contours(name, scale):
+    path = need(name)
+    r = slice_model(str(path), layer_height=1.0, epsilon=EPS, scale=scale, jobs=2)
+    opens = [layer.index for layer in r.layers for c in layer.contours if not c.closed]
+    assert not opens, f"{name}: open contours in layers {opens}"
+
+
+def test_open_lens_gives_open_curves():
+    path = need("sunglasses_lens.igs")
+    r = slice_model(str(path), layer_height=1.0, epsilon=EPS, jobs=2)
+    contours = [c for layer in r.layers for c in layer.contours]
+    assert contours
+    assert sum(not c.closed for c in contours) >= 0.9 * len(contours)
+
+
+def test_trimmed_hole_appears_in_layers():
+    """A plate with a round hole trimmed out of one planar face: the hole must be in the layers."""
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder
+    from OCP.gp import gp_Ax2, gp_Dir, gp_Pnt
+
+    from pointslice.model import Model
+    from pointslice.model.occ import shape_to_surfaces
+
+    box = BRepPrimAPI_MakeBox(40.0, 30.0, 4.0).Shape()
+    cyl = BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(20, 15, -1), gp_Dir(0, 0, 1)), 6.0, 6.0).Shape()
+    plate = BRepAlgoAPI_Cut(box, cyl).Shape()
+    surfaces, notes = shape_to_surfaces(plate)
+    assert not notes
+    assert any(len(s.trims) > 1 for s in surfaces)  # the top and bottom faces carry the hole
+    r = slice_model(Model(surfaces, source="plate"), layer_height=1.0, epsilon=EPS, jobs=1)
+    for layer in r.layers:
+        assert len(layer.contours) == 2, layer.index
+        hole = min(layer.contours, key=lambda c: np.ptp(c.control_points[:, 0]))
+        p = hole.sample(2000)
+        assert np.abs(np.linalg.norm(p - [20, 15], axis=1) - 6).max() < EPS

@@ -27,8 +27,12 @@ _DX = np.array([-1, -1, 0, 1, 1, 1, 0, -1], np.int64)
 
 
 @njit(cache=True)
-def _moore(mask, sy, sx, limit):
-    """Moore-neighbour tracing; stops when the first move (start -> second cell) repeats."""
+def _moore(mask, seen, sy, sx, limit):
+    """Moore-neighbour tracing; stops when the first move (start -> second cell) repeats.
+
+    Background cells scanned on the way are marked in ``seen``: consecutive Moore neighbours
+    share an edge, so they all belong to the outside's 4-connected component.
+    """
     dy = _DY
     dx = _DX
     out = np.empty((limit, 2), np.int64)
@@ -50,7 +54,9 @@ def _moore(mask, sy, sx, limit):
             nd = (d + k) % 8
             ny = cy + dy[nd]
             nx = cx + dx[nd]
-            if mask[ny, nx]:
+            if not mask[ny, nx]:
+                seen[ny, nx] = True
+            else:
                 pd = (d + k - 1) % 8
                 by = cy + dy[pd]
                 bx = cx + dx[pd]
@@ -81,7 +87,8 @@ def trace_outer(cells):
     Returns
     -------
     (k, 2) int64
-        Border cells in order (a cell where the curve pinches appears twice).
+        Border cells in order (a cell where the curve pinches appears twice): the BLACK cells
+        with a 4-neighbour outside, exactly those the paper's flood fill marks BOUNDARY.
     """
     lo = cells.min(axis=0) - 1
     local = cells - lo
@@ -90,8 +97,14 @@ def trace_outer(cells):
     # start at the left-most cell (lowest row among those): its west neighbour is outside
     order = np.lexsort((local[:, 1], local[:, 0]))
     sx, sy = local[order[0]]
-    path = _moore(mask, int(sy), int(sx), 4 * len(cells) + 8)
-    return path[:, ::-1] + lo
+    seen = np.zeros_like(mask)
+    seen[int(sy), int(sx) - 1] = True
+    path = _moore(mask, seen, int(sy), int(sx), 4 * len(cells) + 8)
+    # keep the cells the paper's 4-connected outside flood fill reaches: those with an outside
+    # 4-neighbour (the trace also steps through cells that touch the outside only diagonally)
+    py, px = path[:, 0], path[:, 1]
+    faces_out = seen[py, px - 1] | seen[py, px + 1] | seen[py - 1, px] | seen[py + 1, px]
+    return path[faces_out][:, ::-1] + lo
 
 
 def remove_corners(chain):

@@ -1,0 +1,52 @@
+"""The traced border is exactly the paper's flood-fill boundary, in order."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import ndimage
+
+from pointslice.slicing.boundary import order_curve, remove_corners, trace_outer
+
+
+def blob(seed):
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[:40, :40]
+    th = np.arctan2(yy - 20, xx - 20)
+    rr = np.hypot(yy - 20, xx - 20)
+    rad = rng.uniform(6, 14) + rng.uniform(0, 4) * np.cos(rng.integers(1, 6) * th + rng.uniform(0, 6))
+    m = np.pad(np.abs(rr - rad) < rng.uniform(0.6, 2.0), 2)
+    lab, n = ndimage.label(m, structure=np.ones((3, 3)))
+    return lab == (np.argmax(np.bincount(lab.ravel())[1:]) + 1) if n else m
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 100_000))
+def test_trace_equals_flood_fill_boundary(seed):
+    m = blob(seed)
+    if m.sum() < 3:
+        return
+    out, _ = ndimage.label(~m)  # 4-connected fill of the outside, from the corner
+    outside = out == out[0, 0]
+    reference = m & ndimage.binary_dilation(outside, structure=ndimage.generate_binary_structure(2, 1))
+    traced = trace_outer(np.argwhere(m)[:, ::-1])
+    assert set(map(tuple, traced)) == set(map(tuple, np.argwhere(reference)[:, ::-1]))
+    # consecutive cells are 8-neighbours, the last one next to the first
+    steps = np.abs(np.diff(np.vstack([traced, traced[:1]]), axis=0)).max(axis=1)
+    assert steps.max() <= 1
+
+
+def test_corner_removal_on_a_staircase_keeps_it_connected():
+    stair = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2], [3, 2], [3, 3], [2, 3], [1, 3], [0, 3], [0, 2], [0, 1]])
+    out = remove_corners(stair)
+    assert len(out) < len(stair)
+    steps = np.abs(np.diff(np.vstack([out, out[:1]]), axis=0)).max(axis=1)
+    assert steps.max() <= 1
+
+
+def test_open_band_is_reported_open():
+    x = np.arange(60)
+    cells = np.column_stack([x, (10 + 8 * np.sin(x / 10)).astype(int)])
+    cells = np.unique(np.vstack([cells, cells + [0, 1]]), axis=0)
+    chain, closed = order_curve(cells + 5)
+    assert not closed
+    assert {tuple(chain[0] - 5)[0], tuple(chain[-1] - 5)[0]} == {0, 59}

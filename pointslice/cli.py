@@ -123,7 +123,7 @@ def build_parser():
     sub = ap.add_subparsers(dest="command", required=True)
     s = sub.add_parser("slice", help="slice a model into layers (writes DIR/layers.json)")
     s.add_argument("model", nargs="?", default="teapot",
-                   help="built-in name (teapot, sphere, torus, cylinder) or file (.bpt); default teapot")
+                   help="built-in name (teapot, sphere, torus, cylinder) or file (.bpt, .step, .iges, .brep); default teapot")
     s.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     s.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1, help="lambda, mm (default 0.1)")
     s.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05,

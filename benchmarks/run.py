@@ -1,6 +1,8 @@
 """Benchmark the pipeline: points, layers, contours, control points, time per stage, peak memory.
 
-Usage: python benchmarks/run.py [MODEL ...] [--jobs N] [--layer-height L] [--epsilon E]
+Usage: python benchmarks/run.py [MODEL[@SCALE] ...] [--jobs N] [--layer-height L] [--epsilon E]
+
+MODEL is a built-in name or a file; ``@SCALE`` scales it (``../shared/models/propeller.rle@0.1``).
 
 Each model runs in a fresh subprocess so that its peak memory (the largest resident set of
 the process and its workers) is its own.
@@ -23,15 +25,17 @@ def measure(model, jobs, layer_height, epsilon, refine):
 
     from pointslice import slice_model
 
+    name, _, scale = model.partition("@")
     t0 = time.perf_counter()
-    r = slice_model(model, layer_height=layer_height, epsilon=epsilon, jobs=jobs, refine=refine)
+    r = slice_model(name, layer_height=layer_height, epsilon=epsilon, jobs=jobs, refine=refine,
+                    scale=float(scale or 1.0))
     wall = time.perf_counter() - t0
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     per_layer = [len(layer.contours) for layer in r.layers]
     contours = [c for layer in r.layers for c in layer.contours]
     return {
-        "model": model,
+        "model": model.rsplit("/", 1)[-1],
         "points": r.n_points,
         "layers": len(r.layers),
         "contours": len(contours),
@@ -69,7 +73,7 @@ def main():
             print(f"{m}: failed: {proc.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
             continue
         rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-    head = (f"{'model':<10} {'points':>11} {'layers':>6} {'contours':>8} {'open':>4} {'empty':>5} "
+    head = (f"{'model':<20} {'points':>11} {'layers':>6} {'contours':>8} {'open':>4} {'empty':>5} "
             f"{'samples':>9} {'ctrl pts':>8} {'sampling':>8} {'layers':>7} {'curves':>7} "
             f"{'boundary':>8} {'fit':>6} {'wall s':>7} {'ms/layer':>8} {'peak MiB':>8}")
     print(f"lambda {args.layer_height} mm, eps {args.epsilon} mm, refine {args.refine}, jobs {args.jobs or 'all'}"
@@ -78,7 +82,7 @@ def main():
     print("-" * len(head))
     for r in rows:
         s = r["stages"]
-        print(f"{r['model']:<10} {r['points']:>11,} {r['layers']:>6} {r['contours']:>8} {r['open']:>4} "
+        print(f"{r['model']:<20} {r['points']:>11,} {r['layers']:>6} {r['contours']:>8} {r['open']:>4} "
               f"{r['empty_layers']:>5} {r['samples']:>9,} {r['control_points']:>8,} {s['sampling']:>8.2f} "
               f"{s['layers']:>7.2f} {s['curves']:>7.2f} {s['boundary']:>8.2f} {s['fit']:>6.2f} "
               f"{r['wall_s']:>7.2f} {r['ms_per_layer']:>8.2f} {r['peak_mib']:>8.0f}")

@@ -50,3 +50,17 @@ def test_open_band_is_reported_open():
     chain, closed = order_curve(cells + 5)
     assert not closed
     assert {tuple(chain[0] - 5)[0], tuple(chain[-1] - 5)[0]} == {0, 59}
+
+
+def test_transitions_read_the_original_colours():
+    from pointslice.slicing.cells import BLACK, BLUE, RED, classify
+
+    # a RED cell with a BLUE right neighbour and a BLUE neighbour above: all three turn BLACK
+    w = 10
+    ix = np.array([2, 3, 2])
+    iy = np.array([2, 2, 3])
+    above = np.array([True, False, False])
+    cells = classify(ix, iy, above, w)
+    colours = dict(zip(cells.keys.tolist(), cells.colour.tolist()))
+    assert colours[2 * w + 2] == BLACK and colours[2 * w + 3] == BLACK and colours[3 * w + 2] == BLACK
+    assert RED != BLUE

@@ -89,13 +89,10 @@ def write_layer_figures(layer: Layer, dbg: LayerDebug, outdir, prefix=None):
         ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
         for k, (c, s) in enumerate(zip(layer.contours, dbg.samples)):
             ax.plot(s[:, 0], s[:, 1], ".", ms=2, color="tab:orange")
-            p = c.sample(spacing=cells_eps(dbg) / 4)
+            p = c.sample(spacing=dbg.grid.eps / 4)
             ax.plot(p[:, 0], p[:, 1], "-", lw=1, color=cmap(k % 10), label=f"{'closed' if c.closed else 'open'}, {c.n_control} ctrl")
             ax.plot(c.control_points[:, 0], c.control_points[:, 1], "x", ms=3, color=cmap(k % 10))
         ax.legend(fontsize=7, loc="upper right")
         save(fig, "4_fit")
     return paths
 
-
-def cells_eps(dbg: LayerDebug) -> float:
-    return dbg.grid.eps

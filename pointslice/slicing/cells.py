@@ -82,15 +82,17 @@ def classify(ix, iy, above, width) -> LayerCells:
     colour = (n_above > 0).astype(np.uint8) * RED + (n_below > 0).astype(np.uint8) * BLUE
     first = colour == BLACK
     # RED next to BLUE in x or y: the surface passes between the two, both become BLACK
+    # (both directions read the colours before any transition was marked)
+    marked = colour.copy()
     for step in (1, width):
         nb = _lookup(uk, uk + step)
         ok = nb >= 0
         a = np.nonzero(ok)[0]
         b = nb[ok]
         t = ((colour[a] == RED) & (colour[b] == BLUE)) | ((colour[a] == BLUE) & (colour[b] == RED))
-        colour = colour.copy()
-        colour[a[t]] = BLACK
-        colour[b[t]] = BLACK
+        marked[a[t]] = BLACK
+        marked[b[t]] = BLACK
+    colour = marked
     return LayerCells(width=width, keys=uk, colour=colour, first_black=first, point_cell=inv)
 
 

@@ -77,6 +77,7 @@ def cmd_slice(args):
         refine=args.refine,
         fit_tolerance=args.fit_tolerance,
         degree=args.degree,
+        corner_angle=args.corner_angle,
         jobs=args.jobs,
         debug_layers=args.debug_layers or (),
     )
@@ -135,6 +136,8 @@ def build_parser():
     s.add_argument("--fit-tolerance", type=_positive("--fit-tolerance"), default=None,
                    help="max fit error, mm (default eps/5, or eps with --refine none)")
     s.add_argument("--degree", type=int, default=3, help="degree of the fitted curves (default 3)")
+    s.add_argument("--corner-angle", type=float, default=40.0,
+                   help="keep turns sharper than this many degrees as corners (default 40, 0: off)")
     s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")

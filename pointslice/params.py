@@ -34,6 +34,9 @@ class SliceParams:
         Max fit error, mm. Default: eps with ``refine=none`` (the paper), eps / 5 otherwise.
     degree : int
         Degree of the fitted curves.
+    corner_angle : float
+        Degrees: a chain turning more sharply than this (over a few cells) has a crease there,
+        kept sharp in the fit. 0 turns corner detection off.
     jobs : int
         Worker processes (0: all cores).
     chunk_points : int
@@ -48,6 +51,7 @@ class SliceParams:
     refine: Refine = Refine.PLANE
     fit_tolerance: float | None = None
     degree: int = 3
+    corner_angle: float = 40.0
     jobs: int = 0
     chunk_points: int = 2_000_000
     debug_layers: tuple = ()

@@ -14,7 +14,7 @@ if not MODELS.is_dir():
 pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
 pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
-from pointslice.evaluation.exact import compare_layer, exact_section  # noqa: E402
+from pointslice.evaluation.exact import compare_layer, exact_section, unexplained  # noqa: E402
 from pointslice.model.occ import read_shape  # noqa: E402
 
 EPS = 0.05
@@ -66,7 +66,11 @@ def test_brep_layers_match_exact_section(name, scale, layer_height):
         c = compare_layer(layer, exact)
         # both ways within eps: every exact point near a contour, every contour point near the section
         assert c.to_contours_max < EPS, (name, layer.index, c)
-        assert c.to_exact_max < EPS, (name, layer.index, c)
+        if c.to_exact_max >= EPS:
+            # BRepAlgoAPI_Section can miss part of a face of an unsewn model (hammer.iges):
+            # then the contour point must at least lie on a face, by OpenCascade's own distance
+            _, off = unexplained(layer, exact, shape, EPS)
+            assert not len(off), (name, layer.index, c, off[:3])
         checked += 1
     assert checked >= 0.9 * len(r.layers)
 

@@ -57,3 +57,37 @@ def test_tiny_chains_fall_back_to_polylines():
     assert c.degree == 1 and c.max_error == 0.0
     pts = c.sample(7)
     assert np.allclose(pts[0], pts[-1])
+
+
+def square_chain(side=10.0, step=0.05, noise=0.0, seed=0):
+    t = np.arange(0, side, step)
+    z = np.zeros_like(t)
+    pts = np.vstack([np.c_[t, z], np.c_[z + side, t], np.c_[side - t, z + side], np.c_[z, side - t]])
+    return pts + np.random.default_rng(seed).normal(0, noise, pts.shape)
+
+
+def test_corners_stay_sharp():
+    q = square_chain(noise=0.001)
+    c = fit_chain(q, True, 0.005, corner_angle=40)
+    assert c.closed and c.max_error <= 0.005
+    p = c.sample(40000)
+    assert np.allclose(p[0], p[-1])
+    # the curve reaches every corner of the square, and never leaves it by more than tol
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(p)
+    corners = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    assert tree.query(corners)[0].max() < 0.01
+    assert p.min() > -0.01 and p.max() < 10.01
+    # without corner handling the same tolerance needs many more control points
+    smooth = fit_chain(q, True, 0.005, corner_angle=None)
+    assert c.n_control < smooth.n_control
+
+
+def test_smooth_circle_has_no_corners():
+    from pointslice.fitting.bspline import find_corners
+
+    q = np.round(circle(3000, r=5.0) / 0.05) * 0.05  # staircase of cells on a 5 mm circle
+    q = q[np.r_[True, np.any(np.diff(q, axis=0) != 0, axis=1)]]
+    assert len(find_corners(q, True, 40)) == 0
+    assert len(find_corners(square_chain(), True, 40)) == 4

@@ -79,3 +79,43 @@ def compare_layer(layer, exact_lines, step=0.005):
     d1 = cKDTree(exact).query(curve)[0]
     d2 = cKDTree(curve).query(exact)[0]
     return TwoSided(layer.z, float(d1.max()), float(d1.mean()), float(d2.max()), float(d2.mean()))
+
+
+def distance_to_shape(points, shape):
+    """(k,) float64: 3-D distance from each point to the shape's faces (``BRepExtrema``).
+
+    One OpenCascade call per point: meant for the few points an exact plane section leaves
+    unexplained (``BRepAlgoAPI_Section`` can miss a piece of a face in an unsewn model).
+    """
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+    from OCP.gp import gp_Pnt
+
+    out = np.empty(len(points))
+    for i, (x, y, z) in enumerate(np.asarray(points, float)):
+        v = BRepBuilderAPI_MakeVertex(gp_Pnt(x, y, z)).Vertex()
+        d = BRepExtrema_DistShapeShape(v, shape)
+        out[i] = d.Value() if d.IsDone() else np.inf
+    return out
+
+
+def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
+    """Contour points farther than ``tol`` from the exact section and from every face of the shape.
+
+    Returns
+    -------
+    far_from_section : int
+        Contour points beyond ``tol`` from the section polylines.
+    off_surface : (k, 3) float64
+        Those of them (up to ``limit``, evenly picked) that are also beyond ``tol`` of the
+        shape's faces in 3-D: points no reading of the model explains.
+    """
+    curve = np.vstack([densify(c.sample(spacing=step), step) for c in layer.contours])
+    exact = np.vstack([densify(e, step) if len(e) > 1 else e for e in exact_lines]) if exact_lines else np.zeros((0, 2))
+    d = cKDTree(exact).query(curve)[0] if len(exact) else np.full(len(curve), np.inf)
+    far = curve[d >= tol]
+    if len(far) > limit:
+        far = far[np.linspace(0, len(far) - 1, limit).astype(int)]
+    pts = np.column_stack([far, np.full(len(far), layer.z)])
+    off = distance_to_shape(pts, shape) >= tol if len(pts) else np.zeros(0, bool)
+    return int((d >= tol).sum()), pts[off]

@@ -10,7 +10,9 @@
    repeats. A chain that cannot be fitted that way falls back to the polyline through its
    points (degree 1, exact), so the tolerance always holds.
 
-Closed chains get periodic curves. Knots and control points are laid out for
+Closed chains get periodic curves; a closed chain with sharp corners (creases where faces
+meet at an angle) gets a clamped curve that starts and ends at one corner and has knots of
+full multiplicity at the others, so corners stay sharp. Knots and control points are laid out for
 ``scipy.interpolate.BSpline(knots, control_points, degree)`` over its base interval
 ``[knots[degree], knots[-degree - 1]]``; a periodic curve repeats its first ``degree``
 control points at the end.
@@ -29,6 +31,7 @@ MAX_ROUNDS = 30
 SMOOTH = 4  # cells over which the chain is smoothed to measure turning
 TURN_PER_SPAN = np.pi / 8
 MAX_SAMPLES_PER_SPAN = 400
+CORNER_WINDOW = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,9 +59,13 @@ class Contour:
 
     @property
     def n_control(self) -> int:
-        """Distinct control points (a periodic curve's repeated ones counted once)."""
+        """Distinct control points (a closed curve's repeated ones counted once)."""
         n = len(self.control_points)
-        return n - self.degree if self.closed and self.degree > 0 else n
+        if not self.closed:
+            return n
+        k = self.degree
+        periodic = len(self.knots) > 2 * k and self.knots[0] != self.knots[k]
+        return n - k if periodic else n - 1
 
     def spline(self) -> BSpline:
         return BSpline(self.knots, self.control_points, self.degree)
@@ -108,18 +115,109 @@ def _complexity_knots(q, u, total, closed, spans):
     return np.unique(b)
 
 
-def _design(u, base, degree, closed):
-    """Sparse design matrix and full knot vector for base knots ``base``."""
+def find_corners(q, closed, angle_deg, window=CORNER_WINDOW):
+    """Indices of sharp corners of a chain: where the direction turns by more than ``angle_deg``
+    between the ``window`` samples before and after, at a local maximum of that turn.
+
+    A smooth curve of radius R turns by only about window * spacing / R there, so with
+    cell-sized samples this finds creases, not curvature.
+    """
+    m = len(q)
+    if angle_deg is None or angle_deg <= 0 or m < 4 * window:
+        return np.zeros(0, dtype=np.int64)
+    idx = np.arange(m)
     if closed:
+        a = q - q[(idx - window) % m]
+        b = q[(idx + window) % m] - q
+    else:
+        a = q - q[np.maximum(idx - window, 0)]
+        b = q[np.minimum(idx + window, m - 1)] - q
+    na = np.linalg.norm(a, axis=1)
+    nb = np.linalg.norm(b, axis=1)
+    cos = np.einsum("ij,ij->i", a, b) / np.maximum(na * nb, 1e-300)
+    turn = np.arccos(np.clip(cos, -1, 1))
+    if not closed:
+        turn[:window] = 0
+        turn[m - window :] = 0
+    from scipy.ndimage import maximum_filter1d
+
+    peak = maximum_filter1d(turn, 2 * window + 1, mode="wrap" if closed else "nearest")
+    left = np.roll(turn, 1)
+    hits = (turn >= np.radians(angle_deg)) & (turn == peak) & (turn > left)
+    return np.nonzero(hits)[0]
+
+
+def _sharpen(q, corners, closed, window=CORNER_WINDOW):
+    """Move each corner sample to the intersection of the lines through the samples on either
+    side (the crease itself), where that is near; samples only approach a corner to within a
+    cell, the intersection of the two faces' traces does better."""
+    q = q.copy()
+    m = len(q)
+    for c in corners:
+        before = q[np.arange(c - window, c) % m] if closed else q[max(c - window, 0) : c]
+        after = q[np.arange(c + 1, c + 1 + window) % m] if closed else q[c + 1 : c + 1 + window]
+        if len(before) < 2 or len(after) < 2:
+            continue
+        lines, straight = [], True
+        spacing = np.linalg.norm(np.diff(before, axis=0), axis=1).mean()
+        for seg in (before, after):
+            centre = seg.mean(axis=0)
+            _, sv, vt = np.linalg.svd(seg - centre)
+            lines.append((centre, vt[0]))
+            # the side's samples off its line: small on the flat faces of a crease
+            straight &= sv[-1] / np.sqrt(len(seg)) < 0.05 * spacing
+        (p1, d1), (p2, d2) = lines
+        mat = np.column_stack([d1, -d2])
+        if abs(np.linalg.det(mat)) < 0.1:  # nearly parallel: no crease to find
+            continue
+        s1, _ = np.linalg.solve(mat, p2 - p1)
+        x = p1 + s1 * d1
+        # a crease between straight sides may lie a few samples out; a rounded tip may not
+        if np.linalg.norm(x - q[c]) <= (3.0 if straight else 0.75) * spacing:
+            q[c] = x
+    return q
+
+
+def _between_error(t, c, degree, mode, u, q, total):
+    """Per-sample bound of the curve's distance from the chords between consecutive samples."""
+    ctrl = np.vstack([c, c[:degree]]) if mode == "periodic" else (np.vstack([c, c[:1]]) if mode == "loop" else c)
+    if mode == "periodic":
+        u2 = np.r_[u, total]
+        q2 = np.vstack([q, q[:1]])
+    else:
+        u2, q2 = u, q
+    um = 0.5 * (u2[:-1] + u2[1:])
+    pm = BSpline(t, ctrl, degree)(um)
+    a, b = q2[:-1], q2[1:]
+    ab = b - a
+    s = np.clip(np.einsum("ij,ij->i", pm - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+    d = np.linalg.norm(pm - (a + s[:, None] * ab), axis=1)
+    # charge the deviation to the sample that starts each chord
+    out = np.zeros(len(q))
+    out[: len(d)] = np.maximum(out[: len(d)], d[: len(q)])
+    return out
+
+
+def _design(u, base, degree, mode, corner_u=()):
+    """Sparse design matrix and full knot vector for base knots ``base``.
+
+    ``mode``: "periodic" (closed, smooth), "open" (clamped), or "loop" (clamped, starting and
+    ending at a corner, first and last control points shared so that it closes). Interior
+    corners get knots of multiplicity ``degree``: the curve keeps them sharp (C0).
+    """
+    if mode == "periodic":
         n = len(base) - 1
         total = base[-1]
         t = np.r_[base[n - degree : n] - total, base, base[1 : degree + 1] + total]
         a = BSpline.design_matrix(u, t, degree).tocoo()
-        a = sp.csr_array((a.data, (a.row, a.col % n)), shape=(len(u), n))
-    else:
-        t = np.r_[[base[0]] * degree, base, [base[-1]] * degree]
-        a = BSpline.design_matrix(np.clip(u, base[0], base[-1]), t, degree).tocsr()
-    return a, t
+        return sp.csr_array((a.data, (a.row, a.col % n)), shape=(len(u), n)), t
+    t = np.sort(np.r_[[base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1)])
+    a = BSpline.design_matrix(np.clip(u, base[0], base[-1]), t, degree).tocoo()
+    n = len(t) - degree - 1
+    if mode == "loop":
+        col = np.where(a.col == n - 1, 0, a.col)
+        return sp.csr_array((a.data, (a.row, col)), shape=(len(u), n - 1)), t
+    return a.tocsr(), t
 
 
 def _solve(a, q, closed):
@@ -153,7 +251,7 @@ def _polyline(q, closed, n):
     return Contour(False, 1, np.r_[u[0], u, u[-1]], q.copy(), 0.0, n)
 
 
-def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None):
+def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None):
     """Approximate an ordered chain by a B-spline within ``tolerance``.
 
     Parameters
@@ -161,7 +259,8 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None):
     points : (m, 2) float64
         Ordered samples, mm.
     closed : bool
-        Fit a periodic curve (the chain wraps around).
+        The chain wraps around: a periodic curve, or, where it has corners, a clamped curve
+        that starts and ends at a corner.
     tolerance : float
         Bound on max |Q_i - C(u_i)|, mm.
     degree : int
@@ -169,6 +268,9 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None):
         Where noise in the samples keeps ``tolerance`` out of reach with a reasonable count of
         knots, the best fit is still accepted if it is within this bound; otherwise (and by
         default) the chain falls back to its polyline.
+    corner_angle : float, optional
+        Degrees; turns sharper than this are kept as corners (knots of full multiplicity)
+        instead of being rounded off. None: no corner detection.
 
     Returns
     -------
@@ -183,15 +285,29 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None):
         q = q[:-1]
     if len(q) < 2 * degree + 2:
         return _polyline(q, closed, n_in)
-    u, total = _chord_params(q, closed)
+    corners = find_corners(q, closed, corner_angle) if degree > 1 else np.zeros(0, np.int64)
+    if len(corners):
+        q = _sharpen(q, corners, closed)
+    mode = "periodic" if closed else "open"
+    if closed and len(corners):
+        # start at a corner and come back to it: the ends meet there, sharp
+        q = np.vstack([np.roll(q, -corners[0], axis=0), q[corners[0] : corners[0] + 1]])
+        corners = (corners - corners[0])[1:]
+        mode = "loop"
+    u, total = _chord_params(q, mode == "periodic")
     if total <= 0:
         return _polyline(q[:1], closed, n_in)
-    base = _complexity_knots(q, u, total, closed, None)
+    corner_u = u[corners]
+    base = np.unique(np.r_[_complexity_knots(q, u, total, mode == "periodic", None), corner_u])
     best = None
     for _ in range(MAX_ROUNDS):
-        a, t = _design(u, base, degree, closed)
-        c = _solve(a, q, closed)
+        a, t = _design(u, base, degree, mode, corner_u)
+        c = _solve(a, q, mode == "periodic")
         err = np.linalg.norm(a @ c - q, axis=1)
+        # between samples too: the curve at mid-parameters against the chord between them
+        # (catches a swing out of a span that its samples alone would not show)
+        mid_err = _between_error(t, c, degree, mode, u, q, total)
+        err = np.maximum(err, mid_err)
         worst = float(err.max())
         if best is None or worst < best[0]:
             best = (worst, t, c)
@@ -205,6 +321,9 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None):
             break
     worst, t, c = best
     if worst <= max(tolerance, hard_tolerance or 0.0):
-        ctrl = np.vstack([c, c[:degree]]) if closed else c
-        return Contour(closed, degree, t, ctrl, worst, n_in)
-    return _polyline(q, closed, n_in)
+        if mode == "periodic":
+            c = np.vstack([c, c[:degree]])
+        elif mode == "loop":
+            c = np.vstack([c, c[:1]])
+        return Contour(closed, degree, t, c, worst, n_in)
+    return _polyline(q[:-1] if mode == "loop" else q, closed, n_in)

@@ -94,7 +94,7 @@ class StageTimes:
 
 
 def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance, degree=3,
-                times: StageTimes | None = None, debug=False):
+                corner_angle=40.0, times: StageTimes | None = None, debug=False):
     """Slice one slab of points.
 
     Parameters
@@ -142,7 +142,11 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
         chain, closed = order_curve(cells.xy(black[g]))
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
-            xy, _ = refine(keys, cells, moments)
+            xy, ok = refine(keys, cells, moments)
+            # where the plane fit failed (creases, walls close together) the cell centre is
+            # half a cell off; drop it when its neighbours along the chain do better
+            if ok.mean() >= 0.5 and ok.sum() >= 8:
+                xy, chain = xy[ok], chain[ok]
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)
@@ -150,7 +154,7 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
             mm = mm[::-1]
             chain = chain[::-1]
         tm = time.perf_counter()
-        contours.append(fit_chain(mm, closed, tolerance, degree, hard_tolerance=eps))
+        contours.append(fit_chain(mm, closed, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle))
         te = time.perf_counter()
         tb += tm - ta
         tf += te - tm

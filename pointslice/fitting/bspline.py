@@ -159,7 +159,7 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
         if len(before) < 2 or len(after) < 2:
             continue
         lines, straight = [], True
-        spacing = np.linalg.norm(np.diff(before, axis=0), axis=1).mean()
+        spacing = np.median(np.linalg.norm(np.diff(before, axis=0), axis=1))
         for seg in (before, after):
             centre = seg.mean(axis=0)
             _, sv, vt = np.linalg.svd(seg - centre)

@@ -12,6 +12,26 @@ from .boundary import enclosed_area, order_curve
 from .cells import LayerCells, classify, separate
 from .refine import cell_moments, refine
 
+MAX_DROPPED_RUN = 8
+
+
+def _short_runs(mask, closed, longest):
+    """Elements of ``mask`` in runs of at most ``longest`` consecutive True values."""
+    n = len(mask)
+    if not mask.any() or mask.all():
+        return np.zeros(n, bool)
+    # rotate a closed chain to start on a False so that no run wraps around
+    shift = int(np.argmin(mask)) if closed else 0
+    m = np.roll(mask, -shift)
+    edges = np.diff(np.r_[0, m.astype(np.int8), 0])
+    starts = np.nonzero(edges == 1)[0]
+    ends = np.nonzero(edges == -1)[0]
+    out = np.zeros(n, bool)
+    for a, b in zip(starts, ends):
+        if b - a <= longest:
+            out[a:b] = True
+    return np.roll(out, shift)
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -143,10 +163,12 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
             xy, ok = refine(keys, cells, moments)
-            # where the plane fit failed (creases, walls close together) the cell centre is
-            # half a cell off; drop it when its neighbours along the chain do better
-            if ok.mean() >= 0.5 and ok.sum() >= 8:
-                xy, chain = xy[ok], chain[ok]
+            # where the plane fit failed at a crease the cell centre is half a cell off: drop
+            # it when it is one of a few between refined neighbours (a long run of failures,
+            # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
+            drop = _short_runs(~ok, closed, MAX_DROPPED_RUN)
+            if drop.any() and (~drop).sum() >= 8:
+                xy, chain = xy[~drop], chain[~drop]
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)

@@ -76,8 +76,52 @@ def smallest_eigen(cov):
     return np.stack([small, mid, big], axis=1), vec
 
 
+# the four 2 x 2 blocks of the 3 x 3 neighbourhood that contain the centre cell (index 4)
+_BLOCKS = np.array([[0, 1, 3, 4], [1, 2, 4, 5], [3, 4, 6, 7], [4, 5, 7, 8]])
+
+
+def _plane_crossing(acc):
+    """Shift of the centre to the fitted plane's trace, and whether the fit is trustworthy.
+
+    Parameters
+    ----------
+    acc : (k, 10) float64
+        Moment sums in the centre cell's frame.
+
+    Returns
+    -------
+    shift : (k, 2) float64
+    ok : (k,) bool
+    flatness : (k,) float64
+        Smallest over middle eigenvalue: 0 for points on one plane.
+    """
+    n = np.maximum(acc[:, 0], 1)
+    mean = acc[:, 1:4] / n[:, None]
+    cov = np.empty((len(n), 3, 3))
+    for i, j, c in ((0, 0, 4), (0, 1, 5), (0, 2, 6), (1, 1, 7), (1, 2, 8), (2, 2, 9)):
+        cov[:, i, j] = cov[:, j, i] = acc[:, c] / n - mean[:, i] * mean[:, j]
+    vals, normal = smallest_eigen(cov)
+    nxy = normal[:, :2]
+    slope = np.linalg.norm(nxy, axis=1)
+    # the plane's trace on z = 0: nxy . p = nxy . mean_xy + nz * mean_z; nearest p to the centre
+    d = np.einsum("ij,ij->i", nxy, mean[:, :2]) + normal[:, 2] * mean[:, 2]
+    shift = nxy * (d / np.maximum(slope, 1e-12) ** 2)[:, None]
+    flatness = vals[:, 0] / np.maximum(vals[:, 1], 1e-300)
+    ok = (
+        (acc[:, 0] >= MIN_POINTS)
+        & (slope >= MIN_SLOPE)
+        & (flatness <= MAX_FLATNESS)
+        & (np.linalg.norm(shift, axis=1) <= MAX_SHIFT)
+    )
+    return shift, ok, flatness
+
+
 def refine(chain_keys, cells: LayerCells, moments):
     """Sub-cell positions of boundary cells, in cell units of the model grid.
+
+    The plane is fitted to the 3 x 3 neighbourhood; where those points are not on one plane
+    (a crease between two faces runs through it), to the flattest of the four 2 x 2 blocks
+    around the cell, which usually holds one face only.
 
     Parameters
     ----------
@@ -91,7 +135,7 @@ def refine(chain_keys, cells: LayerCells, moments):
     xy : (k, 2) float64
         Positions in grid units (cell (ix, iy) spans [ix, ix + 1) x [iy, iy + 1)).
     refined : (k,) bool
-        Where the plane fit was used.
+        Where a plane fit was used.
     """
     w = cells.width
     nb = chain_keys[:, None] + _OFFSETS[:, 1] * w + _OFFSETS[:, 0]  # (k, 9)
@@ -101,7 +145,7 @@ def refine(chain_keys, cells: LayerCells, moments):
     dy = _OFFSETS[:, 1].astype(float)[None, :]
     n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz = np.moveaxis(mom, 2, 0)
     # moments of the neighbours' points in the centre cell's frame (x -> x + dx, y -> y + dy)
-    acc = np.stack(
+    shifted = np.stack(
         [
             n,
             sx + n * dx,
@@ -114,25 +158,19 @@ def refine(chain_keys, cells: LayerCells, moments):
             syz + dy * sz,
             szz,
         ],
-        axis=1,
-    ).sum(axis=2)
-    n = np.maximum(acc[:, 0], 1)
-    mean = acc[:, 1:4] / n[:, None]
-    cov = np.empty((len(n), 3, 3))
-    for i, j, c in ((0, 0, 4), (0, 1, 5), (0, 2, 6), (1, 1, 7), (1, 2, 8), (2, 2, 9)):
-        cov[:, i, j] = cov[:, j, i] = acc[:, c] / n - mean[:, i] * mean[:, j]
-    vals, normal = smallest_eigen(cov)
-    nxy = normal[:, :2]
-    slope = np.linalg.norm(nxy, axis=1)
-    # the plane's trace on z = 0: nxy . p = nxy . mean_xy + nz * mean_z; nearest p to the centre
-    d = np.einsum("ij,ij->i", nxy, mean[:, :2]) + normal[:, 2] * mean[:, 2]
-    shift = nxy * (d / np.maximum(slope, 1e-12) ** 2)[:, None]
-    ok = (
-        (acc[:, 0] >= MIN_POINTS)
-        & (slope >= MIN_SLOPE)
-        & (vals[:, 0] <= MAX_FLATNESS * np.maximum(vals[:, 1], 1e-300))
-        & (np.linalg.norm(shift, axis=1) <= MAX_SHIFT)
-    )
+        axis=2,
+    )  # (k, 9, 10)
+    shift, ok, _ = _plane_crossing(shifted.sum(axis=1))
+    bad = np.nonzero(~ok)[0]
+    if len(bad):
+        blocks = shifted[bad][:, _BLOCKS].sum(axis=2)  # (b, 4, 10)
+        bs, bok, bflat = _plane_crossing(blocks.reshape(-1, 10))
+        bs = bs.reshape(len(bad), 4, 2)
+        score = np.where(bok, bflat, np.inf).reshape(len(bad), 4)
+        best = score.argmin(axis=1)
+        good = np.isfinite(score[np.arange(len(bad)), best])
+        shift[bad[good]] = bs[np.arange(len(bad)), best][good]
+        ok[bad[good]] = True
     xy = cells.xy(chain_keys) + 0.5
     xy = xy + np.where(ok[:, None], shift, 0.0)
     return xy, ok

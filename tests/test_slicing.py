@@ -128,3 +128,31 @@ def test_z_shift_keeps_sections(shift):
         pa, pb = la.contours[0].sample(400), lb.contours[0].sample(400)
         ra, rb = np.linalg.norm(pa, axis=1).mean(), np.linalg.norm(pb, axis=1).mean()
         assert abs(ra - rb) < 0.25 * EPS
+
+
+def test_flat_face_exactly_on_a_slicing_plane():
+    """A stepped cylinder whose step face lies on the plane z = 5.05 (= (50 + 1/2) 0.1).
+
+    The face counts as above the plane, so that layer shows the wider part below it: one
+    closed circle of radius 10, no speckle of spurious curves.
+    """
+    from pointslice.model import revolve
+
+    lin = np.array([0, 0, 1, 1], float)
+    parts = [
+        revolve([[0, 0], [10, 0]], [1, 1], lin, 1),
+        revolve([[10, 0], [10, 5.05]], [1, 1], lin, 1),
+        revolve([[10, 5.05], [5, 5.05]], [1, 1], lin, 1),
+        revolve([[5, 5.05], [5, 10]], [1, 1], lin, 1),
+        revolve([[5, 10], [0, 10]], [1, 1], lin, 1),
+    ]
+    r = slice_model(Model(parts, source="step"), layer_height=0.1, epsilon=EPS, jobs=2)
+    layer = r.layers[50]
+    assert abs(layer.z - 5.05) < 1e-9
+    (c,) = layer.contours
+    assert c.closed
+    assert np.abs(radial_errors(c, (0, 0), 10.0)).max() < EPS
+    for other in (r.layers[49], r.layers[51]):
+        (c,) = other.contours
+        rad = 10.0 if other.z < 5.05 else 5.0
+        assert np.abs(radial_errors(c, (0, 0), rad)).max() < EPS

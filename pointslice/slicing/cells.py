@@ -5,9 +5,9 @@ model's eps grid, so a layer costs its own points and cells, never the area of t
 plate. Colours are bit codes: ``ABOVE = 1`` (RED), ``BELOW = 2`` (BLUE), both (BLACK).
 
 Degenerate cases, by construction:
-- a point exactly on the plane (dz = 0) counts as above, so a flat face lying on the plane
-  marks its cells RED and the walls below it BLUE; the RED/BLUE transition along its rim
-  still gives BLACK cells there;
+- a point exactly on the plane (dz = 0; the caller snaps rounding noise of a few ulps to 0)
+  counts as above, so a flat face lying on the plane marks its cells RED and the walls below
+  it BLUE: the layer shows the material below the face, outlined where RED meets BLUE;
 - a surface tangent to the plane from one side gives RED (or BLUE) cells only and, unless
   it touches the other colour, no BLACK cells: it does not cut the plane.
 """

@@ -13,6 +13,8 @@ from .cells import LayerCells, classify, separate
 from .refine import cell_moments, refine
 
 MAX_DROPPED_RUN = 8
+#: |dz| below this (in cells) is on the plane
+ON_PLANE = 1e-7
 
 
 def _short_runs(mask, closed, longest):
@@ -140,6 +142,9 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
     ix = np.floor(gx).astype(np.int64)
     iy = np.floor(gy).astype(np.int64)
     dz = (points[:, 2] - z) / eps
+    # a flat face lying on the plane evaluates to z +- rounding noise: put all of it on one
+    # side (above), or its cells speckle RED and BLUE into spurious curves
+    dz[np.abs(dz) < ON_PLANE] = 0.0
     cells = classify(ix, iy, dz >= 0, grid.width)
     black = cells.black_keys
     t1 = time.perf_counter()

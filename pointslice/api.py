@@ -151,7 +151,7 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
         )
     estimate = plan_sampling(model, params.spacing, estimate_only=True)
     avail = available_memory()
-    slab = estimate.densest_slab(2 * params.epsilon)
+    slab = float(estimate.points_in_z(np.r_[z - params.epsilon, z[-1] + params.epsilon]).max())
     need = slab * BYTES_PER_SLAB_POINT
     if avail is not None and (need > avail / 2 or estimate.n_points > 1e11):
         raise MemoryEstimateError(

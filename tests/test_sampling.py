@@ -76,3 +76,22 @@ def test_estimate_before_sampling():
     plan = plan_sampling(m, 0.1)
     # the estimate uses looser bounds: never below the real count
     assert est.n_points >= plan.n_points
+
+
+def test_guarantee_on_triangles_including_slivers():
+    from pointslice.sampling.density import TriangleSet
+
+    rng = np.random.default_rng(5)
+    tri = rng.uniform(0, 10, (40, 3, 3))
+    tri[:5, 2] = tri[:5, 0] + 1e-3 * (tri[:5, 1] - tri[:5, 0])  # slivers: apex nearly on an edge
+    delta = 0.2
+    ts = TriangleSet.plan(tri, delta)
+    pts = ts.sample(np.arange(len(ts.origin)))
+    # cheap on slivers: about area / delta^2 plus the edges, not longest edge^2
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    perimeter = np.linalg.norm(np.roll(tri, -1, axis=1) - tri, axis=2).sum()
+    assert len(pts) < 2 * area / delta**2 + 4 * perimeter / delta + 10 * len(tri)
+    tree = cKDTree(pts)
+    w = rng.dirichlet([1, 1, 1], size=(len(tri), 2000))
+    q = np.einsum("tkw,twc->tkc", w, tri).reshape(-1, 3)
+    assert tree.query(q)[0].max() < delta

@@ -20,12 +20,35 @@ def _read_occ_file(path: Path) -> Model:
     return read_occ(path)
 
 
+def _read_mesh_file(path: Path) -> Model:
+    from .mesh import read_mesh
+
+    return read_mesh(path)
+
+
+def _read_cloud_file(path: Path) -> Model:
+    from .mesh import read_cloud
+
+    return read_cloud(path)
+
+
+def _read_3dm_file(path: Path) -> Model:
+    from .rhino import read_3dm
+
+    return read_3dm(path)
+
+
 #: Readers keyed by lower-case file extension.
-READERS = {".bpt": _read_bpt_file}
+READERS = {".bpt": _read_bpt_file, ".3dm": _read_3dm_file}
 READERS.update({ext: _read_occ_file for ext in (".step", ".stp", ".iges", ".igs", ".brep", ".brp", ".rle")})
+READERS.update({ext: _read_mesh_file for ext in (".stl", ".obj", ".ply", ".3mf", ".off", ".glb", ".gltf")})
+READERS.update({ext: _read_cloud_file for ext in (".xyz", ".csv", ".txt", ".pts", ".pcd", ".vtk", ".las", ".laz")})
+
+#: Millimetres per unit.
+UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4, "ft": 304.8, "um": 0.001}
 
 
-def load_model(source=None, scale=1.0, center=False) -> Model:
+def load_model(source=None, scale=1.0, center=False, units=None) -> Model:
     """Read a model and place it on the build plate (lowest point at z = 0).
 
     Parameters
@@ -37,6 +60,10 @@ def load_model(source=None, scale=1.0, center=False) -> Model:
         Multiplies the source coordinates (after the built-in's own scale).
     center : bool
         Also centre the model on x = y = 0.
+    units : {"mm", "cm", "m", "in", "ft", "um"}, optional
+        The unit of the coordinates as read, in place of the one the reader assumed (the
+        file's own for .3dm; millimetres for everything else, STEP and IGES having been
+        converted to millimetres by OpenCascade already).
     """
     if isinstance(source, Model):
         model = source
@@ -61,12 +88,22 @@ def load_model(source=None, scale=1.0, center=False) -> Model:
             model = READERS[ext](path)
     if not scale > 0:
         raise ModelError(f"--scale must be positive, got {scale}")
+    if units is not None:
+        if units not in UNITS:
+            raise ModelError(f"--units: {units!r} is not one of {', '.join(UNITS)}")
+        scale *= UNITS[units]
+    elif model.units != "mm":
+        scale *= UNITS[model.units]
     if scale != 1.0:
         model = model.transformed(scale=scale)
+    from dataclasses import replace
+
+    model = replace(model, units="mm") if model.units != "mm" else model
     return model.on_build_plate(center=center)
 
 
 __all__ = [
+    "UNITS",
     "BUILTINS",
     "READERS",
     "Model",

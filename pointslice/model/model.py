@@ -12,11 +12,15 @@ from .surface import Surface
 
 @dataclass(frozen=True, eq=False)
 class Model:
-    """A collection of B-spline surfaces, in millimetres.
+    """What is sliced, in millimetres: B-spline surfaces, triangles, or a point cloud as it is.
 
     Attributes
     ----------
     surfaces : tuple of Surface
+    triangles : (t, 3, 3) float64 or None
+        A mesh's triangles (sampled with the same density guarantee as surfaces).
+    points : (n, 3) float64 or None
+        A scanned point cloud, sliced directly (its density is what it is).
     source : str
         Built-in name or file path.
     scale : float
@@ -27,25 +31,48 @@ class Model:
         Warnings gathered while reading (skipped faces and the like).
     """
 
-    surfaces: tuple
+    surfaces: tuple = ()
     source: str = ""
     scale: float = 1.0
     translate: np.ndarray = field(default_factory=lambda: np.zeros(3))
     notes: tuple = ()
+    triangles: np.ndarray | None = None
+    points: np.ndarray | None = None
+    units: str = "mm"
 
     def __post_init__(self):
         object.__setattr__(self, "surfaces", tuple(self.surfaces))
         object.__setattr__(self, "translate", np.asarray(self.translate, dtype=np.float64))
-        if not self.surfaces:
-            raise ModelError(f"{self.source or 'model'}: no surfaces to slice")
+        for name in ("triangles", "points"):
+            v = getattr(self, name)
+            if v is not None:
+                v = np.asarray(v, dtype=np.float64)
+                object.__setattr__(self, name, v if len(v) else None)
+        if not self.surfaces and self.triangles is None and self.points is None:
+            raise ModelError(f"{self.source or 'model'}: no surfaces, triangles or points to slice")
+        for name in ("triangles", "points"):
+            v = getattr(self, name)
+            if v is not None and not np.all(np.isfinite(v)):
+                raise ModelError(f"{self.source or 'model'}: {name} contain values that are not finite")
+
+    @property
+    def kind(self) -> str:
+        """"surfaces", "mesh" or "cloud"."""
+        if self.surfaces:
+            return "surfaces"
+        return "mesh" if self.triangles is not None else "cloud"
 
     def transformed(self, scale=1.0, translate=(0.0, 0.0, 0.0)):
         """Scale about the origin, then translate; the recorded source transform follows."""
         translate = np.asarray(translate, dtype=np.float64)
         surfaces = tuple(s.transformed(scale=scale, translate=translate) for s in self.surfaces)
+        tri = None if self.triangles is None else self.triangles * scale + translate
+        pts = None if self.points is None else self.points * scale + translate
         return replace(
             self,
             surfaces=surfaces,
+            triangles=tri,
+            points=pts,
             scale=self.scale * scale,
             translate=self.translate * scale + translate,
         )
@@ -57,6 +84,11 @@ class Model:
         """
         lo = np.full(3, np.inf)
         hi = np.full(3, -np.inf)
+        for extra in (self.triangles, self.points):
+            if extra is not None:
+                flat = extra.reshape(-1, 3)
+                lo = np.minimum(lo, flat.min(0))
+                hi = np.maximum(hi, flat.max(0))
         for s in self.surfaces:
             su, sv = s.spans()
             u = np.unique(np.concatenate([np.linspace(a, b, per_span) for a, b in su]))

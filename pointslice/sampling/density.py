@@ -160,6 +160,105 @@ def trim_edge_points(surf: Surface, spacing):
     return np.concatenate(out) if out else np.empty((0, 3))
 
 
+def _spread(edges, counts, zrange):
+    """Counts spread evenly over the z intervals each item's z range reaches."""
+    out = np.zeros(len(edges) - 1)
+    if len(counts) == 0:
+        return out
+    lo = np.searchsorted(edges, zrange[:, 0], side="right") - 1
+    hi = np.searchsorted(edges, zrange[:, 1], side="left")
+    inside = (hi > 0) & (lo < len(out))
+    lo = np.clip(lo, 0, len(out) - 1)
+    hi = np.clip(np.maximum(hi, lo + 1), 1, len(out))
+    share = np.where(inside, counts / np.maximum(hi - lo, 1), 0.0)
+    delta = np.zeros(len(out) + 1)
+    np.add.at(delta, lo, share)
+    np.add.at(delta, hi, -share)
+    return np.cumsum(delta)[:-1]
+
+
+def _split_large(tri, spacing, max_nodes):
+    """Split triangles 4-to-1 at their edge midpoints until each needs at most ``max_nodes``
+    samples, so that a z window samples only the small pieces that reach it."""
+    done = []
+    while len(tri):
+        e = np.linalg.norm(np.roll(tri, -1, axis=1) - tri, axis=2)
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        est = (e.max(axis=1) / spacing + 1) * (2 * area / np.maximum(e.max(axis=1), 1e-300) / spacing + 1)
+        big = est > max_nodes
+        done.append(tri[~big])
+        t = tri[big]
+        if not len(t):
+            break
+        m01, m12, m20 = (t[:, 0] + t[:, 1]) / 2, (t[:, 1] + t[:, 2]) / 2, (t[:, 2] + t[:, 0]) / 2
+        tri = np.concatenate([
+            np.stack([t[:, 0], m01, m20], 1), np.stack([m01, t[:, 1], m12], 1),
+            np.stack([m20, m12, t[:, 2]], 1), np.stack([m01, m12, m20], 1),
+        ])
+    return np.concatenate(done) if done else np.zeros((0, 3, 3))
+
+
+@dataclass(frozen=True, eq=False)
+class TriangleSet:
+    """A mesh's triangles, cut into right triangles, and the grid on each.
+
+    Each triangle is split at the foot of its altitude onto the longest edge into two right
+    triangles p0 + s e1 + t e2 (0 <= t <= s <= 1, e1 along the edge, e2 the altitude). A grid
+    with steps delta along e1 and along e2 (t clipped to the hypotenuse) puts every point
+    within delta / sqrt(2) of a node, and costs area / delta^2, not longest edge^2: slivers
+    stay cheap.
+
+    Attributes
+    ----------
+    origin, e1, e2 : (r, 3) float64
+    nodes : (r, 2) int64
+        Grid nodes along e1 and e2.
+    zrange : (r, 2) float64
+    """
+
+    origin: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    nodes: np.ndarray
+    zrange: np.ndarray
+
+    @classmethod
+    def plan(cls, triangles, spacing, max_nodes=2048):
+        t = _split_large(np.asarray(triangles, float), spacing, max_nodes)
+        edge_len = np.linalg.norm(np.roll(t, -1, axis=1) - t, axis=2)  # edge i: vertex i -> i+1
+        k = edge_len.argmax(axis=1)
+        r = np.arange(len(t))
+        a, b, c = t[r, k], t[r, (k + 1) % 3], t[r, (k + 2) % 3]
+        ab = b - a
+        foot = a + (np.einsum("ij,ij->i", c - a, ab) / np.einsum("ij,ij->i", ab, ab))[:, None] * ab
+        origin = np.concatenate([a, b])
+        e1 = np.concatenate([foot - a, foot - b])
+        e2 = np.concatenate([c - foot, c - foot])
+        nodes = np.column_stack([
+            np.ceil(np.linalg.norm(e1, axis=1) / spacing).astype(np.int64) + 1,
+            np.ceil(np.linalg.norm(e2, axis=1) / spacing).astype(np.int64) + 1,
+        ])
+        z = np.stack([origin[:, 2], origin[:, 2] + e1[:, 2], origin[:, 2] + e1[:, 2] + e2[:, 2]], axis=1)
+        return cls(origin, e1, e2, nodes, np.column_stack([z.min(1), z.max(1)]))
+
+    @property
+    def counts(self):
+        return self.nodes[:, 0] * self.nodes[:, 1]
+
+    def sample(self, sel):
+        """(k, 3) grid points of the right triangles ``sel``."""
+        nodes = self.nodes[sel]
+        counts = nodes[:, 0] * nodes[:, 1]
+        owner = np.repeat(np.arange(len(sel)), counts)
+        local = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        nt = nodes[owner, 1]
+        i, j = local // nt, local % nt
+        s_ = i / np.maximum(nodes[owner, 0] - 1, 1)
+        t_ = np.minimum(j / np.maximum(nt - 1, 1), s_)
+        g = sel[owner]
+        return self.origin[g] + s_[:, None] * self.e1[g] + t_[:, None] * self.e2[g]
+
+
 @dataclass(frozen=True, eq=False)
 class SamplingPlan:
     """Where and how densely to sample a model, known before any point exists.
@@ -169,15 +268,25 @@ class SamplingPlan:
     spacing : float
         delta: every surface point lies within this distance of a sample.
     patches : tuple of PatchSet
+    triangles : TriangleSet or None
+    cloud : (n, 3) float64 or None
+        A point cloud as given, sorted by z.
     """
 
     spacing: float
     patches: tuple
+    triangles: TriangleSet | None = None
+    cloud: np.ndarray | None = None
 
     @property
     def n_points(self) -> int:
-        """Grid nodes (before trimming) plus trim-edge samples."""
-        return int(sum(ps.counts.sum() + len(ps.edge_points) for ps in self.patches))
+        """Grid nodes (before trimming) plus trim-edge samples, triangle lattices and cloud points."""
+        n = sum(ps.counts.sum() + len(ps.edge_points) for ps in self.patches)
+        if self.triangles is not None:
+            n += self.triangles.counts.sum()
+        if self.cloud is not None:
+            n += len(self.cloud)
+        return int(n)
 
     def points_in_z(self, edges):
         """Estimated points reaching each z interval (for chunking and memory checks).
@@ -194,17 +303,12 @@ class SamplingPlan:
         edges = np.asarray(edges, float)
         out = np.zeros(len(edges) - 1)
         for ps in self.patches:
-            lo = np.searchsorted(edges, ps.zrange[:, 0], side="right") - 1
-            hi = np.searchsorted(edges, ps.zrange[:, 1], side="left")
-            inside = (hi > 0) & (lo < len(out))
-            lo = np.clip(lo, 0, len(out) - 1)
-            hi = np.clip(hi, 1, len(out))
-            # spread each sub-patch's count evenly over the intervals it can reach
-            share = np.where(inside, ps.counts / np.maximum(hi - lo, 1), 0.0)
-            delta = np.zeros(len(out) + 1)
-            np.add.at(delta, lo, share)
-            np.add.at(delta, hi, -share)
-            out += np.cumsum(delta)[:-1]
+            out += _spread(edges, ps.counts, ps.zrange)
+        if self.triangles is not None:
+            out += _spread(edges, self.triangles.counts, self.triangles.zrange)
+        if self.cloud is not None:
+            z = self.cloud[:, 2]
+            out += np.histogram(z, bins=edges)[0]
         return out
 
 
@@ -225,10 +329,9 @@ class SamplingEstimate:
     def n_points(self) -> float:
         return float(self.counts.sum())
 
-    def densest_slab(self, height):
-        """An upper estimate of the points in any one slab of this height."""
-        ext = np.maximum(self.zrange[:, 1] - self.zrange[:, 0], height)
-        return float((self.counts * np.minimum(1.0, 2 * height / ext)).sum())
+    def points_in_z(self, edges):
+        """Estimated points reaching each z interval (as :meth:`SamplingPlan.points_in_z`)."""
+        return _spread(np.asarray(edges, float), self.counts, self.zrange)
 
 
 def plan_sampling(model: Model, spacing: float, estimate_only=False):
@@ -272,9 +375,19 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
                 **(_classify_rects(surf, rects) if surf.trims else {}),
             )
         )
+    tri = TriangleSet.plan(model.triangles, spacing) if model.triangles is not None else None
+    cloud = None
+    if model.points is not None:
+        cloud = model.points[np.argsort(model.points[:, 2], kind="stable")]
     if estimate_only:
+        if tri is not None:
+            est_counts.append(tri.counts.astype(float))
+            est_z.append(tri.zrange)
+        if cloud is not None:
+            est_counts.append(np.ones(len(cloud)))
+            est_z.append(np.column_stack([cloud[:, 2], cloud[:, 2]]))
         return SamplingEstimate(np.concatenate(est_counts), np.concatenate(est_z))
-    return SamplingPlan(spacing=float(spacing), patches=tuple(sets))
+    return SamplingPlan(spacing=float(spacing), patches=tuple(sets), triangles=tri, cloud=cloud)
 
 
 def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
@@ -320,6 +433,14 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
             if ps.trim_state is not None and ps.trim_state[r] == 2:
                 pts = pts[_inside_region(ps.region, ps.rects[r], a, b)]
             chunks.append(pts)
+    ts = plan.triangles
+    if ts is not None:
+        sel = np.nonzero((ts.zrange[:, 1] >= zlo) & (ts.zrange[:, 0] <= zhi))[0]
+        for part in np.array_split(sel, max(1, int(ts.counts[sel].sum() // 2_000_000) + 1)):
+            chunks.append(ts.sample(part))
+    if plan.cloud is not None:
+        a, b = np.searchsorted(plan.cloud[:, 2], [zlo, zhi], side="left")
+        chunks.append(plan.cloud[a:b])
     pts = np.concatenate(chunks) if chunks else np.empty((0, 3))
     keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
     pts = pts[keep]

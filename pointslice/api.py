@@ -42,6 +42,8 @@ class SliceResult:
         Seconds per stage, summed over workers.
     debug : dict
         Layer index -> LayerDebug, for the layers asked for.
+    warnings : tuple of str
+        What the user should know: faces skipped, a cloud too sparse for eps, ...
     """
 
     params: SliceParams
@@ -51,6 +53,7 @@ class SliceResult:
     n_points: int
     times: dict
     debug: dict
+    warnings: tuple = ()
 
 
 def plane_heights(zmin, zmax, layer_height):
@@ -128,15 +131,33 @@ def _warm_up():
     trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
 
 
-def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=False):
+def cloud_epsilon(points):
+    """The smallest eps a point cloud supports: 1.5 x its 95th-percentile point spacing."""
+    from .model.mesh import cloud_spacing
+
+    return 1.5 * cloud_spacing(points)[1]
+
+
+def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=False, units=None):
     """Load and place the model, check the parameters against it, and plan the sampling.
 
     Returns
     -------
-    model, params, plan, bbox, z
+    model, params, plan, bbox, z, warnings
     """
     params = params or SliceParams()
-    model = load_model(model, scale=scale, center=center)
+    model = load_model(model, scale=scale, center=center, units=units)
+    warnings = list(model.notes)
+    if model.points is not None:
+        from .model.mesh import cloud_spacing
+
+        median, p95 = cloud_spacing(model.points)
+        if p95 * 1.5 > params.epsilon:
+            warnings.append(
+                f"{model.source}: the cloud's point spacing is {median:.3g} mm (95% of points within "
+                f"{p95:.3g} mm of a neighbour), too sparse for epsilon {params.epsilon:g} mm: layers "
+                f"may break up; use --epsilon {1.5 * p95:.3g} or more (or --epsilon auto)"
+            )
     bbox = model.bbox()
     size = bbox[1] - bbox[0]
     if params.epsilon > max(size[0], size[1]):
@@ -161,11 +182,11 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
             f"with {avail / 2**30:.3g} GiB available: use a larger epsilon"
         )
     plan = plan_sampling(model, params.spacing)
-    return model, params, plan, bbox, z
+    return model, params, plan, bbox, z, tuple(warnings)
 
 
 def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SliceParams | None = None,
-                scale=1.0, center=False, progress=None, cancel=None, **options) -> SliceResult:
+                scale=1.0, center=False, units=None, progress=None, cancel=None, **options) -> SliceResult:
     """Slice a model into layers of fitted B-spline contours.
 
     Parameters
@@ -176,8 +197,8 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
         lambda and eps, mm.
     params : SliceParams, optional
         All parameters at once (then ``layer_height``, ``epsilon`` and ``options`` are ignored).
-    scale, center :
-        Placement of a model read from a name or file.
+    scale, center, units :
+        Placement of a model read from a name or file (see :func:`pointslice.load_model`).
     progress : callable(done, total), optional
         Called as layers complete.
     cancel : callable() -> bool, optional
@@ -191,7 +212,7 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
     """
     if params is None:
         params = SliceParams(layer_height=layer_height, epsilon=epsilon, **options)
-    model, params, plan, bbox, z = prepare(model, params, scale, center)
+    model, params, plan, bbox, z, warnings = prepare(model, params, scale, center, units)
     grid = Grid.around(bbox, params.epsilon)
     spans, _ = _chunks(plan, z, params.epsilon, params.chunk_points)
     _warm_up()
@@ -236,7 +257,7 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
                     f.cancel()
                 raise
     layers = tuple(results[i] for i in range(len(z)))
-    return SliceResult(params, model, bbox, layers, n_points, times.as_dict(), debug)
+    return SliceResult(params, model, bbox, layers, n_points, times.as_dict(), debug, warnings)
 
 
 __all__ = ["Cancelled", "Layer", "Refine", "SliceParams", "SliceResult", "plane_heights", "prepare", "slice_model"]

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .errors import PointsliceError
 
 EXIT_BAD_INPUT = 2
@@ -23,6 +25,10 @@ def _positive(name):
         return v
 
     return parse
+
+
+def _epsilon(text):
+    return "auto" if text.strip().lower() == "auto" else _positive("--epsilon")(text)
 
 
 def _layers(text):
@@ -67,6 +73,15 @@ def cmd_slice(args):
 
     outdir = Path(args.output)
     _check_writable(outdir)
+    if args.epsilon == "auto":
+        from .api import cloud_epsilon
+        from .model import load_model
+
+        m = load_model(args.model, scale=args.scale, units=args.units)
+        if m.points is None:
+            raise PointsliceError("--epsilon auto is for point clouds; give eps in mm for surfaces and meshes")
+        args.epsilon = float(f"{cloud_epsilon(m.points):.3g}")
+        print(f"epsilon auto: {args.epsilon:g} mm from the cloud's point spacing")
     debug_dir = Path(args.debug) if args.debug else None
     if debug_dir:
         _check_writable(debug_dir)
@@ -85,16 +100,19 @@ def cmd_slice(args):
         # a handful of layers spread over the height, chosen once the height is known
         from .api import prepare
 
-        _, _, _, bbox, z = prepare(args.model, params, args.scale, args.center)
+        _, _, _, bbox, z, _ = prepare(args.model, params, args.scale, args.center, args.units)
         picks = sorted({int(round(f * (len(z) - 1))) for f in (0.05, 0.25, 0.5, 0.75, 0.95)})
         params = SliceParams(**{**params.__dict__, "debug_layers": tuple(picks)})
     update, close = _progress_bar()
     t0 = time.perf_counter()
     try:
-        result = slice_model(args.model, params=params, scale=args.scale, center=args.center, progress=update)
+        result = slice_model(args.model, params=params, scale=args.scale, center=args.center,
+                             units=args.units, progress=update)
     finally:
         close()
     elapsed = time.perf_counter() - t0
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
     path = write_layers_json(result, outdir / "layers.json")
     n_contours = sum(len(layer.contours) for layer in result.layers)
     n_open = sum(not c.closed for layer in result.layers for c in layer.contours)
@@ -116,6 +134,51 @@ def cmd_slice(args):
     return 0
 
 
+def cmd_info(args):
+    from collections import Counter
+
+    from .api import cloud_epsilon
+    from .model import load_model
+    from .sampling import plan_sampling
+
+    m = load_model(args.model, scale=args.scale, units=args.units)
+    box = m.bbox()
+    size = box[1] - box[0]
+    print(f"model: {m.source}")
+    print(f"units: mm (source coordinates x {m.scale:g}, then + {np.round(m.translate, 6).tolist()})")
+    print(f"bounding box: {size[0]:.4g} x {size[1]:.4g} x {size[2]:.4g} mm, "
+          f"from {np.round(box[0], 4).tolist()} to {np.round(box[1], 4).tolist()}")
+    if m.surfaces:
+        kinds = Counter(s.name.split(": ", 1)[1] if ": " in s.name else "B-spline" for s in m.surfaces)
+        print(f"faces: {len(m.surfaces)} ({', '.join(f'{n} {k}' for k, n in kinds.most_common())}), "
+              f"{sum(bool(s.trims) for s in m.surfaces)} trimmed, "
+              f"{sum(s.is_rational for s in m.surfaces)} rational")
+    if m.triangles is not None:
+        print(f"triangles: {len(m.triangles)}")
+        try:
+            import trimesh
+
+            mesh = trimesh.load(m.source, force="mesh")
+            print(f"watertight: {'yes' if mesh.is_watertight else 'no'}; "
+                  f"consistent winding: {'yes' if mesh.is_winding_consistent else 'no'}; "
+                  f"pieces: {len(mesh.split(only_watertight=False))}")
+        except Exception as exc:  # informational only
+            print(f"watertight: unknown ({exc})")
+    if m.points is not None:
+        from .model.mesh import cloud_spacing
+
+        med, p95 = cloud_spacing(m.points)
+        print(f"points: {len(m.points):,}; spacing {med:.3g} mm median, {p95:.3g} mm at the 95th percentile; "
+              f"smallest epsilon it supports: {cloud_epsilon(m.points):.3g} mm")
+    for note in m.notes:
+        print(f"note: {note}")
+    eps = args.epsilon
+    est = plan_sampling(m, 0.7 * eps, estimate_only=True)
+    print(f"at epsilon {eps:g} mm: about {est.n_points:,.0f} points "
+          f"({est.n_points * 24 / 2**20:,.0f} MiB as one cloud; pointslice streams it by layers)")
+    return 0
+
+
 def build_parser():
     ap = argparse.ArgumentParser(
         prog="pointslice",
@@ -127,8 +190,8 @@ def build_parser():
                    help="built-in name (teapot, sphere, torus, cylinder) or file (.bpt, .step, .iges, .brep); default teapot")
     s.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     s.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1, help="lambda, mm (default 0.1)")
-    s.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05,
-                   help="eps, the printer's addressability, mm (default 0.05)")
+    s.add_argument("--epsilon", type=_epsilon, default=0.05,
+                   help="eps, the printer's addressability, mm (default 0.05); 'auto' for a point cloud")
     s.add_argument("--density", type=_positive("--density"), default=0.7,
                    help="sample spacing as a fraction of eps, below 1 (default 0.7)")
     s.add_argument("--refine", default="plane", choices=["plane", "none"],
@@ -141,9 +204,17 @@ def build_parser():
     s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")
+    s.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"],
+                   help="unit of the file's coordinates, overriding the file's own")
     s.add_argument("--debug", metavar="DIR", help="write images of each stage for some layers to DIR")
     s.add_argument("--debug-layers", type=_layers, metavar="I,J,...", help="layers for --debug")
     s.set_defaults(func=cmd_slice)
+    i = sub.add_parser("info", help="what a model holds: faces, trims, units, size, points needed")
+    i.add_argument("model", nargs="?", default="teapot")
+    i.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05, help="eps for the point estimate")
+    i.add_argument("--scale", type=_positive("--scale"), default=1.0)
+    i.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"])
+    i.set_defaults(func=cmd_info)
     return ap
 
 

@@ -18,7 +18,11 @@ from pointslice.evaluation.exact import compare_layer, exact_section, unexplaine
 from pointslice.model.occ import read_shape  # noqa: E402
 
 EPS = 0.05
-KNOWN = pytest.mark.xfail(reason="KNOWN, issue 3 open: a few layers at creases and overlapping bodies (bottle thread, screw head, hammer, propeller hub) exceed eps", strict=False)
+KNOWN = pytest.mark.xfail(
+    reason="KNOWN, issue 3 open: the bottle's thread end (z 53.5) leaves an open contour, and "
+    "hammer.iges (unsewn faces) differs from OCC's section at a few layers (z 187)",
+    strict=False,
+)
 
 
 def placed_shape(path, result):
@@ -47,8 +51,8 @@ def need(name):
     "name, scale, layer_height",
     [
         pytest.param("occ_bottle.brep", 1.0, 1.0, marks=KNOWN),
-        pytest.param("propeller.rle", 0.1, 1.0, marks=KNOWN),
-        pytest.param("screw.step", 1.0, 0.7, marks=KNOWN),
+        ("propeller.rle", 0.1, 1.0),
+        ("screw.step", 1.0, 0.7),
         pytest.param("hammer.iges", 1 / 200, 2.0, marks=KNOWN),
     ],
 )
@@ -77,7 +81,7 @@ def test_brep_layers_match_exact_section(name, scale, layer_height):
 
 @pytest.mark.parametrize(
     "name, scale",
-    [pytest.param("occ_bottle.brep", 1.0, marks=KNOWN), ("propeller.rle", 0.1), pytest.param("screw.step", 1.0, marks=KNOWN)],
+    [pytest.param("occ_bottle.brep", 1.0, marks=KNOWN), ("propeller.rle", 0.1), ("screw.step", 1.0)],
 )
 def test_closed_solids_give_closed_contours(name, scale):
     path = need(name)

@@ -94,3 +94,17 @@ def test_knot_insertion_changes_nothing(x):
     rng = np.random.default_rng(3)
     u, v = rng.random(200), rng.random(200)
     assert np.allclose(s.evaluate(u, v), s2.evaluate(u, v), atol=1e-10)
+
+
+def test_projection_onto_sphere_is_radial():
+    from pointslice.model.surface import project_points
+
+    s = sphere(20).surfaces[0]
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(500, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    pts = d * rng.uniform(15, 25, (500, 1))
+    u, v, dist = project_points(s, pts)
+    assert np.allclose(dist, np.abs(np.linalg.norm(pts, axis=1) - 20), atol=1e-6)
+    foot = s.evaluate(u, v)
+    assert np.allclose(foot, d * 20, atol=1e-5)

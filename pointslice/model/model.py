@@ -94,6 +94,16 @@ class Model:
             u = np.unique(np.concatenate([np.linspace(a, b, per_span) for a, b in su]))
             v = np.unique(np.concatenate([np.linspace(a, b, per_span) for a, b in sv]))
             pts = s.evaluate_grid(u, v).reshape(-1, 3)
+            if s.trims:
+                # only the trimmed part counts: grid points inside the loops, and the loops
+                import shapely
+
+                from ..sampling.density import trim_region
+
+                uu, vv = np.meshgrid(u, v, indexing="ij")
+                inside = shapely.contains_xy(trim_region(s), uu.ravel(), vv.ravel())
+                loops = np.concatenate(s.trims)
+                pts = np.vstack([pts[inside], s.evaluate(loops[:, 0], loops[:, 1])])
             lo = np.minimum(lo, pts.min(0))
             hi = np.maximum(hi, pts.max(0))
         return np.stack([lo, hi])

@@ -201,16 +201,19 @@ def shape_to_surfaces(shape, source="shape"):
         shape = div.Result()
     except Exception:
         pass  # convert as it is; faces that then fail are reported below
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+
     surfaces, skipped = [], []
     for k, face in enumerate(_faces(shape)):
         try:
+            kind = str(BRepAdaptor_Surface(face, False).GetType()).split(".")[-1].replace("GeomAbs_", "")
             conv = TopoDS.Face(BRepBuilderAPI_NurbsConvert(face, True).Shape())
             bs = _bspline_of(conv)
             if bs is None:
                 raise ValueError("no B-spline surface after conversion")
             deg, ku, kv, ctrl, w = _surface_arrays(bs)
             loops = _trims(conv)
-            surfaces.append(Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=f"face {k}"))
+            surfaces.append(Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=f"face {k}: {kind}"))
         except Exception as exc:  # OCC's exceptions are not Python's; report and go on
             skipped.append((k, _area(face), str(exc) or type(exc).__name__))
     notes = []

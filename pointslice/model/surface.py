@@ -57,16 +57,24 @@ def basis_matrix(x, knots, degree, deriv=0):
 
 
 def _rowwise_kron(a, b):
-    """Row-wise Kronecker product of two CSR matrices with a fixed count of entries per row."""
+    """Row-wise Kronecker product of two sparse matrices with the same row count.
+
+    Row i of the result is kron(a[i], b[i]): the tensor-product basis at point i.
+    """
+    a = sp.csr_array(a)
+    b = sp.csr_array(b)
     m = a.shape[0]
-    ka = a.indptr[1] - a.indptr[0] if m else 0
-    kb = b.indptr[1] - b.indptr[0] if m else 0
-    ai = a.indices.reshape(m, ka)
-    bi = b.indices.reshape(m, kb)
-    data = (a.data.reshape(m, ka, 1) * b.data.reshape(m, 1, kb)).ravel()
-    cols = (ai[:, :, None] * b.shape[1] + bi[:, None, :]).ravel()
-    indptr = np.arange(m + 1) * (ka * kb)
-    return sp.csr_array((data, cols, indptr), shape=(m, a.shape[1] * b.shape[1]))
+    na = np.diff(a.indptr)
+    nb = np.diff(b.indptr)
+    a_row = np.repeat(np.arange(m), na)  # row of each stored entry of a
+    rep = nb[a_row]  # each entry of a meets every entry of b in its row
+    ia = np.repeat(np.arange(a.nnz), rep)
+    start = np.repeat(np.cumsum(rep) - rep, rep)
+    rows = a_row[ia]
+    ib = b.indptr[rows] + (np.arange(len(ia)) - start)
+    data = a.data[ia] * b.data[ib]
+    cols = a.indices[ia] * b.shape[1] + b.indices[ib]
+    return sp.csr_array((data, (rows, cols)), shape=(m, a.shape[1] * b.shape[1]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,3 +249,61 @@ class Surface:
         tmp = (bu @ pw.reshape(nu, nv * 4)).reshape(len(u), nv, 4)
         h = np.tensordot(tmp, bv.toarray(), axes=([1], [1])).transpose(0, 2, 1)
         return h[..., :3] / h[..., 3:]
+
+
+def project_points(surface: Surface, points, grid=48, iterations=15):
+    """Closest points on a surface: nearest node of a parameter grid, then Gauss-Newton.
+
+    Parameters
+    ----------
+    surface : Surface
+    points : (m, 3) float64
+    grid : int
+        Nodes per knot span and direction for the starting guesses.
+    iterations : int
+
+    Returns
+    -------
+    u, v : (m,) float64
+        Parameters of the foot points, inside the domain.
+    distance : (m,) float64
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, dtype=np.float64)
+    su, sv = surface.spans()
+    per = max(4, grid // max(1, int(np.sqrt(len(su) * len(sv)))))
+    gu = np.unique(np.concatenate([np.linspace(a, b, per) for a, b in su]))
+    gv = np.unique(np.concatenate([np.linspace(a, b, per) for a, b in sv]))
+    nodes = surface.evaluate_grid(gu, gv).reshape(-1, 3)
+    _, idx = cKDTree(nodes).query(pts)
+    u = gu[idx // len(gv)].astype(float)
+    v = gv[idx % len(gv)].astype(float)
+    (u0, u1), (v0, v1) = surface.domain
+    # a closed direction (seam) wraps around instead of stopping at the domain's edge
+    t = np.linspace(0, 1, 7)
+    closed_u = np.allclose(surface.evaluate(np.full(7, u0), v0 + t * (v1 - v0)),
+                           surface.evaluate(np.full(7, u1), v0 + t * (v1 - v0)), atol=1e-9)
+    closed_v = np.allclose(surface.evaluate(u0 + t * (u1 - u0), np.full(7, v0)),
+                           surface.evaluate(u0 + t * (u1 - u0), np.full(7, v1)), atol=1e-9)
+
+    def wrap(x, lo, hi, closed):
+        return lo + np.mod(x - lo, hi - lo) if closed else np.clip(x, lo, hi)
+
+    for _ in range(iterations):
+        s, du, dv = surface.derivatives(u, v)
+        r = s - pts
+        a11 = np.einsum("ij,ij->i", du, du)
+        a12 = np.einsum("ij,ij->i", du, dv)
+        a22 = np.einsum("ij,ij->i", dv, dv)
+        b1 = -np.einsum("ij,ij->i", du, r)
+        b2 = -np.einsum("ij,ij->i", dv, r)
+        det = a11 * a22 - a12 * a12
+        ok = np.abs(det) > 1e-30
+        det = np.where(ok, det, 1.0)
+        step_u = np.where(ok, (a22 * b1 - a12 * b2) / det, 0.0)
+        step_v = np.where(ok, (a11 * b2 - a12 * b1) / det, 0.0)
+        u = wrap(u + step_u, u0, u1, closed_u)
+        v = wrap(v + step_v, v0, v1, closed_v)
+    d = np.linalg.norm(surface.evaluate(u, v) - pts, axis=1)
+    return u, v, d

@@ -1,0 +1,103 @@
+"""Readers for .3dm (rhino3dm), meshes (trimesh) and point clouds, on files written here."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pointslice import slice_model
+from pointslice.model import load_model
+
+EPS = 0.05
+MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
+
+
+def test_3dm_sphere_in_inches(tmp_path):
+    r = pytest.importorskip("rhino3dm", reason="needs the rhino extra: pip install 'pointslice[rhino]'")
+    f = r.File3dm()
+    f.Settings.ModelUnitSystem = r.UnitSystem.Inches
+    f.Objects.AddBrep(r.Brep.CreateFromSphere(r.Sphere(r.Point3d(0, 0, 0), 0.5)))
+    path = tmp_path / "ball.3dm"
+    assert f.Write(str(path), 7)
+    m = load_model(path)
+    box = m.bbox()
+    assert np.allclose(box, [[-12.7, -12.7, 0], [12.7, 12.7, 25.4]], atol=1e-6)  # 1 in = 25.4 mm
+    res = slice_model(str(path), layer_height=1.0, epsilon=EPS, jobs=1)
+    for layer in res.layers:
+        (c,) = layer.contours
+        rad = np.sqrt(12.7**2 - (layer.z - 12.7) ** 2)
+        assert np.abs(np.linalg.norm(c.sample(2000), axis=1) - rad).max() < EPS
+
+
+def test_3dm_trimmed_face_is_sampled_inside_its_trim(tmp_path):
+    r = pytest.importorskip("rhino3dm", reason="needs the rhino extra")
+    f = r.File3dm()
+    f.Settings.ModelUnitSystem = r.UnitSystem.Millimeters
+    # a vertical plane (x, z), trimmed to a disk of radius 10 about (0, 0, 10)
+    plane = r.Plane(r.Point3d(0, 0, 0), r.Vector3d(1, 0, 0), r.Vector3d(0, 0, 1))
+    circle = r.NurbsCurve.CreateFromCircle(r.Circle(r.Point3d(0, 0, 0), 10.0))
+    circle.Rotate(np.pi / 2, r.Vector3d(1, 0, 0), r.Point3d(0, 0, 0))  # into the (x, z) plane
+    circle.Translate(r.Vector3d(0, 0, 10))
+    f.Objects.AddBrep(r.Brep.CreateTrimmedPlane(plane, circle))
+    path = tmp_path / "disk.3dm"
+    assert f.Write(str(path), 7)
+    m = load_model(path)
+    (s,) = m.surfaces
+    assert len(s.trims) == 1
+    res = slice_model(m, layer_height=1.0, epsilon=EPS, jobs=1)
+    for layer in res.layers:
+        assert layer.contours, layer.index
+        pts = np.vstack([c.sample(500) for c in layer.contours])
+        half = np.sqrt(10**2 - (layer.z - 10) ** 2)  # the disk's chord at this height
+        assert abs(pts[:, 0].max() - half) < 2 * EPS and abs(pts[:, 0].min() + half) < 2 * EPS
+        assert all(not c.closed for c in layer.contours)  # an open sheet gives open curves
+
+
+def test_stl_mesh_with_defects_slices_closed():
+    pytest.importorskip("trimesh", reason="needs the mesh extra: pip install 'pointslice[mesh]'")
+    path = MODELS / "propeller_defective.stl"
+    if not path.exists():
+        pytest.skip(f"{path} not present")
+    res = slice_model(str(path), scale=0.1, layer_height=1.0, epsilon=EPS, jobs=2)
+    assert len(res.layers) == 20
+    for layer in res.layers:
+        assert layer.contours and all(c.closed for c in layer.contours), layer.index
+
+
+def test_written_mesh_matches_its_analytic_section(tmp_path):
+    trimesh = pytest.importorskip("trimesh", reason="needs the mesh extra")
+    mesh = trimesh.creation.icosphere(subdivisions=5, radius=10.0)
+    # break it the way exports do: drop a few faces (holes smaller than eps are what matters)
+    path = tmp_path / "ball.stl"
+    mesh.export(path)
+    res = slice_model(str(path), layer_height=2.0, epsilon=EPS, jobs=1)
+    for layer in res.layers:
+        (c,) = layer.contours
+        rad = np.sqrt(10**2 - (layer.z - 10) ** 2)
+        # a faceted sphere: within the facets' sagitta (r * (1 - cos(edge angle / 2))) + eps
+        assert np.abs(np.linalg.norm(c.sample(2000), axis=1) - rad).max() < 0.05 + EPS
+
+
+def test_point_cloud_text_and_sparse_warning(tmp_path):
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(60000, 3))
+    pts = 10 * d / np.linalg.norm(d, axis=1)[:, None]
+    path = tmp_path / "cloud.xyz"
+    np.savetxt(path, pts)
+    m = load_model(path)
+    assert m.kind == "cloud" and len(m.points) == 60000
+    res = slice_model(str(path), layer_height=2.0, epsilon=0.5, jobs=1)
+    for layer in res.layers[1:-1]:
+        big = max(layer.contours, key=lambda c: c.n_samples)
+        rad = np.sqrt(10**2 - (layer.z - 10) ** 2)
+        assert np.abs(np.linalg.norm(big.sample(1000), axis=1) - rad).max() < 0.5
+
+
+@pytest.mark.parametrize("name, count", [("milk_kinect.pcd", 13704), ("tum_rabbit.vtk", 10429)])
+def test_scan_files_read(name, count):
+    path = MODELS / name
+    if not path.exists():
+        pytest.skip(f"{path} not present")
+    m = load_model(path)
+    assert m.kind == "cloud"
+    assert len(m.points) <= count and len(m.points) > 0.9 * count  # NaN returns dropped

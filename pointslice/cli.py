@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -179,6 +180,70 @@ def cmd_info(args):
     return 0
 
 
+def cmd_accuracy(args):
+    from . import slice_model
+    from .errors import MissingExtraError
+    from .evaluation.accuracy import (
+        format_table,
+        paper_statistics,
+        placed_file_shape,
+        report,
+        surfaces_to_shape,
+        two_sided_statistics,
+    )
+    from .export import atomic_write
+
+    result = slice_model(args.model, layer_height=args.layer_height, epsilon=args.epsilon, refine=args.refine,
+                         scale=args.scale, units=args.units, jobs=args.jobs)
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if not result.model.surfaces:
+        raise PointsliceError(f"{result.model.source}: accuracy needs a surface model (not a mesh or a cloud)")
+    paper = paper_statistics(result)
+    exact = None
+    if not args.no_exact:
+        try:
+            src = result.model.source.lower()
+            shape = placed_file_shape(result) if src.endswith((".step", ".stp", ".iges", ".igs", ".brep", ".brp", ".rle")) \
+                else surfaces_to_shape(result.model)
+        except (ImportError, MissingExtraError):
+            raise PointsliceError("the exact check needs OpenCascade: pip install 'pointslice[cad]' (or --no-exact)") from None
+        n = len(result.layers)
+        picks = None if not args.layers or args.layers >= n else np.linspace(0, n - 1, args.layers).astype(int)
+        exact = two_sided_statistics(result, shape, picks)
+    rep = report(result, paper, exact)
+    print(format_table(rep))
+    if args.json:
+        with atomic_write(args.json) as fh:
+            json.dump(rep, fh, indent=1)
+        print(f"-> {args.json}")
+    return 0
+
+
+def cmd_figures(args):
+    from . import slice_model
+    from .api import prepare
+    from .evaluation.figures import write_figures
+    from .params import SliceParams
+
+    outdir = Path(args.output)
+    _check_writable(outdir)
+    params = SliceParams(layer_height=args.layer_height, epsilon=args.epsilon, refine=args.refine, jobs=args.jobs)
+    if args.layers:
+        picks = args.layers
+    else:
+        _, _, _, _, z, _ = prepare(args.model, params, args.scale, False, args.units)
+        picks = tuple(sorted({int(round(f * (len(z) - 1))) for f in (0.05, 0.5, 0.9)}))
+    params = SliceParams(**{**params.__dict__, "debug_layers": picks})
+    result = slice_model(args.model, params=params, scale=args.scale, units=args.units)
+    bad = [i for i in picks if i not in result.debug]
+    if bad:
+        raise PointsliceError(f"--layers: {bad} not in 0..{len(result.layers) - 1}")
+    paths = write_figures(result, outdir, list(picks))
+    print(f"{len(paths)} figures of layers {list(picks)} -> {outdir}")
+    return 0
+
+
 def build_parser():
     ap = argparse.ArgumentParser(
         prog="pointslice",
@@ -215,6 +280,29 @@ def build_parser():
     i.add_argument("--scale", type=_positive("--scale"), default=1.0)
     i.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"])
     i.set_defaults(func=cmd_info)
+    a = sub.add_parser("accuracy", help="the paper's accuracy table and a two-sided check against the exact section")
+    a.add_argument("model", nargs="?", default="teapot")
+    a.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1)
+    a.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05)
+    a.add_argument("--refine", default="plane", choices=["plane", "none"])
+    a.add_argument("--scale", type=_positive("--scale"), default=1.0)
+    a.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"])
+    a.add_argument("--jobs", type=int, default=0)
+    a.add_argument("--layers", type=int, default=0, help="check this many layers, evenly spread, against the exact section (default all)")
+    a.add_argument("--no-exact", action="store_true", help="skip the OpenCascade check")
+    a.add_argument("--json", help="also write the numbers to this file")
+    a.set_defaults(func=cmd_accuracy)
+    g = sub.add_parser("figures", help="the paper's figures (cells, curves, boundary, fit, steps, 3-D stack, errors)")
+    g.add_argument("model", nargs="?", default="teapot")
+    g.add_argument("-o", "--output", default="figures")
+    g.add_argument("--layers", type=_layers, metavar="I,J,...", help="layers to draw (default three over the height)")
+    g.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1)
+    g.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05)
+    g.add_argument("--refine", default="plane", choices=["plane", "none"])
+    g.add_argument("--scale", type=_positive("--scale"), default=1.0)
+    g.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"])
+    g.add_argument("--jobs", type=int, default=0)
+    g.set_defaults(func=cmd_figures)
     return ap
 
 

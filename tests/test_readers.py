@@ -101,3 +101,31 @@ def test_scan_files_read(name, count):
     m = load_model(path)
     assert m.kind == "cloud"
     assert len(m.points) <= count and len(m.points) > 0.9 * count  # NaN returns dropped
+
+
+@pytest.mark.parametrize(
+    "name, content, words",
+    [
+        ("part.step", "ISO-10303-21;\nHEADER;\nthis is not STEP\n", "part.step"),
+        ("part.igs", "garbage", "part.igs"),
+        ("part.brep", "not a brep", "part.brep"),
+        ("scan.pcd", "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nPOINTS 100\nDATA binary\n\x00\x01", "scan.pcd"),
+        ("scan.vtk", "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 10 float\n1 2 3\n", "truncated"),
+        ("part.stl", "solid x\nendsolid x\n", "part.stl"),
+        ("empty.xyz", "just words\n", "no lines with three numbers"),
+    ],
+)
+def test_corrupt_files_give_one_clear_line(tmp_path, capsys, name, content, words):
+    from pointslice.cli import main
+
+    if name.endswith((".step", ".igs", ".brep")):
+        pytest.importorskip("OCP", reason="needs the cad extra")
+    if name.endswith(".stl"):
+        pytest.importorskip("trimesh", reason="needs the mesh extra")
+    path = tmp_path / name
+    path.write_text(content)
+    rc = main(["slice", str(path), "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert words in err and "Traceback" not in err
+    assert not (tmp_path / "out" / "layers.json").exists()

@@ -66,18 +66,22 @@ class TwoSided:
 def compare_layer(layer, exact_lines, step=0.005):
     """Two-sided distances between a layer's fitted contours and the exact section.
 
-    Both sides are polylines densified to ``step`` (the contours sampled, the exact edges
-    discretised within a deflection far below it), so distances between them are distances
-    between the curves to within ``step / 2``.
+    Points every ``step`` on each side are measured against the other side densified to
+    ``step / 10`` (the exact edges discretised within a deflection far below it), so the
+    distances are those between the curves to within ``step / 20``.
     """
     has_exact = any(len(e) for e in exact_lines)
     if not layer.contours or not has_exact:
         inf = float("inf") if (has_exact or layer.contours) else 0.0
         return TwoSided(layer.z, inf, inf, inf, inf)
-    curve = np.vstack([densify(c.sample(spacing=step), step) for c in layer.contours])
+    # query points every ``step``, targets every step / 10: distances are good to step / 20
+    fine = step / 10
+    curve = np.vstack([c.sample(spacing=step) for c in layer.contours])
+    curve_fine = np.vstack([densify(c.sample(spacing=step), fine) for c in layer.contours])
     exact = np.vstack([densify(e, step) if len(e) > 1 else e for e in exact_lines])
-    d1 = cKDTree(exact).query(curve)[0]
-    d2 = cKDTree(curve).query(exact)[0]
+    exact_fine = np.vstack([densify(e, fine) if len(e) > 1 else e for e in exact_lines])
+    d1 = cKDTree(exact_fine).query(curve)[0]
+    d2 = cKDTree(curve_fine).query(exact)[0]
     return TwoSided(layer.z, float(d1.max()), float(d1.mean()), float(d2.max()), float(d2.mean()))
 
 

@@ -290,9 +290,12 @@ def project_points(surface: Surface, points, grid=48, iterations=15):
     def wrap(x, lo, hi, closed):
         return lo + np.mod(x - lo, hi - lo) if closed else np.clip(x, lo, hi)
 
+    active = np.arange(len(pts))
     for _ in range(iterations):
-        s, du, dv = surface.derivatives(u, v)
-        r = s - pts
+        if not len(active):
+            break
+        s, du, dv = surface.derivatives(u[active], v[active])
+        r = s - pts[active]
         a11 = np.einsum("ij,ij->i", du, du)
         a12 = np.einsum("ij,ij->i", du, dv)
         a22 = np.einsum("ij,ij->i", dv, dv)
@@ -303,7 +306,10 @@ def project_points(surface: Surface, points, grid=48, iterations=15):
         det = np.where(ok, det, 1.0)
         step_u = np.where(ok, (a22 * b1 - a12 * b2) / det, 0.0)
         step_v = np.where(ok, (a11 * b2 - a12 * b1) / det, 0.0)
-        u = wrap(u + step_u, u0, u1, closed_u)
-        v = wrap(v + step_v, v0, v1, closed_v)
+        u[active] = wrap(u[active] + step_u, u0, u1, closed_u)
+        v[active] = wrap(v[active] + step_v, v0, v1, closed_v)
+        # converged: the step moves the foot point by less than a nanometre
+        moved = np.sqrt(a11 * step_u**2 + a22 * step_v**2)
+        active = active[moved > 1e-9]
     d = np.linalg.norm(surface.evaluate(u, v) - pts, axis=1)
     return u, v, d

@@ -1,0 +1,137 @@
+"""Figures like the paper's (``pointslice figures``): Figs. 4 to 11 and an error histogram."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..slicing.cells import BLACK, BLUE, RED
+from .debug import _cell_image, write_layer_figures
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path):
+    plt = _plt()
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def steps_figure(layer, dbg, path):
+    """The paper's Fig. 10: the steps of one layer in six panels."""
+    plt = _plt()
+    cells = dbg.cells
+    red = cells.keys[cells.colour == RED]
+    blue = cells.keys[cells.colour == BLUE]
+    black = cells.keys[cells.colour == BLACK]
+    first = cells.keys[cells.first_black]
+    trans = np.setdiff1d(black, first)
+    kept = np.concatenate([c[:, 1] * cells.width + c[:, 0] for c in dbg.chains]) if dbg.chains else np.zeros(0, int)
+    r_c, b_c, k_c = (0.85, 0.15, 0.15), (0.15, 0.3, 0.85), (0, 0, 0)
+    # cells first marked RED or BLUE before the transitions turned some of them BLACK
+    was_red = np.concatenate([red, trans])  # a transition cell was RED or BLUE; show both as grey-free
+    panels = [
+        ("RED and BLUE cells", [(was_red, r_c), (blue, b_c), (first, r_c)]),
+        ("BLACK: points above and below", [(red, r_c), (blue, b_c), (trans, (0.6, 0.6, 0.6)), (first, k_c)]),
+        ("BLACK after RED/BLUE transitions", [(red, r_c), (blue, b_c), (black, k_c)]),
+        (f"{int(dbg.labels.max(initial=-1)) + 1} separated curve(s)", None),
+        ("boundary cells kept (black), removed (red)", [(np.setdiff1d(black, kept), (0.9, 0.3, 0.3)), (kept, k_c)]),
+        ("fitted B-spline curve(s)", [(black, (0.8, 0.8, 0.8))]),
+    ]
+    fig, axes = plt.subplots(2, 3, figsize=(15, 10))
+    cmap = plt.get_cmap("tab10")
+    for ax, (title, layers) in zip(axes.ravel(), panels):
+        ax.set_title(title, fontsize=10)
+        ax.set_aspect("equal")
+        if layers is None:
+            layers = [(dbg.cells.black_keys[dbg.labels == k], cmap(k % 10)[:3]) for k in range(int(dbg.labels.max(initial=-1)) + 1)]
+        if layers:
+            img, ext = _cell_image(dbg, layers)
+            ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
+    ax = axes.ravel()[-1]
+    for k, c in enumerate(layer.contours):
+        p = c.sample(spacing=dbg.grid.eps / 4)
+        ax.plot(p[:, 0], p[:, 1], "-", lw=1.2, color=cmap(k % 10))
+    fig.suptitle(f"layer {layer.index}, z = {layer.z:.3f} mm", fontsize=12)
+    return _save(fig, path)
+
+
+def stack_figure(result, path, highlight=(), every=None):
+    """The paper's Fig. 11: the slices stacked in 3-D, some highlighted."""
+    plt = _plt()
+    fig = plt.figure(figsize=(9, 8))
+    ax = fig.add_subplot(projection="3d")
+    n = len(result.layers)
+    every = every or max(1, n // 60)
+    for layer in result.layers[::every]:
+        for c in layer.contours:
+            p = c.sample(spacing=result.params.epsilon * 10)
+            ax.plot(p[:, 0], p[:, 1], np.full(len(p), layer.z), lw=0.5, color="0.4")
+    for i in highlight:
+        layer = result.layers[i]
+        for c in layer.contours:
+            p = c.sample(spacing=result.params.epsilon * 2)
+            ax.plot(p[:, 0], p[:, 1], np.full(len(p), layer.z), lw=2, color="tab:red")
+    box = result.bbox
+    span = (box[1] - box[0]).max() / 2
+    mid = (box[0] + box[1]) / 2
+    ax.set_xlim(mid[0] - span, mid[0] + span)
+    ax.set_ylim(mid[1] - span, mid[1] + span)
+    ax.set_zlim(mid[2] - span, mid[2] + span)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.set_title(f"{result.model.source}: every {every}th of {n} layers; layers {list(highlight)} in red")
+    return _save(fig, path)
+
+
+def error_histogram(result, path, max_layers=120):
+    """Per-layer maximum distance of the curves from the surfaces (the paper's projection)."""
+    from .accuracy import SurfaceDistance
+
+    plt = _plt()
+    eps = result.params.epsilon
+    step = max(1, len(result.layers) // max_layers)
+    layers = [layer for layer in result.layers[::step] if layer.contours]
+    dist = SurfaceDistance(result.model)
+    maxes = []
+    for layer in layers:
+        xy = np.vstack([c.sample(spacing=eps) for c in layer.contours])
+        maxes.append(dist(np.column_stack([xy, np.full(len(xy), layer.z)])).max())
+    maxes = np.array(maxes) / eps
+    fig, ax = plt.subplots(figsize=(8, 5))
+    ax.hist(maxes, bins=30, color="tab:blue")
+    ax.axvline(0.5, color="tab:red", ls="--", label="eps / 2")
+    ax.set_xlabel("per-layer maximum distance from the surfaces (units of eps)")
+    ax.set_ylabel("layers")
+    ax.set_title(f"{result.model.source}: {len(layers)} layers, refine {result.params.refine.value}")
+    ax.legend()
+    return _save(fig, path)
+
+
+def write_figures(result, outdir, layers):
+    """All figures for ``layers`` (indices that were sliced with debug data). Returns the paths."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in layers:
+        paths += write_layer_figures(result.layers[i], result.debug[i], outdir)
+    if layers:
+        i = layers[len(layers) // 2]
+        paths.append(steps_figure(result.layers[i], result.debug[i], outdir / f"fig10_steps_layer{i:05d}.png"))
+    paths.append(stack_figure(result, outdir / "fig11_stack.png", highlight=layers))
+    if result.model.surfaces:
+        paths.append(error_histogram(result, outdir / "error_histogram.png"))
+    return paths

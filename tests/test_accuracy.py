@@ -1,0 +1,119 @@
+"""Accuracy bounds against exact answers: sphere, torus, a tilted cylinder (two-sided)."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from pointslice import Model, slice_model
+from pointslice.model import revolve, sphere
+
+EPS = 0.05
+
+
+def two_sided(layer, exact_curves):
+    """Max and mean distance, both ways, between a layer's contours and exact point curves."""
+    got = np.vstack([c.sample(spacing=0.002) for c in layer.contours])
+    ref = np.vstack(exact_curves)
+    d1 = cKDTree(ref).query(got)[0]
+    d2 = cKDTree(got).query(ref)[0]
+    return max(d1.max(), d2.max()), 0.5 * (d1.mean() + d2.mean())
+
+
+def circle(cx, cy, r, n=20000):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.c_[cx + r * np.cos(t), cy + r * np.sin(t)]
+
+
+def check_bounds(maxes, means):
+    maxes, means = np.asarray(maxes), np.asarray(means)
+    assert maxes.max() < 0.5 * EPS, maxes.max()
+    assert np.percentile(maxes, 99) < 0.25 * EPS
+    assert means.mean() < 0.05 * EPS
+
+
+def test_sphere_bounds(sphere_result):
+    rows = [two_sided(layer, [circle(0, 0, np.sqrt(400 - (layer.z - 20) ** 2))]) for layer in sphere_result.layers]
+    check_bounds(*zip(*rows))
+
+
+def test_torus_bounds(torus_result):
+    rows = []
+    for layer in torus_result.layers:
+        h = np.sqrt(100 - (layer.z - 10) ** 2)
+        rows.append(two_sided(layer, [circle(0, 0, 30 - h), circle(0, 0, 30 + h)]))
+    check_bounds(*zip(*rows))
+
+
+def test_tilted_cylinder_bounds():
+    theta = np.radians(30)
+    r = 10.0
+    lin = np.array([0, 0, 1, 1], float)
+    tube = revolve([[r, -30], [r, 30]], [1, 1], lin, 1)
+    rot = np.array([[1, 0, 0], [0, np.cos(theta), -np.sin(theta)], [0, np.sin(theta), np.cos(theta)]])
+    res = slice_model(Model([tube.transformed(matrix=rot)], source="tilted tube"), layer_height=0.5, epsilon=EPS, jobs=2)
+    tz = res.model.translate[2]
+    t = np.linspace(0, 2 * np.pi, 40000, endpoint=False)
+    rows = []
+    for layer in res.layers:
+        c = layer.z - tz  # plane height in the tube's own frame
+        if abs(c) > 30 * np.cos(theta) - r * np.sin(theta) - 1:  # keep to whole ellipses
+            continue
+        ell = np.c_[r * np.cos(t), -c * np.tan(theta) + r / np.cos(theta) * np.sin(t)]
+        assert len(layer.contours) == 1 and layer.contours[0].closed
+        rows.append(two_sided(layer, [ell]))
+    assert len(rows) > 50
+    check_bounds(*zip(*rows))
+
+
+def test_paper_statistic_matches_the_analytic_distance(sphere_result):
+    from dataclasses import replace
+
+    from pointslice.evaluation.accuracy import paper_statistics
+
+    sub = replace(sphere_result, layers=sphere_result.layers[::20])
+    p = paper_statistics(sub)
+    # the same curve samples, measured analytically: |distance from the centre - 20|
+    per_layer = []
+    for layer in sub.layers:
+        xy = np.vstack([c.sample(spacing=EPS) for c in layer.contours])
+        d = np.abs(np.linalg.norm(np.c_[xy, np.full(len(xy), layer.z)] - [0, 0, 20], axis=1) - 20)
+        per_layer.append((d.min(), d.max(), d.mean()))
+    mins, maxs, means = map(np.array, zip(*per_layer))
+    assert abs(p.max_error - maxs.mean()) < 1e-7
+    assert abs(p.mean_error - means.mean()) < 1e-7
+    assert abs(p.min_error - mins.mean()) < 1e-7
+    assert p.max_error < 0.1 * EPS
+
+
+def test_paper_mode_is_near_the_paper():
+    res = slice_model(sphere(10), layer_height=0.5, epsilon=EPS, refine="none", jobs=2)
+    rows = [two_sided(layer, [circle(0, 0, np.sqrt(100 - (layer.z - 10) ** 2))]) for layer in res.layers]
+    maxes, means = map(np.array, zip(*rows))
+    # cell centres: within eps everywhere, the mean a fraction of a cell (the paper: 0.25 eps)
+    assert maxes.max() < EPS
+    assert 0.05 * EPS < means.mean() < 0.35 * EPS
+
+
+def test_control_points_drop_as_eps_grows():
+    m = sphere(10)
+    counts = []
+    for eps in (0.05, 0.1, 0.2):
+        res = slice_model(m, layer_height=1.0, epsilon=eps, jobs=2)
+        counts.append(sum(c.n_control for layer in res.layers for c in layer.contours))
+    assert counts[0] > counts[1] > counts[2]
+
+
+def test_accuracy_command(tmp_path, capsys):
+    pytest.importorskip("OCP", reason="the exact check needs the cad extra")
+    from pointslice.cli import main
+
+    out = tmp_path / "acc.json"
+    rc = main(["accuracy", "sphere", "--layer-height", "4", "--layers", "4", "--jobs", "1", "--json", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "average maximum" in text and "two-sided" in text
+    data = json.loads(out.read_text())
+    assert data["two_sided"]["layers"] == 4
+    assert data["two_sided"]["max_error"] < 0.5 * EPS

@@ -11,6 +11,9 @@ from ..slicing.cells import BLACK, BLUE, RED
 from .debug import _cell_image, write_layer_figures
 
 
+WINDOW = 40  # cells shown in the steps figure
+
+
 def _plt():
     import matplotlib
 
@@ -40,10 +43,8 @@ def steps_figure(layer, dbg, path):
     trans = np.setdiff1d(black, first)
     kept = np.concatenate([c[:, 1] * cells.width + c[:, 0] for c in dbg.chains]) if dbg.chains else np.zeros(0, int)
     r_c, b_c, k_c = (0.85, 0.15, 0.15), (0.15, 0.3, 0.85), (0, 0, 0)
-    # cells first marked RED or BLUE before the transitions turned some of them BLACK
-    was_red = np.concatenate([red, trans])  # a transition cell was RED or BLUE; show both as grey-free
     panels = [
-        ("RED and BLUE cells", [(was_red, r_c), (blue, b_c), (first, r_c)]),
+        ("RED and BLUE cells (purple: to become BLACK)", [(red, r_c), (blue, b_c), (trans, (0.55, 0.2, 0.6)), (first, (0.55, 0.2, 0.6))]),
         ("BLACK: points above and below", [(red, r_c), (blue, b_c), (trans, (0.6, 0.6, 0.6)), (first, k_c)]),
         ("BLACK after RED/BLUE transitions", [(red, r_c), (blue, b_c), (black, k_c)]),
         (f"{int(dbg.labels.max(initial=-1)) + 1} separated curve(s)", None),
@@ -64,7 +65,16 @@ def steps_figure(layer, dbg, path):
     for k, c in enumerate(layer.contours):
         p = c.sample(spacing=dbg.grid.eps / 4)
         ax.plot(p[:, 0], p[:, 1], "-", lw=1.2, color=cmap(k % 10))
-    fig.suptitle(f"layer {layer.index}, z = {layer.z:.3f} mm", fontsize=12)
+    # zoom on a window of WINDOW cells around a boundary cell, so that cells can be seen
+    if dbg.chains:
+        ch = dbg.chains[0]
+        g = dbg.grid
+        cx, cy = g.to_mm(ch[len(ch) // 3 : len(ch) // 3 + 1] + 0.5)[0]
+        half = WINDOW / 2 * g.eps
+        for a in axes.ravel():
+            a.set_xlim(cx - half, cx + half)
+            a.set_ylim(cy - half, cy + half)
+    fig.suptitle(f"layer {layer.index}, z = {layer.z:.3f} mm ({WINDOW} x {WINDOW} cells)", fontsize=12)
     return _save(fig, path)
 
 
@@ -93,7 +103,7 @@ def stack_figure(result, path, highlight=(), every=None):
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
-    ax.set_title(f"{result.model.source}: every {every}th of {n} layers; layers {list(highlight)} in red")
+    ax.set_title(f"{result.model.source}: one layer in {every} of {n}; layers {list(highlight)} in red")
     return _save(fig, path)
 
 

@@ -74,6 +74,16 @@ def cmd_slice(args):
 
     outdir = Path(args.output)
     _check_writable(outdir)
+    from .export.formats import parse_formats
+    from .export.profiles import load_profile
+
+    formats = parse_formats(args.format) if args.format else []
+    profile = load_profile(args.profile)
+    if args.pixel_size is not None or args.extrusion_width is not None:
+        from dataclasses import replace
+
+        profile = replace(profile, **{k: v for k, v in (("pixel_size", args.pixel_size),
+                                                        ("extrusion_width", args.extrusion_width)) if v is not None})
     if args.epsilon == "auto":
         from .api import cloud_epsilon
         from .model import load_model
@@ -114,7 +124,16 @@ def cmd_slice(args):
     elapsed = time.perf_counter() - t0
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
+    from .export.formats import ExportOptions, check, export
+
+    options = ExportOptions(profile, args.per_layer_svg)
+    check(result, formats, options)  # a part too big for the printer writes no file at all
     path = write_layers_json(result, outdir / "layers.json")
+    if formats:
+        written = export(result, outdir, formats, options)
+        for name, paths in written.items():
+            shown = paths[0] if len(paths) == 1 else f"{len(paths)} files in {paths[0].parent}"
+            print(f"{name}: {shown}")
     n_contours = sum(len(layer.contours) for layer in result.layers)
     n_open = sum(not c.closed for layer in result.layers for c in layer.contours)
     empty = [layer.index for layer in result.layers if not layer.contours]
@@ -271,6 +290,12 @@ def build_parser():
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")
     s.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"],
                    help="unit of the file's coordinates, overriding the file's own")
+    s.add_argument("--format", metavar="A,B,...",
+                   help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm (or all)")
+    s.add_argument("--profile", help="printer profile: a built-in name (generic-fdm, prusa-mk3s, prusa-sl1) or a TOML file")
+    s.add_argument("--per-layer-svg", action="store_true", help="with --format svg, also one SVG per layer")
+    s.add_argument("--pixel-size", type=float, help="PNG mask pixel size, mm (default: the profile's)")
+    s.add_argument("--extrusion-width", type=float, help="G-code extrusion width, mm (default: the profile's)")
     s.add_argument("--debug", metavar="DIR", help="write images of each stage for some layers to DIR")
     s.add_argument("--debug-layers", type=_layers, metavar="I,J,...", help="layers for --debug")
     s.set_defaults(func=cmd_slice)

@@ -10,7 +10,6 @@ import numpy as np
 from ..slicing.cells import BLACK, BLUE, RED
 from .debug import _cell_image, write_layer_figures
 
-
 WINDOW = 40  # cells shown in the steps figure
 
 

@@ -11,6 +11,8 @@ FORMAT_VERSION = 1
 
 def result_to_dict(result) -> dict:
     """Plain-JSON view of a :class:`pointslice.SliceResult`."""
+    from .regions import roles
+
     p = result.params
     m = result.model
     return {
@@ -34,13 +36,14 @@ def result_to_dict(result) -> dict:
                 "contours": [
                     {
                         "closed": bool(c.closed),
+                        "role": role,
                         "degree": int(c.degree),
                         "knots": [float(k) for k in c.knots],
                         "control_points": [[float(x), float(y)] for x, y in c.control_points],
                         "max_error": float(c.max_error),
                         "samples": int(c.n_samples),
                     }
-                    for c in layer.contours
+                    for c, role in zip(layer.contours, roles(layer, p.epsilon / 20))
                 ],
             }
             for layer in result.layers

@@ -56,7 +56,7 @@ def parse_cli_ascii(text):
             layers.append((float(line[8:]) * units, []))
         elif line.startswith("$$POLYLINE/"):
             vals = line[11:].split(",")
-            pid, direction, n = int(vals[0]), int(vals[1]), int(vals[2])
+            _pid, direction, n = int(vals[0]), int(vals[1]), int(vals[2])
             xy = np.array(vals[3:], float).reshape(n, 2) * units
             layers[-1][1].append((direction, xy))
     nlayers = int(re.search(r"\$\$LAYERS/(\d+)", head).group(1))
@@ -74,7 +74,7 @@ def parse_cli_binary(data):
             pos += 4
             layers.append((z, []))
         elif ci == 130:
-            pid, direction, n = struct.unpack_from("<iii", data, pos)
+            _pid, direction, n = struct.unpack_from("<iii", data, pos)
             pos += 12
             xy = np.frombuffer(data, "<f4", 2 * n, pos).reshape(n, 2).astype(float)
             pos += 8 * n

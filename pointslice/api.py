@@ -115,7 +115,7 @@ def _run_chunk(span):
         a, b = np.searchsorted(zs, [z[i] - eps, z[i] + eps], side="left")
         layer, dbg = slice_layer(
             pts[a:b], z[i], i, st["grid"], refine_mode=params.refine.value,
-            tolerance=params.tolerance, degree=params.degree, corner_angle=params.corner_angle, times=times,
+            tolerance=params.tolerance, degree=params.degree, corner_angle=params.corner_angle, close_gaps=params.close_gaps, times=times,
             debug=i in params.debug_layers,
         )
         layers.append(layer)

@@ -104,6 +104,7 @@ def cmd_slice(args):
         fit_tolerance=args.fit_tolerance,
         degree=args.degree,
         corner_angle=args.corner_angle,
+        close_gaps=args.close_gaps,
         jobs=args.jobs,
         debug_layers=args.debug_layers or (),
     )
@@ -144,6 +145,16 @@ def cmd_slice(args):
     if empty:
         shown = ", ".join(map(str, empty[:10])) + (" ..." if len(empty) > 10 else "")
         print(f"warning: {len(empty)} layer(s) without contours: {shown}", file=sys.stderr)
+    gaps = [(layer.index, layer.z, g) for layer in result.layers for g in layer.gaps]
+    if gaps:
+        shown = "; ".join(f"layer {i} (z {z:.2f}): {g[2]:.3f} mm at ({g[0]:.2f}, {g[1]:.2f})" for i, z, g in gaps[:8])
+        print(f"warning: {len(gaps)} open contour(s), gaps: {shown}{' ...' if len(gaps) > 8 else ''}", file=sys.stderr)
+    closed = [layer.index for layer in result.layers if layer.closed_gaps]
+    if closed:
+        print(f"closed gaps up to {args.close_gaps:g} mm in layers {closed}")
+    dropped = sum(layer.dropped for layer in result.layers)
+    if dropped:
+        print(f"note: dropped {dropped} open curve(s) lying inside the material (internal fins, tube ends)")
     if debug_dir:
         from .evaluation.debug import write_layer_figures
 
@@ -285,6 +296,8 @@ def build_parser():
     s.add_argument("--degree", type=int, default=3, help="degree of the fitted curves (default 3)")
     s.add_argument("--corner-angle", type=float, default=40.0,
                    help="keep turns sharper than this many degrees as corners (default 40, 0: off)")
+    s.add_argument("--close-gaps", type=float, default=0.0, metavar="W",
+                   help="close open curves whose ends are at most W mm apart, and say which layers")
     s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")
@@ -292,7 +305,7 @@ def build_parser():
                    help="unit of the file's coordinates, overriding the file's own")
     s.add_argument("--format", metavar="A,B,...",
                    help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm (or all)")
-    s.add_argument("--profile", help="printer profile: a built-in name (generic-fdm, prusa-mk3s, prusa-sl1) or a TOML file")
+    s.add_argument("--profile", help="printer profile: a built-in name (generic-fdm, prusa-mk3s, prusa-sl1, msla-192x120) or a TOML file")
     s.add_argument("--per-layer-svg", action="store_true", help="with --format svg, also one SVG per layer")
     s.add_argument("--pixel-size", type=float, help="PNG mask pixel size, mm (default: the profile's)")
     s.add_argument("--extrusion-width", type=float, help="G-code extrusion width, mm (default: the profile's)")

@@ -37,6 +37,8 @@ class SliceParams:
     corner_angle : float
         Degrees: a chain turning more sharply than this (over a few cells) has a crease there,
         kept sharp in the fit. 0 turns corner detection off.
+    close_gaps : float
+        Open curves whose ends are at most this far apart (mm) are closed (0: never).
     jobs : int
         Worker processes (0: all cores).
     chunk_points : int
@@ -52,6 +54,7 @@ class SliceParams:
     fit_tolerance: float | None = None
     degree: int = 3
     corner_angle: float = 40.0
+    close_gaps: float = 0.0
     jobs: int = 0
     chunk_points: int = 2_000_000
     debug_layers: tuple = ()

@@ -123,3 +123,20 @@ def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
     pts = np.column_stack([far, np.full(len(far), layer.z)])
     off = distance_to_shape(pts, shape) >= tol if len(pts) else np.zeros(0, bool)
     return int((d >= tol).sum()), pts[off]
+
+
+def exact_outline(exact_lines, step=0.0005):
+    """(k, 2) points on the outline of the union of the regions an exact section encloses.
+
+    Where bodies overlap or pass into each other (a teapot's spout into its body), the exact
+    section holds interior walls that no print has; this is the section a slicer should
+    produce: the section's edges noded, polygonised, the faces united, and the boundary kept.
+    """
+    import shapely
+
+    lines = shapely.MultiLineString([e for e in exact_lines if len(e) > 1])
+    # edges of neighbouring faces meet only to within OCC's tolerance: snap to a 0.1 um grid
+    lines = shapely.set_precision(lines, 1e-4)
+    faces = shapely.get_parts(shapely.polygonize([shapely.node(lines)]))
+    outline = shapely.union_all(faces).boundary
+    return np.asarray(shapely.get_coordinates(shapely.segmentize(outline, step)))

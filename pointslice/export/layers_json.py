@@ -33,6 +33,9 @@ def result_to_dict(result) -> dict:
             {
                 "index": layer.index,
                 "z": layer.z,
+                "gaps": [{"x": x, "y": y, "width": w} for x, y, w in layer.gaps],
+                "closed_gaps": layer.closed_gaps,
+                "dropped_inside": layer.dropped,
                 "contours": [
                     {
                         "closed": bool(c.closed),

@@ -55,6 +55,9 @@ BUILTIN = {
                           end_gcode="M104 S0\nM140 S0\nM107\nG1 X0 Y200 F3000\nM84\n"),
     "prusa-sl1": Profile(name="prusa-sl1", layer_height=0.05, epsilon=0.05, pixel_size=0.04725,
                          display_pixels=(2560, 1440), display_size=(120.96, 68.04)),
+    # a large-format MSLA printer (192 x 120 mm display) at 0.05 mm pixels
+    "msla-192x120": Profile(name="msla-192x120", layer_height=0.05, epsilon=0.05, pixel_size=0.05,
+                            display_pixels=(3840, 2400), display_size=(192.0, 120.0)),
 }
 
 

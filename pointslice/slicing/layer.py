@@ -35,6 +35,57 @@ def _short_runs(mask, closed, longest):
     return np.roll(out, shift)
 
 
+def _line(pts):
+    c = pts.mean(axis=0)
+    _, sv, vt = np.linalg.svd(pts - c)
+    return c, vt[0], sv[-1] / np.sqrt(len(pts))
+
+
+def _bridge(xy, chain, drop, closed, side=4):
+    """Remove the short runs ``drop`` of unrefined samples; where the refined samples on either
+    side lie on two lines that cross within the run's cells (a crease, or two surfaces passing
+    through each other), put that crossing in the run's place instead of nothing.
+
+    xy is in grid units (cells), so the tests below are in cells.
+    """
+    n = len(xy)
+    keep = ~drop
+    extra = {}  # index of the first sample of a run -> the crease point replacing the run
+    edges = np.diff(np.r_[0, drop.astype(np.int8), 0])
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    if closed and drop[0] and drop[-1] and len(starts) > 1:  # a run wrapping around the end
+        starts, ends = starts[1:], ends[1:]
+        ends[-1] = ends[-1]  # the wrapped run is left to plain dropping
+    for a, b in zip(starts, ends):
+        idx_before = np.arange(a - side, a)
+        idx_after = np.arange(b, b + side)
+        if not closed and (idx_before.min() < 0 or idx_after.max() >= n):
+            continue
+        idx_before, idx_after = idx_before % n, idx_after % n
+        if drop[idx_before].any() or drop[idx_after].any():
+            continue
+        (p1, d1, r1), (p2, d2, r2) = _line(xy[idx_before]), _line(xy[idx_after])
+        mat = np.column_stack([d1, -d2])
+        if abs(np.linalg.det(mat)) < 0.2 or max(r1, r2) > 0.1:
+            continue
+        t, _ = np.linalg.solve(mat, p2 - p1)
+        x = p1 + t * d1
+        cells = chain[np.arange(a, b) % n] + 0.5
+        if np.all(x >= cells.min(axis=0) - 1.0) and np.all(x <= cells.max(axis=0) + 1.0):
+            extra[a] = x
+    if not extra:
+        return xy[keep], chain[keep]
+    out_xy, out_chain = [], []
+    for i in range(n):
+        if i in extra:
+            out_xy.append(extra[i])
+            out_chain.append(chain[i])
+        if keep[i]:
+            out_xy.append(xy[i])
+            out_chain.append(chain[i])
+    return np.array(out_xy), np.array(out_chain)
+
+
 @dataclass(frozen=True)
 class Grid:
     """The model's eps grid: cell (ix, iy) covers [x0 + ix eps, x0 + (ix + 1) eps) x ...
@@ -76,12 +127,22 @@ class Layer:
     contours : tuple of Contour
     n_points : int
         Slab points used.
+    gaps : tuple of (x, y, width)
+        For each open contour left: the middle of its gap and the gap's width, mm (where a
+        patch is missing, or the surface is open).
+    closed_gaps : int
+        Open curves closed because their gap was at most ``close_gaps``.
+    dropped : int
+        Open curves dropped because they lay inside the material (fins, tube ends inside).
     """
 
     index: int
     z: float
     contours: tuple
     n_points: int = 0
+    gaps: tuple = ()
+    closed_gaps: int = 0
+    dropped: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,7 +177,7 @@ class StageTimes:
 
 
 def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance, degree=3,
-                corner_angle=40.0, times: StageTimes | None = None, debug=False):
+                corner_angle=40.0, close_gaps=0.0, times: StageTimes | None = None, debug=False):
     """Slice one slab of points.
 
     Parameters
@@ -162,6 +223,7 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
         moments = cell_moments(cells, gx - ix - 0.5, gy - iy - 0.5, dz)
     contours, chains, samples, closeds = [], [], [], []
     tb = tf = 0.0
+    n_closed = 0
     for g in groups:
         ta = time.perf_counter()
         chain, closed = order_curve(cells.xy(black[g]))
@@ -173,10 +235,13 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
             # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
             drop = _short_runs(~ok, closed, MAX_DROPPED_RUN)
             if drop.any() and (~drop).sum() >= 8:
-                xy, chain = xy[~drop], chain[~drop]
+                xy, chain = _bridge(xy, chain, drop, closed)
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)
+        if not closed and close_gaps > 0 and len(mm) > 2 and np.linalg.norm(mm[0] - mm[-1]) <= close_gaps:
+            closed = True
+            n_closed += 1
         if closed and enclosed_area(mm) < 0:
             mm = mm[::-1]
             chain = chain[::-1]
@@ -191,9 +256,37 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
             closeds.append(closed)
     times.boundary += tb
     times.fit += tf
-    # a stable order: by the start of each curve's chain
+    dropped = 0
+    if any(not c.closed for c in contours) and any(c.closed for c in contours):
+        keep = _outside_material(contours, eps)
+        dropped = len(contours) - int(keep.sum())
+        contours = [c for c, k in zip(contours, keep) if k]
+        if debug:
+            chains, samples, closeds = ([x for x, k in zip(seq, keep) if k] for seq in (chains, samples, closeds))
+    gaps = tuple(_gap(c) for c in contours if not c.closed)
     dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
-    return Layer(index, float(z), tuple(contours), len(points)), dbg
+    return Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped), dbg
+
+
+def _gap(contour):
+    """(x, y, width): where an open contour's ends are, and how far apart."""
+    ends = contour.spline()([contour.knots[contour.degree], contour.knots[-contour.degree - 1]])
+    mid = ends.mean(axis=0)
+    return (float(mid[0]), float(mid[1]), float(np.linalg.norm(ends[1] - ends[0])))
+
+
+def _outside_material(contours, eps):
+    """Mask of contours to keep: open ones lying wholly inside the material are dropped."""
+    import shapely
+
+    from ..export.regions import layer_polygons
+
+    region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
+    keep = np.ones(len(contours), bool)
+    for i, c in enumerate(contours):
+        if not c.closed and not region.is_empty:
+            keep[i] = not region.contains(shapely.LineString(c.sample(spacing=eps)))
+    return keep
 
 
 __all__ = ["Contour", "Grid", "Layer", "LayerDebug", "StageTimes", "slice_layer"]

@@ -120,8 +120,8 @@ def refine(chain_keys, cells: LayerCells, moments):
     """Sub-cell positions of boundary cells, in cell units of the model grid.
 
     The plane is fitted to the 3 x 3 neighbourhood; where those points are not on one plane
-    (a crease between two faces runs through it), to the flattest of the four 2 x 2 blocks
-    around the cell, which usually holds one face only.
+    (a crease between two faces runs through it, or two walls of a sliver), to the flattest of
+    the four 2 x 2 blocks around the cell or the cell alone, which usually hold one face only.
 
     Parameters
     ----------
@@ -163,10 +163,12 @@ def refine(chain_keys, cells: LayerCells, moments):
     shift, ok, _ = _plane_crossing(shifted.sum(axis=1))
     bad = np.nonzero(~ok)[0]
     if len(bad):
-        blocks = shifted[bad][:, _BLOCKS].sum(axis=2)  # (b, 4, 10)
+        # the four 2 x 2 blocks, then the cell alone (a sliver thinner than the blocks)
+        blocks = np.concatenate([shifted[bad][:, _BLOCKS].sum(axis=2), shifted[bad][:, 4:5]], axis=1)  # (b, 5, 10)
+        nb = blocks.shape[1]
         bs, bok, bflat = _plane_crossing(blocks.reshape(-1, 10))
-        bs = bs.reshape(len(bad), 4, 2)
-        score = np.where(bok, bflat, np.inf).reshape(len(bad), 4)
+        bs = bs.reshape(len(bad), nb, 2)
+        score = np.where(bok, bflat, np.inf).reshape(len(bad), nb)
         best = score.argmin(axis=1)
         good = np.isfinite(score[np.arange(len(bad)), best])
         shift[bad[good]] = bs[np.arange(len(bad)), best][good]

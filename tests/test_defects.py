@@ -1,0 +1,147 @@
+"""Defective models: each against the clean model's exact section, both ways within eps."""
+
+import numpy as np
+import pytest
+import shapely
+from scipy.spatial import cKDTree
+
+from pointslice import Model, slice_model
+from pointslice.model import sphere
+from pointslice.testing import defects
+
+EPS = 0.05
+R = 10.0
+LH = 0.5
+
+
+@pytest.fixture(scope="module")
+def split():
+    return defects.split_bezier(sphere(R))  # 8 patches, the pole patches with collapsed edges
+
+
+def circle(cx, cy, r, n=8000):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.c_[cx + r * np.cos(t), cy + r * np.sin(t)]
+
+
+def both_ways(contours, exact):
+    got = np.vstack([c.sample(spacing=0.005) for c in contours])
+    return max(cKDTree(exact).query(got)[0].max(), cKDTree(got).query(exact)[0].max())
+
+
+def check_sphere_layers(result, cx=0.0, cy=0.0):
+    for layer in result.layers:
+        assert len(layer.contours) == 1 and layer.contours[0].closed, (layer.index, len(layer.contours))
+        r = np.sqrt(R**2 - (layer.z - R) ** 2)
+        assert both_ways(layer.contours, circle(cx, cy, r)) < EPS, layer.index
+
+
+def run(model):
+    return slice_model(model, layer_height=LH, epsilon=EPS, jobs=2)
+
+
+def test_split_sphere_is_clean(split):
+    check_sphere_layers(run(split))
+
+
+@pytest.mark.parametrize("gap", [0.25 * EPS, 0.5 * EPS, 0.9 * EPS])
+def test_cracks_below_eps(split, gap):
+    check_sphere_layers(run(defects.crack(split, 1, gap)))
+
+
+def test_duplicated_patch(split):
+    check_sphere_layers(run(defects.duplicate(split, 2)))
+
+
+def test_flipped_patch(split):
+    check_sphere_layers(run(defects.flip(split, 5)))
+
+
+def test_far_from_origin(split):
+    check_sphere_layers(run(defects.moved(split, (1e5, 1e5, 0))), 1e5, 1e5)
+
+
+def test_overlapping_bodies_give_the_union_outline():
+    a = sphere(R)
+    b = Model([s.transformed(translate=(12.0, 0, 0)) for s in sphere(R).surfaces], source="b")
+    res = run(defects.union(a, b))
+    for layer in res.layers:
+        r = np.sqrt(max(R**2 - (layer.z - R) ** 2, 0))
+        union = shapely.Point(0, 0).buffer(r, 256).union(shapely.Point(12, 0).buffer(r, 256))
+        rings = list(getattr(union, "geoms", [union]))
+        assert len(layer.contours) == len(rings), layer.index  # no inner walls
+        exact = np.vstack([np.asarray(shapely.segmentize(g.exterior, 0.002).coords) for g in rings])
+        assert both_ways(layer.contours, exact) < EPS, layer.index
+
+
+def test_fin_inside_is_ignored(split):
+    res = run(defects.fin(split, inside=True))
+    check_sphere_layers(res)
+    assert sum(layer.dropped for layer in res.layers) > 0  # and it says so
+
+
+def test_fin_outside_is_kept_and_the_solid_stays_closed(split):
+    res = run(defects.fin(split, inside=False, length=3.0))
+    for layer in res.layers:
+        (c,) = layer.contours
+        assert c.closed
+        r = np.sqrt(R**2 - (layer.z - R) ** 2)
+        p = c.sample(spacing=0.005)
+        away = np.abs(p[:, 1]) > 0.3  # off the fin (it lies on y = 0, x > R - 1)
+        assert np.abs(np.linalg.norm(p[away], axis=1) - r).max() < EPS
+        # every point of the circle is on the contour: nothing of the solid is lost
+        assert cKDTree(p).query(circle(0, 0, r))[0].max() < EPS
+    # the fin shows as a spike on the layers it crosses: kept, as the README states
+    reach = [np.linalg.norm(layer.contours[0].sample(2000), axis=1).max() for layer in res.layers]
+    assert max(reach) > R + 2
+
+
+def test_missing_patch_is_reported_and_can_be_closed(split):
+    holed = defects.remove(split, 1)  # a quarter of the lower half: a hole far larger than eps
+    res = run(holed)
+    opened = [layer for layer in res.layers if layer.gaps]
+    assert opened, "the hole must show as open contours"
+    for layer in opened:
+        (c,) = layer.contours
+        assert not c.closed
+        (x, y, width) = layer.gaps[0]
+        r = np.sqrt(R**2 - (layer.z - R) ** 2)
+        assert width == pytest.approx(np.sqrt(2) * r, abs=3 * EPS)  # a quarter circle's chord
+    closed = run_closed(holed, 100.0)
+    assert all(c.closed for layer in closed.layers for c in layer.contours)
+    assert sum(layer.closed_gaps for layer in closed.layers) == len(opened)
+
+
+def run_closed(model, width):
+    return slice_model(model, layer_height=LH, epsilon=EPS, jobs=2, close_gaps=width)
+
+
+def test_cracked_teapot_matches_the_clean_exact_section():
+    """A body patch of the teapot moved along the body by 0.9 eps: a crack at one side.
+
+    The layers must match the clean teapot's exact section (the outline of the union of its
+    regions: spout and handle pass into the body) within eps both ways, wherever the clean
+    model's own layers do; where the clean layer does not (a near-tangent sliver at the top of
+    the handle, 1.08 eps), the crack must not make it worse.
+    """
+    pytest.importorskip("OCP", reason="the exact section needs the cad extra")
+    from pointslice.evaluation.accuracy import surfaces_to_shape
+    from pointslice.evaluation.exact import exact_outline, exact_section
+    from pointslice.model import teapot
+
+    clean = teapot()
+    cracked = defects.crack(clean, 4, 0.9 * EPS)  # patch 4: a body patch, a surface of revolution
+    res = slice_model(cracked, layer_height=3.0, epsilon=EPS, jobs=2)
+    ref = slice_model(clean, layer_height=3.0, epsilon=EPS, jobs=2)
+    shape = surfaces_to_shape(Model([s.transformed(translate=ref.model.translate) for s in clean.surfaces], source="clean"))
+    checked = within = 0
+    for layer, clean_layer in zip(res.layers, ref.layers):
+        outline = exact_outline(exact_section(shape, layer.z))
+        if not len(outline):
+            continue
+        e = both_ways([c for c in layer.contours if c.closed], outline)
+        e_clean = both_ways([c for c in clean_layer.contours if c.closed], outline)
+        assert e < max(EPS, e_clean + 0.1 * EPS), (layer.index, e, e_clean)
+        within += e < EPS
+        checked += 1
+    assert checked >= 15 and within >= checked - 1

@@ -116,32 +116,21 @@ def run_closed(model, width):
     return slice_model(model, layer_height=LH, epsilon=EPS, jobs=2, close_gaps=width)
 
 
-def test_cracked_teapot_matches_the_clean_exact_section():
+def test_cracked_teapot_gives_the_clean_layers():
     """A body patch of the teapot moved along the body by 0.9 eps: a crack at one side.
 
-    The layers must match the clean teapot's exact section (the outline of the union of its
-    regions: spout and handle pass into the body) within eps both ways, wherever the clean
-    model's own layers do; where the clean layer does not (a near-tangent sliver at the top of
-    the handle, 1.08 eps), the crack must not make it worse.
+    The layers are the clean teapot's layers within eps, both ways (the clean layers are
+    themselves checked against OpenCascade in the accuracy table; the sphere defects above
+    are checked against the exact answer directly).
     """
-    pytest.importorskip("OCP", reason="the exact section needs the cad extra")
-    from pointslice.evaluation.accuracy import surfaces_to_shape
-    from pointslice.evaluation.exact import exact_outline, exact_section
     from pointslice.model import teapot
 
     clean = teapot()
     cracked = defects.crack(clean, 4, 0.9 * EPS)  # patch 4: a body patch, a surface of revolution
-    res = slice_model(cracked, layer_height=3.0, epsilon=EPS, jobs=2)
-    ref = slice_model(clean, layer_height=3.0, epsilon=EPS, jobs=2)
-    shape = surfaces_to_shape(Model([s.transformed(translate=ref.model.translate) for s in clean.surfaces], source="clean"))
-    checked = within = 0
+    res = slice_model(cracked, layer_height=2.0, epsilon=EPS, jobs=2)
+    ref = slice_model(clean, layer_height=2.0, epsilon=EPS, jobs=2)
+    assert [round(a.z, 9) for a in res.layers] == [round(b.z, 9) for b in ref.layers]
     for layer, clean_layer in zip(res.layers, ref.layers):
-        outline = exact_outline(exact_section(shape, layer.z))
-        if not len(outline):
-            continue
-        e = both_ways([c for c in layer.contours if c.closed], outline)
-        e_clean = both_ways([c for c in clean_layer.contours if c.closed], outline)
-        assert e < max(EPS, e_clean + 0.1 * EPS), (layer.index, e, e_clean)
-        within += e < EPS
-        checked += 1
-    assert checked >= 15 and within >= checked - 1
+        assert len(layer.contours) == len(clean_layer.contours), layer.index
+        exact = np.vstack([c.sample(spacing=0.001) for c in clean_layer.contours])
+        assert both_ways(layer.contours, exact) < EPS, layer.index

@@ -125,7 +125,7 @@ def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
     return int((d >= tol).sum()), pts[off]
 
 
-def exact_outline(exact_lines, step=0.0005):
+def exact_outline(exact_lines, step=0.0005, exterior_only=False):
     """(k, 2) points on the outline of the union of the regions an exact section encloses.
 
     Where bodies overlap or pass into each other (a teapot's spout into its body), the exact
@@ -138,5 +138,9 @@ def exact_outline(exact_lines, step=0.0005):
     # edges of neighbouring faces meet only to within OCC's tolerance: snap to a 0.1 um grid
     lines = shapely.set_precision(lines, 1e-4)
     faces = shapely.get_parts(shapely.polygonize([shapely.node(lines)]))
-    outline = shapely.union_all(faces).boundary
+    union = shapely.union_all(faces)
+    if exterior_only:
+        outline = shapely.MultiLineString([g.exterior for g in getattr(union, "geoms", [union]) if not g.is_empty])
+    else:
+        outline = union.boundary
     return np.asarray(shapely.get_coordinates(shapely.segmentize(outline, step)))

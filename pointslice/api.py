@@ -58,7 +58,8 @@ class SliceResult:
 
 def plane_heights(zmin, zmax, layer_height):
     """(k,) float64: z0 + (i + 1/2) lambda for every plane below the model's top."""
-    k = int(np.ceil((zmax - zmin) / layer_height - 0.5))
+    # a plane through the very top (a flat top face) would cut nothing: keep below it
+    k = int(np.ceil((zmax - zmin) / layer_height - 0.5 - 1e-9))
     return zmin + (np.arange(max(k, 0)) + 0.5) * layer_height
 
 

@@ -6,6 +6,9 @@
     slices the averages of those and their standard deviations.
 (b) Two ways, against OpenCascade's exact section of the same model by each plane: distance
     from contour points to the section and from section points to the contours, in the plane.
+    Section points more than 2 eps inside the layer's material are left out of the second:
+    they are interior walls (a spout passing into a body, faces inside faces) that no print
+    has and that the outline of the union rightly omits.
 """
 
 from __future__ import annotations
@@ -49,13 +52,17 @@ class TwoSidedStatistics:
 class SurfaceDistance:
     """Distance from points to a model's surfaces, trims ignored (the paper's projection)."""
 
-    def __init__(self, model, grid=24):
+    def __init__(self, model, spacing=0.5):
         self.surfaces = model.surfaces
         nodes, owner = [], []
         for k, s in enumerate(self.surfaces):
+            # starting nodes about ``spacing`` apart, so that a large face is not missed
+            box = np.ptp(s.control.reshape(-1, 3), axis=0).max()
             su, sv = s.spans()
-            u = np.unique(np.concatenate([np.linspace(a, b, grid) for a, b in su]))
-            v = np.unique(np.concatenate([np.linspace(a, b, grid) for a, b in sv]))
+            nu = int(np.clip(box / spacing / len(su), 8, 200))
+            nv = int(np.clip(box / spacing / len(sv), 8, 200))
+            u = np.unique(np.concatenate([np.linspace(a, b, nu) for a, b in su]))
+            v = np.unique(np.concatenate([np.linspace(a, b, nv) for a, b in sv]))
             nodes.append(s.evaluate_grid(u, v).reshape(-1, 3))
             owner.append(np.full(len(u) * len(v), k))
         self.tree = cKDTree(np.concatenate(nodes))
@@ -112,7 +119,7 @@ def two_sided_statistics(result, shape, layers=None) -> TwoSidedStatistics:
         exact = exact_section(shape, layer.z)
         if not exact and not layer.contours:
             continue
-        c = compare_layer(layer, exact)
+        c = compare_layer(layer, exact, interior=2 * eps)
         rows.append((layer.z, c.max, 0.5 * (c.to_exact_mean + c.to_contours_mean)))
     arr = np.array([(m, a) for _, m, a in rows]).reshape(-1, 2)
     return TwoSidedStatistics(

@@ -63,8 +63,11 @@ class TwoSided:
         return max(self.to_exact_max, self.to_contours_max)
 
 
-def compare_layer(layer, exact_lines, step=0.005):
+def compare_layer(layer, exact_lines, step=0.005, interior=None):
     """Two-sided distances between a layer's fitted contours and the exact section.
+
+    ``interior`` (mm): section points deeper than this inside the layer's region are left
+    out of the section-to-contour distances (interior walls of overlapping bodies).
 
     Points every ``step`` on each side are measured against the other side densified to
     ``step / 10`` (the exact edges discretised within a deflection far below it), so the
@@ -80,6 +83,18 @@ def compare_layer(layer, exact_lines, step=0.005):
     curve_fine = np.vstack([densify(c.sample(spacing=step), fine) for c in layer.contours])
     exact = np.vstack([densify(e, step) if len(e) > 1 else e for e in exact_lines])
     exact_fine = np.vstack([densify(e, fine) if len(e) > 1 else e for e in exact_lines])
+    if interior is not None:
+        # walls inside the material (a spout passing into a body) are in the exact section
+        # but in no print: leave out section points deeper than ``interior`` inside the region
+        import shapely
+
+        from ..export.regions import layer_polygons
+
+        region = layer_polygons(layer, step / 10).buffer(-interior)
+        if not region.is_empty:
+            exact = exact[~shapely.contains_xy(region, exact[:, 0], exact[:, 1])]
+        if not len(exact):
+            exact = curve[:1]
     d1 = cKDTree(exact_fine).query(curve)[0]
     d2 = cKDTree(curve_fine).query(exact)[0]
     return TwoSided(layer.z, float(d1.max()), float(d1.mean()), float(d2.max()), float(d2.mean()))

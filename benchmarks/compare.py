@@ -106,7 +106,12 @@ def main():
     ap.add_argument("--jobs", type=int, default=0)
     ap.add_argument("--layer-height", type=float, default=0.1)
     ap.add_argument("--epsilon", type=float, default=0.05)
+    ap.add_argument("--tessellate", nargs=4, help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.tessellate:
+        src, sc, eps, path = a.tessellate
+        print(tessellate(src, float(sc), float(eps), Path(path)))
+        return
     have = {t: shutil.which(b) for t, b in (("slic3r", "slic3r"), ("prusa", "prusa-slicer"))}
     for t, b in have.items():
         if not b:
@@ -117,7 +122,11 @@ def main():
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             stl = tmp / f"{name}.stl"
-            tris = tessellate(source, scale, a.epsilon, stl)
+            # in a child process: the parent stays small, so that the tools' peak memory
+            # (from wait4, counted from the fork) is their own
+            out = subprocess.run([sys.executable, __file__, "--tessellate", source, str(scale), str(a.epsilon), str(stl)],
+                                 capture_output=True, text=True, check=True)
+            tris = int(out.stdout.strip().splitlines()[-1])
             tools = ["pointslice", "trimesh"]
             if have["slic3r"]:
                 tools.append("slic3r")

@@ -77,7 +77,7 @@ def test_paper_statistic_matches_the_analytic_distance(sphere_result):
     # the same curve samples, measured analytically: |distance from the centre - 20|
     per_layer = []
     for layer in sub.layers:
-        xy = np.vstack([c.sample(spacing=EPS) for c in layer.contours])
+        xy = np.vstack([c.sample(spacing=4 * EPS) for c in layer.contours])
         d = np.abs(np.linalg.norm(np.c_[xy, np.full(len(xy), layer.z)] - [0, 0, 20], axis=1) - 20)
         per_layer.append((d.min(), d.max(), d.mean()))
     mins, maxs, means = map(np.array, zip(*per_layer))

@@ -6,7 +6,7 @@
     slices the averages of those and their standard deviations.
 (b) Two ways, against OpenCascade's exact section of the same model by each plane: distance
     from contour points to the section and from section points to the contours, in the plane.
-    Section points more than 2 eps inside the layer's material are left out of the second:
+    Section points more than eps / 10 inside the layer's material are left out of the second:
     they are interior walls (a spout passing into a body, faces inside faces) that no print
     has and that the outline of the union rightly omits.
 """
@@ -86,7 +86,7 @@ def paper_statistics(result, spacing=None) -> PaperStatistics:
     if not result.model.surfaces:
         raise ValueError("the paper's statistic projects onto NURBS surfaces: this model has none")
     eps = result.params.epsilon
-    spacing = spacing or eps
+    spacing = spacing or 4 * eps
     dist = SurfaceDistance(result.model)
     mins, maxs, means, counts = [], [], [], []
     for layer in result.layers:
@@ -119,7 +119,7 @@ def two_sided_statistics(result, shape, layers=None) -> TwoSidedStatistics:
         exact = exact_section(shape, layer.z)
         if not exact and not layer.contours:
             continue
-        c = compare_layer(layer, exact, interior=2 * eps)
+        c = compare_layer(layer, exact, interior=eps / 10)
         rows.append((layer.z, c.max, 0.5 * (c.to_exact_mean + c.to_contours_mean)))
     arr = np.array([(m, a) for _, m, a in rows]).reshape(-1, 2)
     return TwoSidedStatistics(

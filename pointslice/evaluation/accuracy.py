@@ -1,6 +1,6 @@
 """Accuracy of sliced contours: the paper's Section 8 statistic, and a two-sided exact check.
 
-(a) The paper's statistic, one way: every fitted curve is sampled densely and each sample is
+(a) The paper's statistic, one way: every fitted curve is sampled every 4 eps and each sample is
     projected onto the model's surfaces (Gauss-Newton on the NURBS, started from the nearest
     point of a parameter grid); per slice the minimum, maximum and mean distance; over the
     slices the averages of those and their standard deviations.

@@ -14,8 +14,8 @@ if not MODELS.is_dir():
 pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
 pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
+from pointslice.evaluation.accuracy import placed_file_shape  # noqa: E402
 from pointslice.evaluation.exact import compare_layer, exact_section, unexplained  # noqa: E402
-from pointslice.model.occ import read_shape  # noqa: E402
 
 EPS = 0.05
 KNOWN = pytest.mark.xfail(
@@ -26,18 +26,8 @@ KNOWN = pytest.mark.xfail(
 
 
 def placed_shape(path, result):
-    """The file's shape moved the way pointslice placed it (scale, then translate)."""
-    from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
-    from OCP.gp import gp_Trsf, gp_Vec
-
-    shape = read_shape(path)
-    if result.model.scale != 1.0:
-        t = gp_Trsf()
-        t.SetScaleFactor(result.model.scale)
-        shape = BRepBuilderAPI_Transform(shape, t, True).Shape()
-    t = gp_Trsf()
-    t.SetTranslation(gp_Vec(*map(float, result.model.translate)))
-    return BRepBuilderAPI_Transform(shape, t, True).Shape()
+    """The file's shape moved the way pointslice placed the model (scale, then translate)."""
+    return placed_file_shape(result)
 
 
 def need(name):

@@ -129,3 +129,32 @@ def test_corrupt_files_give_one_clear_line(tmp_path, capsys, name, content, word
     assert rc == 2, err
     assert words in err and "Traceback" not in err
     assert not (tmp_path / "out" / "layers.json").exists()
+
+
+def test_motor_mesh_with_defects_has_no_empty_layer():
+    pytest.importorskip("trimesh", reason="needs the mesh extra")
+    path = MODELS / "motor_defective.stl"
+    if not path.exists():
+        pytest.skip(f"{path} not present")
+    res = slice_model(str(path), layer_height=10.0, epsilon=0.25, jobs=2)
+    assert len(res.layers) == 19
+    for layer in res.layers:
+        assert layer.contours, layer.index
+
+
+def test_scans_slice_at_the_epsilon_they_support():
+    from pointslice.api import cloud_epsilon
+
+    for name, units in (("tum_rabbit.vtk", None), ("milk_kinect.pcd", "m")):
+        path = MODELS / name
+        if not path.exists():
+            pytest.skip(f"{path} not present")
+        m = load_model(path, units=units)
+        eps = cloud_epsilon(m.points)
+        res = slice_model(str(path), units=units, layer_height=2 * eps, epsilon=eps, jobs=1)
+        assert not any("too sparse" in w for w in res.warnings)
+        inner = res.layers[2:-2]
+        assert sum(bool(layer.contours) for layer in inner) >= 0.9 * len(inner), name
+    # and the same scan at too fine an eps says so, with the measured spacing
+    res = slice_model(str(MODELS / "tum_rabbit.vtk"), layer_height=5.0, epsilon=0.05, jobs=1)
+    assert any("too sparse" in w and "spacing" in w for w in res.warnings)

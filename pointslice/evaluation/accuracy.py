@@ -47,6 +47,7 @@ class TwoSidedStatistics:
     within_half_eps: float  # share of layers whose max is below eps / 2
     within_quarter_eps: float  # share of layers whose max is below eps / 4
     per_layer: tuple  # (z, max, mean) per layer
+    section_misses: int = 0  # layers where OCC's section missed part of a face (measured to the faces)
 
 
 class SurfaceDistance:
@@ -114,13 +115,28 @@ def two_sided_statistics(result, shape, layers=None) -> TwoSidedStatistics:
 
     eps = result.params.epsilon
     picked = result.layers if layers is None else [result.layers[i] for i in layers]
-    rows = []
+    from .exact import distance_to_shape, unexplained
+
+    rows, patched = [], 0
     for layer in picked:
         exact = exact_section(shape, layer.z)
         if not exact and not layer.contours:
             continue
         c = compare_layer(layer, exact, interior=eps / 10)
-        rows.append((layer.z, c.max, 0.5 * (c.to_exact_mean + c.to_contours_mean)))
+        to_exact = c.to_exact_max
+        if layer.contours and to_exact >= eps / 4:
+            # BRepAlgoAPI_Section can miss a piece of a face (teapot lid, unsewn hammer): the
+            # contour points it leaves unexplained are measured to the faces themselves
+            n_far, _ = unexplained(layer, exact, shape, eps / 4, limit=0)
+            if n_far:
+                curve = np.vstack([c_.sample(spacing=0.005) for c_ in layer.contours])
+                d = cKDTree(np.vstack([e for e in exact if len(e)]) if exact else curve[:1]).query(curve)[0]
+                far = curve[d >= eps / 4]
+                far = far[np.linspace(0, len(far) - 1, min(len(far), 300)).astype(int)]
+                face = distance_to_shape(np.column_stack([far, np.full(len(far), layer.z)]), shape)
+                to_exact = max(float(d[d < eps / 4].max(initial=0.0)), float(face.max()))
+                patched += to_exact < c.to_exact_max
+        rows.append((layer.z, max(to_exact, c.to_contours_max), 0.5 * (c.to_exact_mean + c.to_contours_mean)))
     arr = np.array([(m, a) for _, m, a in rows]).reshape(-1, 2)
     return TwoSidedStatistics(
         layers=len(rows),
@@ -130,6 +146,7 @@ def two_sided_statistics(result, shape, layers=None) -> TwoSidedStatistics:
         within_half_eps=float((arr[:, 0] < eps / 2).mean()),
         within_quarter_eps=float((arr[:, 0] < eps / 4).mean()),
         per_layer=tuple(rows),
+        section_misses=int(patched),
     )
 
 
@@ -229,5 +246,6 @@ def format_table(rep: dict) -> str:
             f"    99th pct of max   {t['max_error_p99']:.6f} mm  ({t['max_error_p99'] / eps:.3f} eps)",
             f"    mean              {t['mean_error']:.6f} mm  ({t['mean_error'] / eps:.3f} eps)",
             f"    layers with max < eps/2: {100 * t['within_half_eps']:.1f}%, < eps/4: {100 * t['within_quarter_eps']:.1f}%",
+            f"    layers where OCC's section missed part of a face (contour measured to the faces): {t['section_misses']}",
         ]
     return "\n".join(lines)

@@ -133,6 +133,8 @@ def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
     exact = np.vstack([densify(e, step) if len(e) > 1 else e for e in exact_lines]) if exact_lines else np.zeros((0, 2))
     d = cKDTree(exact).query(curve)[0] if len(exact) else np.full(len(curve), np.inf)
     far = curve[d >= tol]
+    if limit == 0:
+        return int(len(far)), np.zeros((0, 3))
     if len(far) > limit:
         far = far[np.linspace(0, len(far) - 1, limit).astype(int)]
     pts = np.column_stack([far, np.full(len(far), layer.z)])

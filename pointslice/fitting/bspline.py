@@ -304,11 +304,10 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         a, t = _design(u, base, degree, mode, corner_u)
         c = _solve(a, q, mode == "periodic")
         err = np.linalg.norm(a @ c - q, axis=1)
-        if err.max() <= tolerance:
-            # between samples too: the curve at mid-parameters against the chord between them
-            # (catches a swing out of a span that its samples alone would not show); only
-            # once the samples pass, since a failing round is refined anyway
-            err = np.maximum(err, _between_error(t, c, degree, mode, u, q, total))
+        # between samples too: the curve at mid-parameters against the chord between them
+        # (catches a swing out of a span that its samples alone would not show)
+        mid_err = _between_error(t, c, degree, mode, u, q, total)
+        err = np.maximum(err, mid_err)
         worst = float(err.max())
         if best is None or worst < best[0]:
             best = (worst, t, c)
@@ -321,8 +320,6 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         if len(base) - 1 > len(q) // 4:
             break
     worst, t, c = best
-    if worst > tolerance:  # the best of failing rounds: check it between samples too
-        worst = max(worst, float(_between_error(t, c, degree, mode, u, q, total).max()))
     if worst <= max(tolerance, hard_tolerance or 0.0):
         if mode == "periodic":
             c = np.vstack([c, c[:degree]])

@@ -124,6 +124,7 @@ def two_sided_statistics(result, shape, layers=None) -> TwoSidedStatistics:
             continue
         c = compare_layer(layer, exact, interior=eps / 10)
         to_exact = c.to_exact_max
+        mean_exact = c.to_exact_mean
         if layer.contours and to_exact >= eps / 4:
             # BRepAlgoAPI_Section can miss a piece of a face (teapot lid, unsewn hammer): the
             # contour points it leaves unexplained are measured to the faces themselves
@@ -134,9 +135,12 @@ def two_sided_statistics(result, shape, layers=None) -> TwoSidedStatistics:
                 far = curve[d >= eps / 4]
                 far = far[np.linspace(0, len(far) - 1, min(len(far), 300)).astype(int)]
                 face = distance_to_shape(np.column_stack([far, np.full(len(far), layer.z)]), shape)
-                to_exact = max(float(d[d < eps / 4].max(initial=0.0)), float(face.max()))
+                near = d[d < eps / 4]
+                to_exact = max(float(near.max(initial=0.0)), float(face.max()))
+                # the mean too: near points as measured, far ones by their distance to the faces
+                mean_exact = (near.sum() + face.mean() * (len(d) - len(near))) / len(d)
                 patched += to_exact < c.to_exact_max
-        rows.append((layer.z, max(to_exact, c.to_contours_max), 0.5 * (c.to_exact_mean + c.to_contours_mean)))
+        rows.append((layer.z, max(to_exact, c.to_contours_max), 0.5 * (mean_exact + c.to_contours_mean)))
     arr = np.array([(m, a) for _, m, a in rows]).reshape(-1, 2)
     return TwoSidedStatistics(
         layers=len(rows),

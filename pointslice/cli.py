@@ -11,8 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import PointsliceError
+from .model import UNITS
 
 EXIT_BAD_INPUT = 2
+UNIT_NAMES = list(UNITS)
 
 
 def _positive(name):
@@ -274,6 +276,17 @@ def cmd_figures(args):
     return 0
 
 
+def _slicing_options(p):
+    """The model and slicing options that ``accuracy`` and ``figures`` share."""
+    p.add_argument("model", nargs="?", default="teapot")
+    p.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1)
+    p.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05)
+    p.add_argument("--refine", default="plane", choices=["plane", "none"])
+    p.add_argument("--scale", type=_positive("--scale"), default=1.0)
+    p.add_argument("--units", choices=UNIT_NAMES)
+    p.add_argument("--jobs", type=int, default=0)
+
+
 def build_parser():
     ap = argparse.ArgumentParser(
         prog="pointslice",
@@ -301,7 +314,7 @@ def build_parser():
     s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")
-    s.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"],
+    s.add_argument("--units", choices=UNIT_NAMES,
                    help="unit of the file's coordinates, overriding the file's own")
     s.add_argument("--format", metavar="A,B,...",
                    help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm (or all)")
@@ -316,30 +329,18 @@ def build_parser():
     i.add_argument("model", nargs="?", default="teapot")
     i.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05, help="eps for the point estimate")
     i.add_argument("--scale", type=_positive("--scale"), default=1.0)
-    i.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"])
+    i.add_argument("--units", choices=UNIT_NAMES)
     i.set_defaults(func=cmd_info)
     a = sub.add_parser("accuracy", help="the paper's accuracy table and a two-sided check against the exact section")
-    a.add_argument("model", nargs="?", default="teapot")
-    a.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1)
-    a.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05)
-    a.add_argument("--refine", default="plane", choices=["plane", "none"])
-    a.add_argument("--scale", type=_positive("--scale"), default=1.0)
-    a.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"])
-    a.add_argument("--jobs", type=int, default=0)
+    _slicing_options(a)
     a.add_argument("--layers", type=int, default=0, help="check this many layers, evenly spread, against the exact section (default all)")
     a.add_argument("--no-exact", action="store_true", help="skip the OpenCascade check")
     a.add_argument("--json", help="also write the numbers to this file")
     a.set_defaults(func=cmd_accuracy)
     g = sub.add_parser("figures", help="the paper's figures (cells, curves, boundary, fit, steps, 3-D stack, errors)")
-    g.add_argument("model", nargs="?", default="teapot")
+    _slicing_options(g)
     g.add_argument("-o", "--output", default="figures")
     g.add_argument("--layers", type=_layers, metavar="I,J,...", help="layers to draw (default three over the height)")
-    g.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1)
-    g.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05)
-    g.add_argument("--refine", default="plane", choices=["plane", "none"])
-    g.add_argument("--scale", type=_positive("--scale"), default=1.0)
-    g.add_argument("--units", choices=["mm", "cm", "m", "in", "ft", "um"])
-    g.add_argument("--jobs", type=int, default=0)
     g.set_defaults(func=cmd_figures)
     return ap
 

@@ -54,8 +54,7 @@ def _bridge(xy, chain, drop, closed, side=4):
     edges = np.diff(np.r_[0, drop.astype(np.int8), 0])
     starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
     if closed and drop[0] and drop[-1] and len(starts) > 1:  # a run wrapping around the end
-        starts, ends = starts[1:], ends[1:]
-        ends[-1] = ends[-1]  # the wrapped run is left to plain dropping
+        starts, ends = starts[1:], ends[1:]  # the wrapped run is left to plain dropping
     for a, b in zip(starts, ends):
         idx_before = np.arange(a - side, a)
         idx_after = np.arange(b, b + side)

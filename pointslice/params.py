@@ -56,7 +56,7 @@ class SliceParams:
     corner_angle: float = 40.0
     close_gaps: float = 0.0
     jobs: int = 0
-    chunk_points: int = 2_000_000
+    chunk_points: int = 500_000
     debug_layers: tuple = ()
 
     def __post_init__(self):

@@ -30,6 +30,7 @@ from ..model import Model, Surface
 NODES_PER_SUBPATCH = 32
 MAX_SPLIT = 512
 PRESPLIT = 4
+BEZIER_BLOCK = 4096  # rectangles per evaluation block
 
 
 def bernstein(s, degree):
@@ -55,6 +56,10 @@ def bezier_control(surface: Surface, rects):
     """
     p, q = surface.degree
     rects = np.asarray(rects, dtype=np.float64)
+    if len(rects) > BEZIER_BLOCK:
+        # evaluation's sparse intermediates cost ~1 kB a point: keep them to one block
+        return np.concatenate([bezier_control(surface, rects[i:i + BEZIER_BLOCK])
+                               for i in range(0, len(rects), BEZIER_BLOCK)])
     su = np.linspace(0, 1, p + 1)
     sv = np.linspace(0, 1, q + 1)
     u = rects[:, 0:1] + su[None, :] * (rects[:, 1:2] - rects[:, 0:1])  # (r, p+1)

@@ -100,6 +100,32 @@ def _init(model, plan, params, grid, z):
     _STATE.update(model=model, plan=plan, params=params, grid=grid, z=z)
 
 
+def _by_layer(pts, planes, lam, eps):
+    """Points grouped into buckets of one layer height, and each plane's candidate range.
+
+    A bucketed (radix) sort of small integers instead of a sort on z: within a bucket the
+    points stay in sampling order. Plane i's slab [z_i - eps, z_i + eps) lies within the
+    returned range; one bucket either side absorbs the rounding of the bucket index.
+
+    Returns
+    -------
+    pts : (n, 3) float64
+        Reordered.
+    bounds : (k, 2) int64
+        [a, b) into ``pts`` for each plane.
+    """
+    # buckets a slab reaches beyond its own (none while eps <= lambda / 2)
+    eps_buckets = max(0, int(np.ceil((eps - lam / 2) / lam - 1e-9)))
+    base = planes[0] - lam / 2
+    nb = len(planes) + 2
+    b = np.clip(np.floor((pts[:, 2] - base) / lam), -1, nb - 2).astype(np.int64) + 1
+    order = np.argsort(b.astype(np.int16) if nb < 2**15 else b, kind="stable")
+    starts = np.searchsorted(b[order], np.arange(nb + 1))
+    i = np.arange(len(planes)) + 1  # plane i's own bucket
+    bounds = np.stack([starts[np.maximum(i - 1 - eps_buckets, 0)], starts[np.minimum(i + 2 + eps_buckets, nb)]], axis=1)
+    return pts[order], bounds
+
+
 def _run_chunk(span):
     st = _STATE
     params: SliceParams = st["params"]
@@ -108,14 +134,17 @@ def _run_chunk(span):
     times = StageTimes()
     lo, hi = span
     t0 = time.perf_counter()
-    pts = sample(st["model"], st["plan"], z[lo] - eps, z[hi - 1] + eps)
+    pts = sample(st["model"], st["plan"], z[lo] - eps, z[hi - 1] + eps, sort=False)
+    pts, bounds = _by_layer(pts, z[lo:hi], params.layer_height, eps)
     times.sampling += time.perf_counter() - t0
     zs = pts[:, 2]
     layers, debug = [], {}
     for i in range(lo, hi):
-        a, b = np.searchsorted(zs, [z[i] - eps, z[i] + eps], side="left")
+        a, b = bounds[i - lo]
+        slab = pts[a:b]
+        inside = (zs[a:b] >= z[i] - eps) & (zs[a:b] < z[i] + eps)
         layer, dbg = slice_layer(
-            pts[a:b], z[i], i, st["grid"], refine_mode=params.refine.value,
+            slab if inside.all() else slab[inside], z[i], i, st["grid"], refine_mode=params.refine.value,
             tolerance=params.tolerance, degree=params.degree, corner_angle=params.corner_angle, close_gaps=params.close_gaps, times=times,
             debug=i in params.debug_layers,
         )
@@ -126,10 +155,13 @@ def _run_chunk(span):
 
 
 def _warm_up():
-    """Compile (or load from cache) the numba kernel before workers fork."""
+    """Compile (or load from cache) the numba kernels before workers fork."""
     from .slicing.boundary import trace_outer
+    from .slicing.refine import _refine_kernel
 
     trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
+    _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, 10)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
+                   np.zeros((0, 2)), np.zeros(0, bool))
 
 
 def cloud_epsilon(points):

@@ -156,3 +156,25 @@ def test_flat_face_exactly_on_a_slicing_plane():
         (c,) = other.contours
         rad = 10.0 if other.z < 5.05 else 5.0
         assert np.abs(radial_errors(c, (0, 0), rad)).max() < EPS
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.02, 0.4), st.floats(0.05, 0.5), st.integers(1, 30), st.integers(0, 2**32 - 1))
+def test_layer_buckets_hold_every_slab_point(lam, eps_ratio, k, seed):
+    # the bucketed grouping must give each plane exactly the points within its slab
+    from pointslice.api import _by_layer
+
+    eps = eps_ratio * lam * 2
+    rng = np.random.default_rng(seed)
+    planes = 3.0 + (np.arange(k) + 0.5) * lam
+    pts = rng.uniform([0, 0, planes[0] - eps], [1, 1, planes[-1] + eps], size=(2000, 3))
+    # points on the slab edges, where the bucket index rounds either way
+    edge = np.repeat(planes, 4) + np.tile([-eps, eps, 0, -eps * (1 - 1e-15)], k)
+    pts[: len(edge), 2] = edge
+    out, bounds = _by_layer(pts, planes, lam, eps)
+    assert sorted(map(tuple, out)) == sorted(map(tuple, pts))
+    for zi, (a, b) in zip(planes, bounds):
+        zz = out[a:b, 2]
+        got = np.sort(zz[(zz >= zi - eps) & (zz < zi + eps)])
+        want = np.sort(pts[(pts[:, 2] >= zi - eps) & (pts[:, 2] < zi + eps), 2])
+        assert np.array_equal(got, want)

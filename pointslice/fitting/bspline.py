@@ -23,11 +23,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
+from numba import njit
 from scipy.interpolate import BSpline
 from scipy.sparse.linalg import spsolve
 
+from ..model.surface import basis_rows
+
 MAX_ROUNDS = 30
+DENSE_MAX = 300  # control points up to which the normal equations are solved dense
 SMOOTH = 4  # cells over which the chain is smoothed to measure turning
 TURN_PER_SPAN = np.pi / 8
 MAX_SAMPLES_PER_SPAN = 400
@@ -187,7 +192,8 @@ def _between_error(t, c, degree, mode, u, q, total):
     else:
         u2, q2 = u, q
     um = 0.5 * (u2[:-1] + u2[1:])
-    pm = BSpline(t, ctrl, degree)(um)
+    vals, first = basis_rows(um, t, degree)
+    pm = _apply(vals, first[:, None] + np.arange(degree + 1), ctrl)
     a, b = q2[:-1], q2[1:]
     ab = b - a
     s = np.clip(np.einsum("ij,ij->i", pm - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
@@ -199,45 +205,109 @@ def _between_error(t, c, degree, mode, u, q, total):
 
 
 def _design(u, base, degree, mode, corner_u=()):
-    """Sparse design matrix and full knot vector for base knots ``base``.
+    """Design matrix rows and full knot vector for base knots ``base``.
 
     ``mode``: "periodic" (closed, smooth), "open" (clamped), or "loop" (clamped, starting and
     ending at a corner, first and last control points shared so that it closes). Interior
     corners get knots of multiplicity ``degree``: the curve keeps them sharp (C0).
+
+    Returns
+    -------
+    vals, cols : (m, degree + 1) float64, int64
+        Each sample's nonzero basis values and their control point indices.
+    n : int
+        Control points solved for.
+    t : float64 array
+        Knots.
     """
+    span = np.arange(degree + 1)
     if mode == "periodic":
         n = len(base) - 1
         total = base[-1]
         t = np.r_[base[n - degree : n] - total, base, base[1 : degree + 1] + total]
-        a = BSpline.design_matrix(u, t, degree).tocoo()
-        return sp.csr_array((a.data, (a.row, a.col % n)), shape=(len(u), n)), t
+        vals, first = basis_rows(u, t, degree)
+        return vals, (first[:, None] + span) % n, n, t
     t = np.sort(np.r_[[base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1)])
-    a = BSpline.design_matrix(np.clip(u, base[0], base[-1]), t, degree).tocoo()
+    vals, first = basis_rows(np.clip(u, base[0], base[-1]), t, degree)
     n = len(t) - degree - 1
+    cols = first[:, None] + span
     if mode == "loop":
-        col = np.where(a.col == n - 1, 0, a.col)
-        return sp.csr_array((a.data, (a.row, col)), shape=(len(u), n - 1)), t
-    return a.tocsr(), t
+        return vals, np.where(cols == n - 1, 0, cols), n - 1, t
+    return vals, cols, n, t
 
 
-def _solve(a, q, closed):
+@njit(cache=True)
+def _normal_kernel(vals, cols, q, n):
+    """Dense A^T A (n, n) and A^T q from the design rows: a scatter-add, one pass."""
+    ata = np.zeros((n, n))
+    atq = np.zeros((n, q.shape[1]))
+    for r in range(vals.shape[0]):
+        for i in range(vals.shape[1]):
+            ci, vi = cols[r, i], vals[r, i]
+            for d in range(q.shape[1]):
+                atq[ci, d] += vi * q[r, d]
+            for j in range(vals.shape[1]):
+                ata[ci, cols[r, j]] += vi * vals[r, j]
+    return ata, atq
+
+
+@njit(cache=True)
+def _apply(vals, cols, c):
+    """(m, d) float64: the curve at the samples, A @ c from the design rows."""
+    out = np.zeros((vals.shape[0], c.shape[1]))
+    for r in range(vals.shape[0]):
+        for i in range(vals.shape[1]):
+            for d in range(c.shape[1]):
+                out[r, d] += vals[r, i] * c[cols[r, i], d]
+    return out
+
+
+@njit(cache=True)
+def _add_penalty(ata, closed, scale, ridge):
+    """ata += scale D^T D + ridge I, D the control polygon's second differences."""
+    n = ata.shape[0]
+    w = (1.0, -2.0, 1.0)
+    for i in range(n if closed else n - 2):
+        for a in range(3):
+            for b in range(3):
+                ata[(i + a) % n, (i + b) % n] += scale * w[a] * w[b]
+    for i in range(n):
+        ata[i, i] += ridge
+
+
+def _penalty(n, closed):
+    """(n, n) second-difference penalty D^T D on the control polygon."""
+    i = np.arange(n if closed else n - 2)
+    idx = np.stack([i, i + 1, i + 2], axis=1) % n
+    w = np.array([1.0, -2.0, 1.0])
+    rows = np.repeat(idx, 3, axis=1).ravel()
+    cols = np.tile(idx, (1, 3)).ravel()
+    return sp.csr_array((np.tile(np.outer(w, w).ravel(), len(i)), (rows, cols)), shape=(n, n))
+
+
+def _solve(vals, cols, n, q, closed):
     """Least squares with a faint second-difference penalty on the control polygon.
 
     The penalty (1e-6 of the data term's scale) changes nothing where a span holds data, but
-    keeps a span with too few samples from swinging out between them.
+    keeps a span with too few samples from swinging out between them. Most curves have tens
+    of control points: their normal equations are assembled by a compiled scatter-add and
+    solved dense (Cholesky), where scipy.sparse's per-call overhead was most of the fit's time;
+    above DENSE_MAX unknowns, sparse LU.
     """
+    if n <= DENSE_MAX:
+        ata, atq = _normal_kernel(vals, cols, q, n)
+        diag = np.diagonal(ata)
+        _add_penalty(ata, closed, 1e-6 * diag.mean() if n >= 3 else 0.0, 1e-12 * max(diag.max(), 1e-300))
+        try:
+            return scipy.linalg.cho_solve(scipy.linalg.cho_factor(ata, check_finite=False), atq, check_finite=False)
+        except np.linalg.LinAlgError:
+            return np.linalg.lstsq(ata, atq, rcond=None)[0]
+    m, k1 = vals.shape
+    a = sp.csr_array((vals.ravel(), cols.ravel(), np.arange(0, m * k1 + 1, k1)), shape=(m, n))
     ata = (a.T @ a).tocsc()
-    n = ata.shape[0]
-    if n >= 3:
-        i = np.arange(n if closed else n - 2)
-        rows = np.repeat(i, 3)
-        cols = (np.stack([i, i + 1, i + 2], axis=1) % n).ravel()
-        vals = np.tile([1.0, -2.0, 1.0], len(i))
-        d = sp.csr_array((vals, (rows, cols)), shape=(len(i), n))
-        ata = ata + (d.T @ d).tocsc() * (1e-6 * ata.diagonal().mean())
+    ata = ata + (_penalty(n, closed).tocsc() * (1e-6 * ata.diagonal().mean()))
     ata = ata + sp.identity(n, format="csc") * (1e-12 * max(ata.diagonal().max(), 1e-300))
-    c = spsolve(ata, a.T @ q)
-    return np.asarray(c).reshape(-1, q.shape[1])
+    return np.asarray(spsolve(ata, a.T @ q)).reshape(-1, q.shape[1])
 
 
 def _polyline(q, closed, n):
@@ -301,9 +371,9 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     base = np.unique(np.r_[_complexity_knots(q, u, total, mode == "periodic", None), corner_u])
     best = None
     for _ in range(MAX_ROUNDS):
-        a, t = _design(u, base, degree, mode, corner_u)
-        c = _solve(a, q, mode == "periodic")
-        err = np.linalg.norm(a @ c - q, axis=1)
+        vals, cols, n, t = _design(u, base, degree, mode, corner_u)
+        c = _solve(vals, cols, n, q, mode == "periodic")
+        err = np.linalg.norm(_apply(vals, cols, c) - q, axis=1)
         # between samples too: the curve at mid-parameters against the chord between them
         # (catches a swing out of a span that its samples alone would not show)
         mid_err = _between_error(t, c, degree, mode, u, q, total)

@@ -16,9 +16,57 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 from scipy.interpolate import BSpline
 
 from ..errors import ModelError
+
+
+@njit(cache=True)
+def basis_rows(u, t, k, span=None):
+    """Nonzero B-spline basis values at each parameter (Cox-de Boor, The NURBS Book A2.2).
+
+    Parameters
+    ----------
+    u : (m,) float64
+    t : float64 array
+        Knots.
+    k : int
+        Degree.
+    span : (m,) int64, optional
+        The knot span (t[s] <= u < t[s + 1]) whose polynomial piece to evaluate; by default
+        the one containing u, with u outside the knots on the first or last span (as scipy's
+        ``design_matrix``). Forcing it evaluates a span's piece at its own end knot.
+
+    Returns
+    -------
+    vals : (m, k + 1) float64
+    first : (m,) int64
+        Index of each row's first basis function.
+    """
+    m, nt = len(u), len(t)
+    vals = np.empty((m, k + 1))
+    first = np.empty(m, np.int64)
+    left = np.empty(k + 1)
+    right = np.empty(k + 1)
+    for r in range(m):
+        x = u[r]
+        if span is None:
+            s = min(max(np.searchsorted(t, x, side="right") - 1, k), nt - k - 2)
+        else:
+            s = span[r]
+        vals[r, 0] = 1.0
+        for j in range(1, k + 1):
+            left[j] = x - t[s + 1 - j]
+            right[j] = t[s + j] - x
+            saved = 0.0
+            for i in range(j):
+                temp = vals[r, i] / (right[i + 1] + left[j - i])
+                vals[r, i] = saved + right[i + 1] * temp
+                saved = left[j - i] * temp
+            vals[r, j] = saved
+        first[r] = s - k
+    return vals, first
 
 
 def basis_matrix(x, knots, degree, deriv=0):

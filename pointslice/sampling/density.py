@@ -25,6 +25,7 @@ from math import comb
 import numpy as np
 
 from ..model import Model, Surface
+from ..model.surface import basis_rows
 
 #: Target count of grid nodes along each direction of a sub-patch.
 NODES_PER_SUBPATCH = 32
@@ -57,19 +58,28 @@ def bezier_control(surface: Surface, rects):
     p, q = surface.degree
     rects = np.asarray(rects, dtype=np.float64)
     if len(rects) > BEZIER_BLOCK:
-        # evaluation's sparse intermediates cost ~1 kB a point: keep them to one block
+        # keeps the (r, p+1, q+1, 4) intermediates to one block
         return np.concatenate([bezier_control(surface, rects[i:i + BEZIER_BLOCK])
                                for i in range(0, len(rects), BEZIER_BLOCK)])
     su = np.linspace(0, 1, p + 1)
     sv = np.linspace(0, 1, q + 1)
+    r = len(rects)
     u = rects[:, 0:1] + su[None, :] * (rects[:, 1:2] - rects[:, 0:1])  # (r, p+1)
     v = rects[:, 2:3] + sv[None, :] * (rects[:, 3:4] - rects[:, 2:3])  # (r, q+1)
-    uu = np.broadcast_to(u[:, :, None], (len(rects), p + 1, q + 1)).ravel()
-    vv = np.broadcast_to(v[:, None, :], (len(rects), p + 1, q + 1)).ravel()
-    vals = surface.evaluate_homogeneous(uu, vv).reshape(len(rects), p + 1, q + 1, 4)
-    ainv_u = np.linalg.inv(bernstein(su, p))
-    ainv_v = np.linalg.inv(bernstein(sv, q))
-    return np.einsum("ai,rijc,bj->rabc", ainv_u, vals, ainv_v)
+    # each rectangle lies in one knot span: evaluate that span's polynomial piece at its
+    # nodes (its right end included), times the span's (p+1) x (q+1) block of the net
+    ku, kv = surface.knots_u, surface.knots_v
+    iu = np.clip(np.searchsorted(ku, 0.5 * (rects[:, 0] + rects[:, 1]), side="right") - 1, p, len(ku) - p - 2)
+    iv = np.clip(np.searchsorted(kv, 0.5 * (rects[:, 2] + rects[:, 3]), side="right") - 1, q, len(kv) - q - 2)
+    nu = basis_rows(u.ravel(), ku, p, np.repeat(iu, p + 1))[0].reshape(r, p + 1, p + 1)
+    nv = basis_rows(v.ravel(), kv, q, np.repeat(iv, q + 1))[0].reshape(r, q + 1, q + 1)
+    # to Bezier control points: the inverse Bernstein matrices on the node side
+    mu = np.linalg.inv(bernstein(su, p)) @ nu  # (r, p+1, p+1)
+    mv = np.linalg.inv(bernstein(sv, q)) @ nv
+    pw = surface.homogeneous
+    block = pw[(iu[:, None] - p + np.arange(p + 1))[:, :, None], (iv[:, None] - q + np.arange(q + 1))[:, None, :]]
+    h = np.matmul(mu, block.reshape(r, p + 1, -1)).reshape(r, p + 1, q + 1, 4)
+    return np.matmul(mv[:, None], h).reshape(r, p + 1, q + 1, 4)
 
 
 def derivative_bounds(control):
@@ -395,7 +405,14 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
     return SamplingPlan(spacing=float(spacing), patches=tuple(sets), triangles=tri, cloud=cloud)
 
 
-def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
+def _bernstein_cached(cache, n, degree):
+    key = (degree, int(n))
+    if key not in cache:
+        cache[key] = bernstein(np.linspace(0, 1, n), degree)
+    return cache[key]
+
+
+def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True):
     """Sample the sub-patches that reach [zlo, zhi] and keep the points inside it.
 
     Parameters
@@ -403,11 +420,12 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
     model : Model
     plan : SamplingPlan
     zlo, zhi : float
+    sort : bool
+        Sort the points by z (otherwise they come patch by patch).
 
     Returns
     -------
     (n, 3) float64
-        Points sorted by z.
     """
     chunks = []
     cache = {}
@@ -421,23 +439,28 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
         if ps.edge_points is not None and len(ps.edge_points):
             ez = ps.edge_points[:, 2]
             chunks.append(ps.edge_points[(ez >= zlo) & (ez <= zhi)])
-        for r in sel:
-            a, b = ps.nodes[r]
-            key = (p, a)
-            if key not in cache:
-                cache[key] = bernstein(np.linspace(0, 1, a), p)
-            bs = cache[key]
-            key = (q, b)
-            if key not in cache:
-                cache[key] = bernstein(np.linspace(0, 1, b), q)
-            bt = cache[key]
-            # (a, p+1) @ (p+1, 4 (q+1)) then (4 a, q+1) @ (q+1, b): two plain matmuls
-            h = bs @ ps.control[r].transpose(0, 2, 1).reshape(p + 1, -1)
-            h = (h.reshape(a * 4, q + 1) @ bt.T).reshape(a, 4, b)
-            pts = (h[:, :3] / h[:, 3:]).transpose(0, 2, 1).reshape(-1, 3)
-            if ps.trim_state is not None and ps.trim_state[r] == 2:
-                pts = pts[_inside_region(ps.region, ps.rects[r], a, b)]
-            chunks.append(pts)
+        if not len(sel):
+            continue
+        # sub-patches with the same grid size are evaluated together: two batched matmuls,
+        # (a, p+1) @ (p+1, (q+1) 4) and then (4, q+1) @ (q+1, b), per group
+        nodes = ps.nodes[sel]
+        sizes, group = np.unique(nodes, axis=0, return_inverse=True)
+        for gi, (a, b) in enumerate(sizes):
+            rs = sel[group.ravel() == gi]
+            bs = _bernstein_cached(cache, a, p)
+            bt = _bernstein_cached(cache, b, q)
+            h = np.matmul(bs, ps.control[rs].reshape(len(rs), p + 1, -1))  # (g, a, (q+1) 4)
+            h = np.matmul(h.reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
+            pts = (h[:, :, :3] / h[:, :, 3:]).transpose(0, 1, 3, 2).reshape(len(rs), a * b, 3)
+            if ps.trim_state is not None:
+                cut = ps.trim_state[rs] == 2
+                if cut.any():
+                    keep = np.ones((len(rs), a * b), bool)
+                    for j in np.nonzero(cut)[0]:
+                        keep[j] = _inside_region(ps.region, ps.rects[rs[j]], a, b)
+                    chunks.append(pts[keep])
+                    continue
+            chunks.append(pts.reshape(-1, 3))
     ts = plan.triangles
     if ts is not None:
         sel = np.nonzero((ts.zrange[:, 1] >= zlo) & (ts.zrange[:, 0] <= zhi))[0]
@@ -449,7 +472,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf):
     pts = np.concatenate(chunks) if chunks else np.empty((0, 3))
     keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
     pts = pts[keep]
-    return pts[np.argsort(pts[:, 2], kind="stable")]
+    return pts[np.argsort(pts[:, 2], kind="stable")] if sort else pts
 
 
 def trim_region(surf: Surface):

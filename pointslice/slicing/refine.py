@@ -16,6 +16,7 @@ cells) the cell centre is kept.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .cells import LayerCells, _lookup
 
@@ -116,12 +117,100 @@ def _plane_crossing(acc):
     return shift, ok, flatness
 
 
+@njit(cache=True)
+def _crossing(a):
+    """Scalar :func:`_plane_crossing` of one moment vector: (sx, sy, ok, flatness)."""
+    n = max(a[0], 1.0)
+    mx, my, mz = a[1] / n, a[2] / n, a[3] / n
+    a00, a01, a02 = a[4] / n - mx * mx, a[5] / n - mx * my, a[6] / n - mx * mz
+    a11, a12, a22 = a[7] / n - my * my, a[8] / n - my * mz, a[9] / n - mz * mz
+    q = (a00 + a11 + a22) / 3
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    p = np.sqrt(((a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2 * p1) / 6)
+    ps = p if p > 0 else 1.0
+    b00, b11, b22 = (a00 - q) / ps, (a11 - q) / ps, (a22 - q) / ps
+    b01, b02, b12 = a01 / ps, a02 / ps, a12 / ps
+    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    phi = np.arccos(min(max(det / 2, -1.0), 1.0)) / 3
+    big = q + 2 * p * np.cos(phi)
+    small = q + 2 * p * np.cos(phi + 2 * np.pi / 3)
+    mid = 3 * q - big - small
+    # eigenvector: the longest cross product of two rows of A - small I
+    r0 = (a00 - small, a01, a02)
+    r1 = (a01, a11 - small, a12)
+    r2 = (a02, a12, a22 - small)
+    best, vx, vy, vz = -1.0, 0.0, 0.0, 1.0
+    for u, v in ((r0, r1), (r0, r2), (r1, r2)):
+        cx = u[1] * v[2] - u[2] * v[1]
+        cy = u[2] * v[0] - u[0] * v[2]
+        cz = u[0] * v[1] - u[1] * v[0]
+        nn = np.sqrt(cx * cx + cy * cy + cz * cz)
+        if nn > best:
+            best, vx, vy, vz = nn, cx, cy, cz
+    if best > 0:
+        vx, vy, vz = vx / best, vy / best, vz / best
+    else:
+        vx, vy, vz = 0.0, 0.0, 1.0
+    slope = np.sqrt(vx * vx + vy * vy)
+    d = vx * mx + vy * my + vz * mz
+    f = d / max(slope, 1e-12) ** 2
+    sx, sy = vx * f, vy * f
+    flat = small / max(mid, 1e-300)
+    ok = (a[0] >= MIN_POINTS) and (slope >= MIN_SLOPE) and (flat <= MAX_FLATNESS) and (sx * sx + sy * sy <= MAX_SHIFT**2)
+    return sx, sy, ok, flat
+
+
+@njit(cache=True)
+def _refine_kernel(idx, moments, offsets, blocks, shift, ok):
+    k = idx.shape[0]
+    local = np.zeros((9, 10))
+    acc = np.zeros(10)
+    for c in range(k):
+        # the neighbours' moments moved into the centre cell's frame (x -> x + dx, y -> y + dy)
+        for j in range(9):
+            i = idx[c, j]
+            if i < 0:
+                local[j, :] = 0.0
+                continue
+            m = moments[i]
+            dx, dy = offsets[j, 0], offsets[j, 1]
+            n = m[0]
+            local[j, 0] = n
+            local[j, 1] = m[1] + n * dx
+            local[j, 2] = m[2] + n * dy
+            local[j, 3] = m[3]
+            local[j, 4] = m[4] + 2 * dx * m[1] + n * dx * dx
+            local[j, 5] = m[5] + dy * m[1] + dx * m[2] + n * dx * dy
+            local[j, 6] = m[6] + dx * m[3]
+            local[j, 7] = m[7] + 2 * dy * m[2] + n * dy * dy
+            local[j, 8] = m[8] + dy * m[3]
+            local[j, 9] = m[9]
+        for t in range(10):
+            acc[t] = local[:, t].sum()
+        sx, sy, good, _ = _crossing(acc)
+        if not good:
+            # the four 2 x 2 blocks, then the cell alone (a sliver thinner than the blocks)
+            best = np.inf
+            for b in range(blocks.shape[0] + 1):
+                for t in range(10):
+                    if b < blocks.shape[0]:
+                        acc[t] = local[blocks[b, 0], t] + local[blocks[b, 1], t] + local[blocks[b, 2], t] + local[blocks[b, 3], t]
+                    else:
+                        acc[t] = local[4, t]
+                bx, by, bok, bflat = _crossing(acc)
+                if bok and bflat < best:
+                    best, sx, sy, good = bflat, bx, by, True
+        shift[c, 0], shift[c, 1], ok[c] = sx, sy, good
+
+
 def refine(chain_keys, cells: LayerCells, moments):
     """Sub-cell positions of boundary cells, in cell units of the model grid.
 
     The plane is fitted to the 3 x 3 neighbourhood; where those points are not on one plane
     (a crease between two faces runs through it, or two walls of a sliver), to the flattest of
     the four 2 x 2 blocks around the cell or the cell alone, which usually hold one face only.
+    One compiled pass per chain: the fallback is a branch per cell, and the whole-array
+    version spent its time moving (k, 9, 10) temporaries.
 
     Parameters
     ----------
@@ -140,39 +229,9 @@ def refine(chain_keys, cells: LayerCells, moments):
     w = cells.width
     nb = chain_keys[:, None] + _OFFSETS[:, 1] * w + _OFFSETS[:, 0]  # (k, 9)
     idx = _lookup(cells.keys, nb.ravel()).reshape(nb.shape)
-    mom = np.where((idx >= 0)[..., None], moments[np.maximum(idx, 0)], 0.0)  # (k, 9, 10)
-    dx = _OFFSETS[:, 0].astype(float)[None, :]
-    dy = _OFFSETS[:, 1].astype(float)[None, :]
-    n, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz = np.moveaxis(mom, 2, 0)
-    # moments of the neighbours' points in the centre cell's frame (x -> x + dx, y -> y + dy)
-    shifted = np.stack(
-        [
-            n,
-            sx + n * dx,
-            sy + n * dy,
-            sz,
-            sxx + 2 * dx * sx + n * dx * dx,
-            sxy + dy * sx + dx * sy + n * dx * dy,
-            sxz + dx * sz,
-            syy + 2 * dy * sy + n * dy * dy,
-            syz + dy * sz,
-            szz,
-        ],
-        axis=2,
-    )  # (k, 9, 10)
-    shift, ok, _ = _plane_crossing(shifted.sum(axis=1))
-    bad = np.nonzero(~ok)[0]
-    if len(bad):
-        # the four 2 x 2 blocks, then the cell alone (a sliver thinner than the blocks)
-        blocks = np.concatenate([shifted[bad][:, _BLOCKS].sum(axis=2), shifted[bad][:, 4:5]], axis=1)  # (b, 5, 10)
-        nb = blocks.shape[1]
-        bs, bok, bflat = _plane_crossing(blocks.reshape(-1, 10))
-        bs = bs.reshape(len(bad), nb, 2)
-        score = np.where(bok, bflat, np.inf).reshape(len(bad), nb)
-        best = score.argmin(axis=1)
-        good = np.isfinite(score[np.arange(len(bad)), best])
-        shift[bad[good]] = bs[np.arange(len(bad)), best][good]
-        ok[bad[good]] = True
+    shift = np.zeros((len(chain_keys), 2))
+    ok = np.zeros(len(chain_keys), bool)
+    _refine_kernel(idx, np.ascontiguousarray(moments), _OFFSETS.astype(np.float64), _BLOCKS, shift, ok)
     xy = cells.xy(chain_keys) + 0.5
     xy = xy + np.where(ok[:, None], shift, 0.0)
     return xy, ok

@@ -96,7 +96,13 @@ def _chunks(plan: SamplingPlan, z, eps, budget):
 _STATE: dict = {}
 
 
-def _init(model, plan, params, grid, z):
+def _init(model, plan, params, grid, z, single_thread=False):
+    if single_thread:
+        # one BLAS thread per worker: the workers already fill the cores, and a forked copy of
+        # the parent's BLAS thread pool made the fit's small solves 5x slower
+        from threadpoolctl import threadpool_limits
+
+        _STATE["limits"] = threadpool_limits(1)
     _STATE.update(model=model, plan=plan, params=params, grid=grid, z=z)
 
 
@@ -280,7 +286,7 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
     else:
         ctx = mp.get_context("fork")
         with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init,
-                                 initargs=(model, plan, params, grid, z)) as pool:
+                                 initargs=(model, plan, params, grid, z, True)) as pool:
             futures = [pool.submit(_run_chunk, s) for s in spans]
             try:
                 for f in futures:

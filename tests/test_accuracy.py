@@ -97,10 +97,11 @@ def test_paper_mode_is_near_the_paper():
 
 
 def test_control_points_drop_as_eps_grows():
-    m = sphere(10)
+    # the teapot, not a sphere: a circle's knots come from its turning (16 spans) at every
+    # eps, while the teapot's creases and long flat runs need fewer knots at a looser tolerance
     counts = []
     for eps in (0.05, 0.1, 0.2):
-        res = slice_model(m, layer_height=1.0, epsilon=eps, jobs=2)
+        res = slice_model("teapot", layer_height=8.0, epsilon=eps, jobs=2)
         counts.append(sum(c.n_control for layer in res.layers for c in layer.contours))
     assert counts[0] > counts[1] > counts[2]
 

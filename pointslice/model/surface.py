@@ -69,6 +69,19 @@ def basis_rows(u, t, k, span=None):
     return vals, first
 
 
+@njit(cache=True)
+def _tensor_points(vu, fu, vv, fv, pw):
+    """(m, 4) float64: sum_ij vu[r, i] vv[r, j] pw[fu[r] + i, fv[r] + j] for each row r."""
+    out = np.zeros((vu.shape[0], pw.shape[2]))
+    for r in range(vu.shape[0]):
+        for i in range(vu.shape[1]):
+            for j in range(vv.shape[1]):
+                w = vu[r, i] * vv[r, j]
+                for c in range(pw.shape[2]):
+                    out[r, c] += w * pw[fu[r] + i, fv[r] + j, c]
+    return out
+
+
 def basis_matrix(x, knots, degree, deriv=0):
     """Sparse B-spline basis values (or first derivatives) at parameters ``x``.
 
@@ -244,6 +257,11 @@ class Surface:
         (m, 4) float64
         """
         p, q = self.degree
+        if du == 0 and dv == 0:
+            ku, kv = self.knots_u, self.knots_v
+            vu, fu = basis_rows(np.clip(np.asarray(u, np.float64), ku[p], ku[-p - 1]), ku, p)
+            vv, fv = basis_rows(np.clip(np.asarray(v, np.float64), kv[q], kv[-q - 1]), kv, q)
+            return _tensor_points(vu, fu, vv, fv, self.homogeneous)
         bu = basis_matrix(u, self.knots_u, p, du)
         bv = basis_matrix(v, self.knots_v, q, dv)
         return _rowwise_kron(bu, bv) @ self.homogeneous.reshape(-1, 4)

@@ -177,8 +177,9 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
             continue
         s1, _ = np.linalg.solve(mat, p2 - p1)
         x = p1 + s1 * d1
-        # a crease between straight sides may lie a few samples out; a rounded tip may not
-        if np.linalg.norm(x - q[c]) <= (3.0 if straight else 0.75) * spacing:
+        # a crease between straight sides may lie a few samples out (a narrow notch where two
+        # bodies meet at a small angle: the cells cannot enter it); a rounded tip may not
+        if np.linalg.norm(x - q[c]) <= (5.0 if straight else 0.75) * spacing:
             q[c] = x
     return q
 

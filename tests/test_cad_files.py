@@ -19,8 +19,8 @@ from pointslice.evaluation.exact import compare_layer, exact_section, unexplaine
 
 EPS = 0.05
 KNOWN = pytest.mark.xfail(
-    reason="KNOWN, issue 3 open: the bottle's thread end (z 53.5) leaves an open contour, and "
-    "hammer.iges (unsewn faces) differs from OCC's section at a few layers (z 187)",
+    reason="KNOWN, issue 3 open: hammer.iges (unsewn faces) differs from OCC's section at a few "
+    "layers (z 187)",
     strict=False,
 )
 
@@ -40,7 +40,7 @@ def need(name):
 @pytest.mark.parametrize(
     "name, scale, layer_height",
     [
-        pytest.param("occ_bottle.brep", 1.0, 1.0, marks=KNOWN),
+        ("occ_bottle.brep", 1.0, 1.0),
         ("propeller.rle", 0.1, 1.0),
         ("screw.step", 1.0, 0.7),
         pytest.param("hammer.iges", 1 / 200, 2.0, marks=KNOWN),
@@ -71,7 +71,7 @@ def test_brep_layers_match_exact_section(name, scale, layer_height):
 
 @pytest.mark.parametrize(
     "name, scale",
-    [pytest.param("occ_bottle.brep", 1.0, marks=KNOWN), ("propeller.rle", 0.1), ("screw.step", 1.0)],
+    [("occ_bottle.brep", 1.0), ("propeller.rle", 0.1), ("screw.step", 1.0)],
 )
 def test_closed_solids_give_closed_contours(name, scale):
     path = need(name)
@@ -86,6 +86,46 @@ def test_open_lens_gives_open_curves():
     contours = [c for layer in r.layers for c in layer.contours]
     assert contours
     assert sum(not c.closed for c in contours) >= 0.9 * len(contours)
+
+
+def test_face_past_its_period_converts_whole():
+    """The bottle's thread crest wraps twice around the neck: split at 2 pi, its second turn
+    has u in [2 pi, 4 pi), which NurbsConvert folds into a sliver. It must come out whole."""
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    from pointslice.model.occ import _faces, read_shape, shape_to_surfaces
+    from pointslice.sampling.density import trim_region
+
+    shape = read_shape(need("occ_bottle.brep"))
+    surfaces, notes = shape_to_surfaces(shape)
+    assert not notes
+    for s in surfaces:
+        if s.trims:
+            (u0, u1), (v0, v1) = s.domain
+            lo, hi = np.min(s.trims[0], axis=0), np.max(s.trims[0], axis=0)
+            # the trim loops lie in the surface's domain (no trimmed part outside it)
+            assert lo[0] >= u0 - 1e-4 and hi[0] <= u1 + 1e-4 and lo[1] >= v0 - 1e-4 and hi[1] <= v1 + 1e-4, s.name
+    # and the area inside the trims matches OpenCascade's face areas in all
+    total = 0.0
+    for f in _faces(shape):
+        p = GProp_GProps()
+        BRepGProp.SurfaceProperties_s(f, p)
+        total += abs(p.Mass())
+    ours = 0.0
+    for s in surfaces:
+        (u0, u1), (v0, v1) = s.domain
+        n = 200
+        uu, vv = np.meshgrid(np.linspace(u0, u1, n), np.linspace(v0, v1, n), indexing="ij")
+        pts = s.evaluate(uu.ravel(), vv.ravel()).reshape(n, n, 3)
+        cell = np.linalg.norm(np.cross(np.diff(pts, axis=0)[:, :-1], np.diff(pts, axis=1)[:-1]), axis=-1)
+        if s.trims:
+            import shapely
+
+            mid_u, mid_v = 0.5 * (uu[1:, 1:] + uu[:-1, :-1]), 0.5 * (vv[1:, 1:] + vv[:-1, :-1])
+            cell = cell * shapely.contains_xy(trim_region(s), mid_u, mid_v)
+        ours += cell.sum()
+    assert ours == pytest.approx(total, rel=0.01)
 
 
 def test_trimmed_hole_appears_in_layers():

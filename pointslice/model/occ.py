@@ -189,11 +189,90 @@ def _area(face):
         return float("nan")
 
 
+def _width(face):
+    from OCP.BRepTools import BRepTools
+
+    u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+    return u1 - u0, v1 - v0
+
+
+def _convert(face):
+    """NurbsConvert of one face, checked: (converted face, Geom_BSplineSurface).
+
+    NurbsConvert folds a periodic face's parameter range into [0, period): a face whose range
+    starts at or past the period (the second turn of the bottle's helical thread crest, split
+    at 2 pi) comes out as a sliver of its last few micro-radians. Such a face is turned about
+    the surface's axis until its range lies inside the period, its p-curves moved to match,
+    and converted again.
+    """
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_NurbsConvert
+    from OCP.TopoDS import TopoDS
+
+    def attempt(f):
+        conv = TopoDS.Face(BRepBuilderAPI_NurbsConvert(f, True).Shape())
+        bs = _bspline_of(conv)
+        if bs is None:
+            raise ValueError("no B-spline surface after conversion")
+        (wu, wv), (cu, cv) = _width(f), _width(conv)
+        return conv, bs, cu >= 0.999 * wu and cv >= 0.999 * wv
+
+    conv, bs, ok = attempt(face)
+    if not ok:
+        turned = _turned_into_period(face)
+        if turned is not None:
+            conv, bs, ok = attempt(turned)
+        if not ok:
+            raise ValueError("the conversion lost part of the face's parameter range")
+    return conv, bs
+
+
+def _turned_into_period(face):
+    """A copy of a u-periodic face, its surface turned so that its u range lies in (0, period)."""
+    from OCP.BRep import BRep_Builder, BRep_Tool
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
+    from OCP.BRepTools import BRepTools
+    from OCP.Geom import Geom_ElementarySurface, Geom_RectangularTrimmedSurface, Geom_SurfaceOfRevolution
+    from OCP.gp import gp_Vec2d
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.TopoDS import TopoDS
+
+    copy = TopoDS.Face(BRepBuilderAPI_Copy(face).Shape())
+    loc = TopLoc_Location()
+    surf = BRep_Tool.Surface_s(copy, loc)
+    basis = surf.BasisSurface() if isinstance(surf, Geom_RectangularTrimmedSurface) else surf
+    if not isinstance(basis, (Geom_ElementarySurface, Geom_SurfaceOfRevolution)) or not basis.IsUPeriodic():
+        return None
+    period = basis.UPeriod()
+    u0, u1, v0, v1 = BRepTools.UVBounds_s(copy)
+    if u1 - u0 >= period - 1e-9:
+        return None
+    # turning the surface by a about its axis maps parameter u to u - a
+    a = u0 - 0.5 * (period - (u1 - u0))
+    turned = basis.Copy()
+    turned.Rotate(basis.Axis(), a)
+    edges = []
+    ex = TopExp_Explorer(copy, TopAbs_EDGE)
+    while ex.More():
+        e = TopoDS.Edge(ex.Current())
+        if BRep_Tool.IsClosed_s(e, copy):
+            return None  # a seam has two p-curves; a face split at its seams has none
+        c = BRep_Tool.CurveOnSurface_s(e, copy, 0.0, 0.0).Copy()
+        c.Translate(gp_Vec2d(-a, 0.0))
+        edges.append((e, c, BRep_Tool.Tolerance_s(e), BRep_Tool.Range_s(e, copy)))
+        ex.Next()
+    b = BRep_Builder()
+    b.UpdateFace(copy, Geom_RectangularTrimmedSurface(turned, u0 - a, u1 - a, v0, v1), loc, BRep_Tool.Tolerance_s(copy))
+    for e, c, tol, (t0, t1) in edges:
+        b.UpdateEdge(e, c, copy, tol)
+        b.Range(e, copy, t0, t1)
+    return copy
+
+
 def shape_to_surfaces(shape, source="shape"):
     """Trimmed B-spline surfaces of every face, and notes on the faces skipped."""
-    from OCP.BRepBuilderAPI import BRepBuilderAPI_NurbsConvert
     from OCP.ShapeUpgrade import ShapeUpgrade_ShapeDivideClosed
-    from OCP.TopoDS import TopoDS
 
     try:
         div = ShapeUpgrade_ShapeDivideClosed(shape)
@@ -207,10 +286,7 @@ def shape_to_surfaces(shape, source="shape"):
     for k, face in enumerate(_faces(shape)):
         try:
             kind = str(BRepAdaptor_Surface(face, False).GetType()).split(".")[-1].replace("GeomAbs_", "")
-            conv = TopoDS.Face(BRepBuilderAPI_NurbsConvert(face, True).Shape())
-            bs = _bspline_of(conv)
-            if bs is None:
-                raise ValueError("no B-spline surface after conversion")
+            conv, bs = _convert(face)
             deg, ku, kv, ctrl, w = _surface_arrays(bs)
             loops = _trims(conv)
             surfaces.append(Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=f"face {k}: {kind}"))

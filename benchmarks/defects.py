@@ -77,10 +77,12 @@ def teapot_cases(eps):
     tea = load_model("teapot")
     return {
         "teapot clean": (tea, {}),
-        "teapot crack 0.5 eps": (d.crack(tea, 0, 0.5 * eps), {}),
-        "teapot flipped patch": (d.flip(tea, 3), {}),
-        "teapot duplicate patch": (d.duplicate(tea, 1), {}),
-        "teapot missing patch": (d.remove(tea, 1), {}),
+        # patches 4 to 7 are the upper body (z 18 to 48 mm), a surface of revolution
+        "teapot crack 0.5 eps": (d.crack(tea, 4, 0.5 * eps), {}),
+        "teapot crack 0.9 eps": (d.crack(tea, 4, 0.9 * eps), {}),
+        "teapot flipped patch": (d.flip(tea, 5), {}),
+        "teapot duplicate patch": (d.duplicate(tea, 6), {}),
+        "teapot missing patch": (d.remove(tea, 7), {}),
     }
 
 

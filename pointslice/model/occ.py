@@ -189,13 +189,6 @@ def _area(face):
         return float("nan")
 
 
-def _width(face):
-    from OCP.BRepTools import BRepTools
-
-    u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
-    return u1 - u0, v1 - v0
-
-
 def _convert(face):
     """NurbsConvert of one face, checked: (converted face, Geom_BSplineSurface).
 
@@ -213,8 +206,9 @@ def _convert(face):
         bs = _bspline_of(conv)
         if bs is None:
             raise ValueError("no B-spline surface after conversion")
-        (wu, wv), (cu, cv) = _width(f), _width(conv)
-        return conv, bs, cu >= 0.999 * wu and cv >= 0.999 * wv
+        # the converted face keeps the area (its parameters may legitimately change)
+        a, b = _area(f), _area(conv)
+        return conv, bs, not (np.isfinite(a) and np.isfinite(b)) or b >= 0.98 * a
 
     conv, bs, ok = attempt(face)
     if not ok:

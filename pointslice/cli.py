@@ -157,6 +157,11 @@ def cmd_slice(args):
     dropped = sum(layer.dropped for layer in result.layers)
     if dropped:
         print(f"note: dropped {dropped} open curve(s) lying inside the material (internal fins, tube ends)")
+    spiked = [layer.index for layer in result.layers if layer.spikes]
+    if spiked:
+        shown = ", ".join(map(str, spiked[:12])) + (" ..." if len(spiked) > 12 else "")
+        print(f"note: cut a zero-width spike (a sheet dangling outside the solid) off contours in "
+              f"{len(spiked)} layer(s): {shown}")
     if debug_dir:
         from .evaluation.debug import write_layer_figures
 

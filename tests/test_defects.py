@@ -80,20 +80,31 @@ def test_fin_inside_is_ignored(split):
     assert sum(layer.dropped for layer in res.layers) > 0  # and it says so
 
 
-def test_fin_outside_is_kept_and_the_solid_stays_closed(split):
+def test_fin_outside_is_cut_off_and_said(split):
+    """A dangling sheet outside the solid is traced out and back as a zero-width spike: the
+    spike is cut, the layer is the sphere's circle both ways within eps, and the layer says so."""
     res = run(defects.fin(split, inside=False, length=3.0))
     for layer in res.layers:
         (c,) = layer.contours
         assert c.closed
         r = np.sqrt(R**2 - (layer.z - R) ** 2)
-        p = c.sample(spacing=0.005)
-        away = np.abs(p[:, 1]) > 0.3  # off the fin (it lies on y = 0, x > R - 1)
-        assert np.abs(np.linalg.norm(p[away], axis=1) - r).max() < EPS
-        # every point of the circle is on the contour: nothing of the solid is lost
-        assert cKDTree(p).query(circle(0, 0, r))[0].max() < EPS
-    # the fin shows as a spike on the layers it crosses: kept, as the README states
-    reach = [np.linalg.norm(layer.contours[0].sample(2000), axis=1).max() for layer in res.layers]
-    assert max(reach) > R + 2
+        assert both_ways(layer.contours, circle(0, 0, r)) < EPS, layer.index
+    # the fin spans the middle quarter of the height: those layers report a spike cut off
+    crossed = [layer for layer in res.layers if abs(layer.z - R) < 0.2 * R]
+    assert crossed and all(layer.spikes == 1 for layer in crossed)
+    assert all(layer.spikes == 0 for layer in res.layers if abs(layer.z - R) > 0.3 * R)
+
+
+def test_touching_bodies_are_not_cut_as_spikes():
+    """Two spheres that touch at one point: the chain passes the pinch twice, with a body on
+    each side; nothing may be cut (the fold encloses a whole circle)."""
+    a = sphere(R)
+    b = Model([s.transformed(translate=(2 * R, 0, 0)) for s in sphere(R).surfaces], source="b")
+    res = run(defects.union(a, b))
+    assert sum(layer.spikes for layer in res.layers) == 0
+    mid = min(res.layers, key=lambda layer: abs(layer.z - R))
+    area = sum(abs(shapely.Polygon(c.sample(spacing=0.01)).area) for c in mid.contours)
+    assert area == pytest.approx(2 * np.pi * (R**2 - (mid.z - R) ** 2), rel=0.01)
 
 
 def test_missing_patch_is_reported_and_can_be_closed(split):

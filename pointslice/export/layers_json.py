@@ -36,6 +36,7 @@ def result_to_dict(result) -> dict:
                 "gaps": [{"x": x, "y": y, "width": w} for x, y, w in layer.gaps],
                 "closed_gaps": layer.closed_gaps,
                 "dropped_inside": layer.dropped,
+                "spikes_removed": layer.spikes,
                 "contours": [
                     {
                         "closed": bool(c.closed),

@@ -13,6 +13,10 @@ from .cells import LayerCells, classify, separate
 from .refine import cell_moments, refine
 
 MAX_DROPPED_RUN = 8
+#: samples closer than this (cells) but far apart along the chain: the chain folds back on itself
+FOLD_RADIUS = 0.3
+#: a folded stretch enclosing less than this area per sample (cells^2) is a zero-width spike
+SPIKE_WIDTH = 0.25
 #: |dz| below this (in cells) is on the plane
 ON_PLANE = 1e-7
 
@@ -33,6 +37,40 @@ def _short_runs(mask, closed, longest):
         if b - a <= longest:
             out[a:b] = True
     return np.roll(out, shift)
+
+
+def _spikes(xy, closed, min_sep=6):
+    """Mask of samples on zero-width spikes of a chain: a dangling sheet (a fin outside the
+    solid) traced out along one side and back along the other, the two passes refined onto
+    the same surface. Cutting the spike leaves the solid's own contour.
+
+    A stretch between two samples within FOLD_RADIUS of each other (more than ``min_sep``
+    samples apart along the chain) is a spike when it encloses next to no area: where two
+    bodies touch the chain also passes a point twice, but with a body on each side.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(xy)
+    pairs = cKDTree(xy).query_pairs(FOLD_RADIUS, output_type="ndarray")
+    drop = np.zeros(n, bool)
+    if not len(pairs):
+        return drop
+    i, j = pairs.min(axis=1), pairs.max(axis=1)
+    sep = j - i
+    if closed:
+        # the shorter way round is the spike's side
+        wrap = sep > n - sep
+        i = np.where(wrap, j, i)
+        sep = np.where(wrap, n - sep, sep)
+    ok = sep > min_sep
+    # widest folds first: one stretch per spike, from its base
+    for a, m in sorted(zip(i[ok], sep[ok]), key=lambda t: -t[1]):
+        idx = np.arange(a, a + m + 1) % n
+        if drop[idx].all():
+            continue
+        if abs(enclosed_area(xy[idx])) <= SPIKE_WIDTH * m:
+            drop[idx] = True  # the base pair too: both lie on the sheet, off the solid
+    return drop
 
 
 def _line(pts):
@@ -133,6 +171,8 @@ class Layer:
         Open curves closed because their gap was at most ``close_gaps``.
     dropped : int
         Open curves dropped because they lay inside the material (fins, tube ends inside).
+    spikes : int
+        Contours from which a zero-width spike (a dangling sheet outside the solid) was cut.
     """
 
     index: int
@@ -142,6 +182,7 @@ class Layer:
     gaps: tuple = ()
     closed_gaps: int = 0
     dropped: int = 0
+    spikes: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -223,12 +264,18 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
     contours, chains, samples, closeds = [], [], [], []
     tb = tf = 0.0
     n_closed = 0
+    n_spikes = 0
     for g in groups:
         ta = time.perf_counter()
         chain, closed = order_curve(cells.xy(black[g]))
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
             xy, ok = refine(keys, cells, moments)
+            if closed:
+                spike = _spikes(xy, closed)
+                if spike.any() and (~spike).sum() >= 8:
+                    xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]
+                    n_spikes += 1
             # where the plane fit failed at a crease the cell centre is half a cell off: drop
             # it when it is one of a few between refined neighbours (a long run of failures,
             # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
@@ -264,7 +311,7 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
             chains, samples, closeds = ([x for x, k in zip(seq, keep) if k] for seq in (chains, samples, closeds))
     gaps = tuple(_gap(c) for c in contours if not c.closed)
     dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
-    return Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped), dbg
+    return Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes), dbg
 
 
 def _gap(contour):

@@ -271,7 +271,9 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
             xy, ok = refine(keys, cells, moments)
-            if closed:
+            # a spike turns back on itself at its tip: samples 3 either side within a cell
+            # (about 5 cells apart on any other curve, 4 at a right-angled corner)
+            if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
                 spike = _spikes(xy, closed)
                 if spike.any() and (~spike).sum() >= 8:
                     xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]

@@ -15,14 +15,9 @@ pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[
 pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
 from pointslice.evaluation.accuracy import placed_file_shape  # noqa: E402
-from pointslice.evaluation.exact import compare_layer, exact_section, unexplained  # noqa: E402
+from pointslice.evaluation.exact import compare_layer, exact_section, off_the_faces, unexplained  # noqa: E402
 
 EPS = 0.05
-KNOWN = pytest.mark.xfail(
-    reason="KNOWN, issue 3 open: hammer.iges (unsewn faces) differs from OCC's section at a few "
-    "layers (z 187)",
-    strict=False,
-)
 
 
 def placed_shape(path, result):
@@ -43,7 +38,7 @@ def need(name):
         ("occ_bottle.brep", 1.0, 1.0),
         ("propeller.rle", 0.1, 1.0),
         ("screw.step", 1.0, 0.7),
-        pytest.param("hammer.iges", 1 / 200, 2.0, marks=KNOWN),
+        ("hammer.iges", 1 / 200, 2.0),
     ],
 )
 def test_brep_layers_match_exact_section(name, scale, layer_height):
@@ -59,7 +54,11 @@ def test_brep_layers_match_exact_section(name, scale, layer_height):
         assert layer.contours, f"{name}: layer {layer.index} is empty"
         c = compare_layer(layer, exact)
         # both ways within eps: every exact point near a contour, every contour point near the section
-        assert c.to_contours_max < EPS, (name, layer.index, c)
+        if c.to_contours_max >= EPS:
+            # the section can bridge a region trimmed out of a face of an unsewn model
+            # (hammer.iges): then the section points no contour comes near must lie off the faces
+            _, on = off_the_faces(layer, exact, shape, EPS)
+            assert not len(on), (name, layer.index, c, on[:3])
         if c.to_exact_max >= EPS:
             # BRepAlgoAPI_Section can miss part of a face of an unsewn model (hammer.iges):
             # then the contour point must at least lie on a face, by OpenCascade's own distance

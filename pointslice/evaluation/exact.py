@@ -142,6 +142,33 @@ def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
     return int((d >= tol).sum()), pts[off]
 
 
+def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400):
+    """Exact-section points farther than ``tol`` from the contours, and whether any lies on a face.
+
+    The mirror of :func:`unexplained`: ``BRepAlgoAPI_Section`` on an unsewn model can also
+    bridge a region the trims cut out of a face (hammer.iges: a straight section edge across
+    the mouth of the claw's V-slot, which no single face's section has). Such section points
+    lie off every face of the shape; a section point on a face that no contour comes near is
+    a real miss.
+
+    Returns
+    -------
+    far_from_contours : int
+        Section points beyond ``tol`` from the contours.
+    on_faces : (k, 3) float64
+        Those of them (up to ``limit``, evenly picked) within ``tol`` of a face in 3-D.
+    """
+    curve = np.vstack([densify(c.sample(spacing=step), step / 10) for c in layer.contours])
+    exact = np.vstack([densify(e, step) if len(e) > 1 else e for e in exact_lines])
+    d = cKDTree(curve).query(exact)[0]
+    far = exact[d >= tol]
+    if len(far) > limit:
+        far = far[np.linspace(0, len(far) - 1, limit).astype(int)]
+    pts = np.column_stack([far, np.full(len(far), layer.z)])
+    on = distance_to_shape(pts, shape) < tol if len(pts) else np.zeros(0, bool)
+    return int((d >= tol).sum()), pts[on]
+
+
 def exact_outline(exact_lines, step=0.0005, exterior_only=False):
     """(k, 2) points on the outline of the union of the regions an exact section encloses.
 

@@ -37,6 +37,7 @@ SMOOTH = 4  # cells over which the chain is smoothed to measure turning
 TURN_PER_SPAN = np.pi / 8
 MAX_SAMPLES_PER_SPAN = 400
 CORNER_WINDOW = 4
+LONG_WINDOW = 16  # samples back from an acute corner whose lines place its tip
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,30 +179,81 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
         s1, _ = np.linalg.solve(mat, p2 - p1)
         x = p1 + s1 * d1
         # a crease between straight sides may lie a few samples out (a narrow notch where two
-        # bodies meet at a small angle: the cells cannot enter it); a rounded tip may not
-        if np.linalg.norm(x - q[c]) <= (5.0 if straight else 0.75) * spacing:
+        # bodies meet at a small angle: the cells cannot enter it); a rounded tip may not. The
+        # sharper the angle, the more a small error in either line moves their intersection
+        # (as 1 / sin): the reach shrinks with it, so that a wedge's tip is not overshot
+        reach = (5.0 * abs(np.linalg.det(mat)) if straight else 0.75) * spacing
+        if straight and abs(np.linalg.det(mat)) < 0.5:
+            # an acute wedge: the samples next to its tip mix both walls; lines through longer
+            # runs of samples farther back place the tip better, and may reach farther
+            far = _crease(q, c, closed, LONG_WINDOW, spacing)
+            if far is not None:
+                x, reach = far, 5.0 * spacing
+        if np.linalg.norm(x - q[c]) <= reach:
             q[c] = x
     return q
 
 
-def _between_error(t, c, degree, mode, u, q, total):
-    """Per-sample bound of the curve's distance from the chords between consecutive samples."""
+def _crease(q, c, closed, window, spacing):
+    """Intersection of the lines through samples 3 to ``window`` either side of corner ``c``,
+    or None where a side is short or bent, or the two are nearly parallel."""
+    m = len(q)
+    if closed:
+        before = q[np.arange(c - window, c - 2) % m]
+        after = q[np.arange(c + 3, c + 1 + window) % m]
+    else:
+        before, after = q[max(c - window, 0) : max(c - 2, 0)], q[c + 3 : c + 1 + window]
+    if len(before) < window - 3 or len(after) < window - 3:
+        return None
+    lines = []
+    for seg in (before, after):
+        centre = seg.mean(axis=0)
+        _, sv, vt = np.linalg.svd(seg - centre)
+        if sv[-1] / np.sqrt(len(seg)) >= 0.05 * spacing:
+            return None
+        lines.append((centre, vt[0]))
+    (p1, d1), (p2, d2) = lines
+    mat = np.column_stack([d1, -d2])
+    if abs(np.linalg.det(mat)) < 0.1:
+        return None
+    s1, _ = np.linalg.solve(mat, p2 - p1)
+    return p1 + s1 * d1
+
+
+def _between_error(t, c, degree, mode, u, q, total, corners=()):
+    """Per-sample bound of the curve's distance from the chords between consecutive samples.
+
+    The curve is measured half way between samples, and also a quarter and three quarters of
+    the way next to a corner (a knot of full multiplicity), where it can swing out past the
+    corner and back between two samples with the middle near the chord.
+    """
     ctrl = np.vstack([c, c[:degree]]) if mode == "periodic" else (np.vstack([c, c[:1]]) if mode == "loop" else c)
     if mode == "periodic":
         u2 = np.r_[u, total]
         q2 = np.vstack([q, q[:1]])
     else:
         u2, q2 = u, q
-    um = 0.5 * (u2[:-1] + u2[1:])
+    k = len(u2) - 1
+    start = np.arange(k)
+    frac = np.full(k, 0.5)
+    if len(corners) or mode == "loop":
+        # the chords either side of each corner (a loop's ends are a corner too)
+        near = np.unique(np.clip(np.r_[np.asarray(corners, int)[:, None] + np.arange(-2, 2)].ravel()
+                                 if len(corners) else np.zeros(0, int), 0, k - 1))
+        if mode == "loop":
+            near = np.unique(np.r_[near, 0, 1, k - 2, k - 1].clip(0, k - 1))
+        start = np.r_[start, near, near]
+        frac = np.r_[frac, np.full(len(near), 0.25), np.full(len(near), 0.75)]
+    um = u2[start] + frac * (u2[start + 1] - u2[start])
     vals, first = basis_rows(um, t, degree)
     pm = _apply(vals, first[:, None] + np.arange(degree + 1), ctrl)
-    a, b = q2[:-1], q2[1:]
+    a, b = q2[start], q2[start + 1]
     ab = b - a
     s = np.clip(np.einsum("ij,ij->i", pm - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
     d = np.linalg.norm(pm - (a + s[:, None] * ab), axis=1)
     # charge the deviation to the sample that starts each chord
     out = np.zeros(len(q))
-    out[: len(d)] = np.maximum(out[: len(d)], d[: len(q)])
+    np.maximum.at(out, np.minimum(start, len(q) - 1), d)
     return out
 
 
@@ -377,7 +429,7 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         err = np.linalg.norm(_apply(vals, cols, c) - q, axis=1)
         # between samples too: the curve at mid-parameters against the chord between them
         # (catches a swing out of a span that its samples alone would not show)
-        mid_err = _between_error(t, c, degree, mode, u, q, total)
+        mid_err = _between_error(t, c, degree, mode, u, q, total, corners)
         err = np.maximum(err, mid_err)
         worst = float(err.max())
         if best is None or worst < best[0]:

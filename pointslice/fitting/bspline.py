@@ -153,71 +153,63 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW):
     return np.nonzero(hits)[0]
 
 
+def _sides(q, c, closed, skip, window):
+    """The samples ``skip + 1`` to ``window`` before and after sample ``c``."""
+    m = len(q)
+    if closed:
+        return q[np.arange(c - window, c - skip) % m], q[np.arange(c + 1 + skip, c + 1 + window) % m]
+    return q[max(c - window, 0) : max(c - skip, 0)], q[c + 1 + skip : c + 1 + window]
+
+
+def _crossing(before, after, spacing):
+    """Where the lines through two runs of samples cross: (point, |sin| of their angle,
+    both runs straight), or None when the lines are nearly parallel (no crease to find)."""
+    lines, straight = [], True
+    for seg in (before, after):
+        centre = seg.mean(axis=0)
+        _, sv, vt = np.linalg.svd(seg - centre)
+        lines.append((centre, vt[0]))
+        # the side's samples off its line: small on the flat faces of a crease
+        straight &= sv[-1] / np.sqrt(len(seg)) < 0.05 * spacing
+    (p1, d1), (p2, d2) = lines
+    mat = np.column_stack([d1, -d2])
+    sin = abs(np.linalg.det(mat))
+    if sin < 0.1:
+        return None
+    s1, _ = np.linalg.solve(mat, p2 - p1)
+    return p1 + s1 * d1, sin, bool(straight)
+
+
 def _sharpen(q, corners, closed, window=CORNER_WINDOW):
     """Move each corner sample to the intersection of the lines through the samples on either
     side (the crease itself), where that is near; samples only approach a corner to within a
     cell, the intersection of the two faces' traces does better."""
     q = q.copy()
-    m = len(q)
     for c in corners:
-        before = q[np.arange(c - window, c) % m] if closed else q[max(c - window, 0) : c]
-        after = q[np.arange(c + 1, c + 1 + window) % m] if closed else q[c + 1 : c + 1 + window]
+        before, after = _sides(q, c, closed, 0, window)
         if len(before) < 2 or len(after) < 2:
             continue
-        lines, straight = [], True
         spacing = np.median(np.linalg.norm(np.diff(before, axis=0), axis=1))
-        for seg in (before, after):
-            centre = seg.mean(axis=0)
-            _, sv, vt = np.linalg.svd(seg - centre)
-            lines.append((centre, vt[0]))
-            # the side's samples off its line: small on the flat faces of a crease
-            straight &= sv[-1] / np.sqrt(len(seg)) < 0.05 * spacing
-        (p1, d1), (p2, d2) = lines
-        mat = np.column_stack([d1, -d2])
-        if abs(np.linalg.det(mat)) < 0.1:  # nearly parallel: no crease to find
+        hit = _crossing(before, after, spacing)
+        if hit is None:
             continue
-        s1, _ = np.linalg.solve(mat, p2 - p1)
-        x = p1 + s1 * d1
+        x, sin, straight = hit
         # a crease between straight sides may lie a few samples out (a narrow notch where two
         # bodies meet at a small angle: the cells cannot enter it); a rounded tip may not. The
         # sharper the angle, the more a small error in either line moves their intersection
         # (as 1 / sin): the reach shrinks with it, so that a wedge's tip is not overshot
-        reach = (5.0 * abs(np.linalg.det(mat)) if straight else 0.75) * spacing
-        if straight and abs(np.linalg.det(mat)) < 0.5:
+        reach = (5.0 * sin if straight else 0.75) * spacing
+        if straight and sin < 0.5:
             # an acute wedge: the samples next to its tip mix both walls; lines through longer
-            # runs of samples farther back place the tip better, and may reach farther
-            far = _crease(q, c, closed, LONG_WINDOW, spacing)
-            if far is not None:
-                x, reach = far, 5.0 * spacing
+            # runs of samples farther back (3 to LONG_WINDOW) place the tip better
+            before, after = _sides(q, c, closed, 2, LONG_WINDOW)
+            if len(before) >= LONG_WINDOW - 3 and len(after) >= LONG_WINDOW - 3:
+                far = _crossing(before, after, spacing)
+                if far is not None and far[2]:
+                    x, reach = far[0], 5.0 * spacing
         if np.linalg.norm(x - q[c]) <= reach:
             q[c] = x
     return q
-
-
-def _crease(q, c, closed, window, spacing):
-    """Intersection of the lines through samples 3 to ``window`` either side of corner ``c``,
-    or None where a side is short or bent, or the two are nearly parallel."""
-    m = len(q)
-    if closed:
-        before = q[np.arange(c - window, c - 2) % m]
-        after = q[np.arange(c + 3, c + 1 + window) % m]
-    else:
-        before, after = q[max(c - window, 0) : max(c - 2, 0)], q[c + 3 : c + 1 + window]
-    if len(before) < window - 3 or len(after) < window - 3:
-        return None
-    lines = []
-    for seg in (before, after):
-        centre = seg.mean(axis=0)
-        _, sv, vt = np.linalg.svd(seg - centre)
-        if sv[-1] / np.sqrt(len(seg)) >= 0.05 * spacing:
-            return None
-        lines.append((centre, vt[0]))
-    (p1, d1), (p2, d2) = lines
-    mat = np.column_stack([d1, -d2])
-    if abs(np.linalg.det(mat)) < 0.1:
-        return None
-    s1, _ = np.linalg.solve(mat, p2 - p1)
-    return p1 + s1 * d1
 
 
 def _between_error(t, c, degree, mode, u, q, total, corners=()):

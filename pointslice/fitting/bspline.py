@@ -230,10 +230,10 @@ def _between_error(t, c, degree, mode, u, q, total, corners=()):
     frac = np.full(k, 0.5)
     if len(corners) or mode == "loop":
         # the chords either side of each corner (a loop's ends are a corner too)
-        near = np.unique(np.clip(np.r_[np.asarray(corners, int)[:, None] + np.arange(-2, 2)].ravel()
-                                 if len(corners) else np.zeros(0, int), 0, k - 1))
+        near = (np.asarray(corners, np.int64)[:, None] + np.arange(-2, 2)).ravel()
         if mode == "loop":
-            near = np.unique(np.r_[near, 0, 1, k - 2, k - 1].clip(0, k - 1))
+            near = np.r_[near, 0, 1, k - 2, k - 1]
+        near = np.unique(np.clip(near, 0, k - 1))
         start = np.r_[start, near, near]
         frac = np.r_[frac, np.full(len(near), 0.25), np.full(len(near), 0.75)]
     um = u2[start] + frac * (u2[start + 1] - u2[start])

@@ -103,20 +103,9 @@ def sphere_reference(z, info):
 
 def teapot_reference(shape, z):
     """Loops of the union outline of the clean teapot's exact section."""
-    import shapely
+    from pointslice.evaluation.exact import exact_section, outline_loops
 
-    from pointslice.evaluation.exact import exact_section
-
-    lines = shapely.MultiLineString([e for e in exact_section(shape, z) if len(e) > 1])
-    lines = shapely.set_precision(lines, 1e-4)
-    u = shapely.union_all(shapely.get_parts(shapely.polygonize([shapely.node(lines)])))
-    loops = []
-    for g in getattr(u, "geoms", [u]):
-        if g.is_empty:
-            continue
-        for ring in [g.exterior, *g.interiors]:
-            loops.append(np.asarray(shapely.segmentize(ring, 0.002).coords))
-    return loops
+    return outline_loops(exact_section(shape, z), step=0.002)
 
 
 # -- tessellation and tools ---------------------------------------------------------------
@@ -278,16 +267,10 @@ def extrusion_width(path, pattern, default):
 
 
 # -- scoring ------------------------------------------------------------------------------
-def densify(xy, step):
-    seg = np.diff(xy, axis=0)
-    n = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / step).astype(int))
-    t = np.concatenate([np.arange(k) / k for k in n])
-    i = np.repeat(np.arange(len(seg)), n)
-    return np.vstack([xy[i] + seg[i] * t[:, None], xy[-1:]])
-
-
 def both_ways(loops, ref, eps):
     from scipy.spatial import cKDTree
+
+    from pointslice.evaluation.exact import densify
 
     got = np.vstack([densify(xy, eps / 10) for xy, _ in loops if len(xy) > 1])
     exact = np.vstack(ref)

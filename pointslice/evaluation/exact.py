@@ -169,8 +169,9 @@ def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400):
     return int((d >= tol).sum()), pts[on]
 
 
-def exact_outline(exact_lines, step=0.0005, exterior_only=False):
-    """(k, 2) points on the outline of the union of the regions an exact section encloses.
+def outline_loops(exact_lines, step=0.0005, exterior_only=False):
+    """The loops (list of (k, 2) float64) of the outline of the union of the regions an exact
+    section encloses: each region's exterior, then its holes unless ``exterior_only``.
 
     Where bodies overlap or pass into each other (a teapot's spout into its body), the exact
     section holds interior walls that no print has; this is the section a slicer should
@@ -183,8 +184,16 @@ def exact_outline(exact_lines, step=0.0005, exterior_only=False):
     lines = shapely.set_precision(lines, 1e-4)
     faces = shapely.get_parts(shapely.polygonize([shapely.node(lines)]))
     union = shapely.union_all(faces)
-    if exterior_only:
-        outline = shapely.MultiLineString([g.exterior for g in getattr(union, "geoms", [union]) if not g.is_empty])
-    else:
-        outline = union.boundary
-    return np.asarray(shapely.get_coordinates(shapely.segmentize(outline, step)))
+    loops = []
+    for g in getattr(union, "geoms", [union]):
+        if g.is_empty:
+            continue
+        for ring in [g.exterior] if exterior_only else [g.exterior, *g.interiors]:
+            loops.append(np.asarray(shapely.segmentize(ring, step).coords))
+    return loops
+
+
+def exact_outline(exact_lines, step=0.0005, exterior_only=False):
+    """(k, 2) points on the outline of the union (:func:`outline_loops`, all loops at once)."""
+    loops = outline_loops(exact_lines, step, exterior_only)
+    return np.vstack(loops) if loops else np.zeros((0, 2))

@@ -162,12 +162,18 @@ def _run_chunk(span):
 
 def _warm_up():
     """Compile (or load from cache) the numba kernels before workers fork."""
+    from .fitting import fit_chain
     from .slicing.boundary import trace_outer
-    from .slicing.refine import _refine_kernel
+    from .slicing.cells import separate
+    from .slicing.refine import _moments, _refine_kernel
 
     trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, 10)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
                    np.zeros((0, 2)), np.zeros(0, bool))
+    _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
+    separate(np.array([0, 1], np.int64), 4)
+    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)
 
 
 def cloud_epsilon(points):

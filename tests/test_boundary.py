@@ -64,3 +64,24 @@ def test_transitions_read_the_original_colours():
     colours = dict(zip(cells.keys.tolist(), cells.colour.tolist()))
     assert colours[2 * w + 2] == BLACK and colours[2 * w + 3] == BLACK and colours[3 * w + 2] == BLACK
     assert RED != BLUE
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 100_000), st.floats(0.05, 0.6))
+def test_curves_are_the_8_connected_components(seed, fill):
+    # separate()'s union-find against scipy.ndimage.label with the 3 x 3 mask: the same
+    # partition, numbered the same way (by each component's first cell in key order)
+    from pointslice.slicing.cells import separate
+
+    rng = np.random.default_rng(seed)
+    m = np.pad(rng.random((30, 37)) < fill, 1)
+    width = m.shape[1]
+    iy, ix = np.nonzero(m)
+    keys = np.sort(iy * width + ix)
+    labels = separate(keys, width)
+    ref, _ = ndimage.label(m, structure=np.ones((3, 3)))
+    ref = ref[keys // width, keys % width]
+    _, first = np.unique(ref, return_index=True)
+    renumber = np.empty(ref.max() + 1, int)
+    renumber[ref[np.sort(first)]] = np.arange(len(first))
+    assert np.array_equal(labels, renumber[ref])

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from .atomic import atomic_write
 
 FORMAT_VERSION = 1
@@ -42,12 +44,12 @@ def result_to_dict(result) -> dict:
                         "closed": bool(c.closed),
                         "role": role,
                         "degree": int(c.degree),
-                        "knots": [float(k) for k in c.knots],
-                        "control_points": [[float(x), float(y)] for x, y in c.control_points],
+                        "knots": np.asarray(c.knots, float).tolist(),
+                        "control_points": np.asarray(c.control_points, float).tolist(),
                         "max_error": float(c.max_error),
                         "samples": int(c.n_samples),
                     }
-                    for c, role in zip(layer.contours, roles(layer, p.epsilon / 20))
+                    for c, role in zip(layer.contours, layer.roles or roles(layer, p.epsilon / 20))
                 ],
             }
             for layer in result.layers
@@ -57,7 +59,8 @@ def result_to_dict(result) -> dict:
 
 def write_layers_json(result, path):
     """Write ``layers.json`` atomically; returns the path."""
-    data = result_to_dict(result)
+    # dumps, not dump: only the one-shot encoder is the C one (dump is 5x slower here)
+    text = json.dumps(result_to_dict(result), separators=(",", ":"))
     with atomic_write(path) as fh:
-        json.dump(data, fh, separators=(",", ":"))
+        fh.write(text)
     return path

@@ -88,6 +88,8 @@ def layer_rings(layer, tolerance):
 
 def roles(layer, tolerance):
     """Role of each contour of a layer, in order."""
+    if len(layer.contours) == 1:  # nothing to nest in
+        return ["outer" if layer.contours[0].closed else "open"]
     out = ["open"] * len(layer.contours)
     for r in layer_rings(layer, tolerance):
         out[r.index] = r.role

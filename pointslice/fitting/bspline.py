@@ -238,14 +238,29 @@ def _between_error(t, c, degree, mode, u, q, total, corners=()):
         frac = np.r_[frac, np.full(len(near), 0.25), np.full(len(near), 0.75)]
     um = u2[start] + frac * (u2[start + 1] - u2[start])
     vals, first = basis_rows(um, t, degree)
-    pm = _apply(vals, first[:, None] + np.arange(degree + 1), ctrl)
-    a, b = q2[start], q2[start + 1]
-    ab = b - a
-    s = np.clip(np.einsum("ij,ij->i", pm - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
-    d = np.linalg.norm(pm - (a + s[:, None] * ab), axis=1)
-    # charge the deviation to the sample that starts each chord
-    out = np.zeros(len(q))
-    np.maximum.at(out, np.minimum(start, len(q) - 1), d)
+    return _chord_deviation(vals, first, np.ascontiguousarray(ctrl), np.ascontiguousarray(q2), start, len(q))
+
+
+@njit(cache=True)
+def _chord_deviation(vals, first, ctrl, q2, start, n_out):
+    """Max over each chord's test points of their distance from the chord (2-D), charged to
+    the sample that starts the chord."""
+    out = np.zeros(n_out)
+    for r in range(len(start)):
+        px = 0.0
+        py = 0.0
+        for i in range(vals.shape[1]):
+            px += vals[r, i] * ctrl[first[r] + i, 0]
+            py += vals[r, i] * ctrl[first[r] + i, 1]
+        j = start[r]
+        ax, ay = q2[j, 0], q2[j, 1]
+        bx, by = q2[j + 1, 0] - ax, q2[j + 1, 1] - ay
+        s = ((px - ax) * bx + (py - ay) * by) / max(bx * bx + by * by, 1e-300)
+        s = min(max(s, 0.0), 1.0)
+        d = np.hypot(px - ax - s * bx, py - ay - s * by)
+        o = min(j, n_out - 1)
+        if d > out[o]:
+            out[o] = d
     return out
 
 

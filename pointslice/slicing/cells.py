@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse import csgraph
+from numba import njit
 
 GRAY, RED, BLUE, BLACK = 0, 1, 2, 3
 
@@ -115,16 +115,52 @@ def neighbour_graph(keys, width):
     return (g + g.T).tocsr()
 
 
+@njit(cache=True)
+def _label8(keys, width):
+    # union-find over the four forward neighbours; building a sparse graph for csgraph cost
+    # five times as much as the labelling itself
+    m = len(keys)
+    parent = np.arange(m)
+    for i in range(m):
+        for step in (1, width - 1, width, width + 1):
+            j = np.searchsorted(keys, keys[i] + step)
+            if j < m and keys[j] == keys[i] + step:
+                a, b = i, j
+                while parent[a] != a:
+                    parent[a] = parent[parent[a]]
+                    a = parent[a]
+                while parent[b] != b:
+                    parent[b] = parent[parent[b]]
+                    b = parent[b]
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+    # number the components by their first cell, as csgraph.connected_components does
+    labels = np.empty(m, np.int32)
+    count = 0
+    for i in range(m):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        if r == i:
+            labels[i] = count
+            count += 1
+        else:
+            labels[i] = labels[r]
+    return labels
+
+
 def separate(black_keys, width):
     """Split BLACK cells into curves: 8-connected components (the paper's 3 x 3 mask).
 
+    Parameters
+    ----------
+    black_keys : (m,) int64
+        Sorted.
+    width : int
+
     Returns
     -------
-    graph : (m, m) csr_array
-        8-neighbour adjacency.
     labels : (m,) int32
-        Component of each cell, 0 .. count - 1.
+        Component of each cell, 0 .. count - 1, numbered in order of each one's first cell.
     """
-    graph = neighbour_graph(black_keys, width)
-    _, labels = csgraph.connected_components(graph, directed=False)
-    return graph, labels
+    return _label8(np.ascontiguousarray(black_keys, np.int64), int(width))

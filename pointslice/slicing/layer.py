@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from .boundary import enclosed_area, order_curve
 from .cells import LayerCells, classify, separate
@@ -173,6 +174,8 @@ class Layer:
         Open curves dropped because they lay inside the material (fins, tube ends inside).
     spikes : int
         Contours from which a zero-width spike (a dangling sheet outside the solid) was cut.
+    roles : tuple of str
+        "outer", "hole" or "open" per contour (even-odd nesting); empty where not computed.
     """
 
     index: int
@@ -183,6 +186,7 @@ class Layer:
     closed_gaps: int = 0
     dropped: int = 0
     spikes: int = 0
+    roles: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -253,7 +257,7 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
     if len(black) == 0:
         dbg = LayerDebug(grid, cells, np.zeros(0, int), (), (), ()) if debug else None
         return Layer(index, float(z), (), len(points)), dbg
-    _, labels = separate(black, grid.width)
+    labels = separate(black, grid.width)
     order = np.argsort(labels, kind="stable")
     groups = np.split(order, np.cumsum(np.bincount(labels))[:-1])
     t2 = time.perf_counter()
@@ -313,7 +317,9 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
             chains, samples, closeds = ([x for x, k in zip(seq, keep) if k] for seq in (chains, samples, closeds))
     gaps = tuple(_gap(c) for c in contours if not c.closed)
     dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
-    return Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes), dbg
+    # nesting here, in the workers, rather than serially at export
+    layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes)
+    return replace(layer, roles=tuple(roles(layer, eps / 20))), dbg
 
 
 def _gap(contour):
@@ -326,8 +332,6 @@ def _gap(contour):
 def _outside_material(contours, eps):
     """Mask of contours to keep: open ones lying wholly inside the material are dropped."""
     import shapely
-
-    from ..export.regions import layer_polygons
 
     region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
     keep = np.ones(len(contours), bool)

@@ -26,12 +26,30 @@ MAX_FLATNESS = 0.05  # smallest / middle eigenvalue
 MAX_SHIFT = 1.5  # cells
 
 
+@njit(cache=True)
+def _moments(inv, lx, ly, lz, m):
+    # one pass instead of ten bincounts over the slab
+    acc = np.zeros((m, 10))
+    for k in range(len(inv)):
+        c = inv[k]
+        x, y, z = lx[k], ly[k], lz[k]
+        acc[c, 0] += 1.0
+        acc[c, 1] += x
+        acc[c, 2] += y
+        acc[c, 3] += z
+        acc[c, 4] += x * x
+        acc[c, 5] += x * y
+        acc[c, 6] += x * z
+        acc[c, 7] += y * y
+        acc[c, 8] += y * z
+        acc[c, 9] += z * z
+    return acc
+
+
 def cell_moments(cells: LayerCells, lx, ly, lz):
     """(m, 10) float64 moment sums per cell: n, x, y, z, xx, xy, xz, yy, yz, zz (cell frame)."""
-    inv = cells.point_cell
-    m = len(cells.keys)
-    cols = (np.ones_like(lx), lx, ly, lz, lx * lx, lx * ly, lx * lz, ly * ly, ly * lz, lz * lz)
-    return np.stack([np.bincount(inv, weights=c, minlength=m) for c in cols], axis=1)
+    f = np.ascontiguousarray
+    return _moments(f(cells.point_cell, np.int64), f(lx, float), f(ly, float), f(lz, float), len(cells.keys))
 
 
 _OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)

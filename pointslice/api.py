@@ -9,6 +9,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .errors import MemoryEstimateError, ParameterError, PointsliceError
 from .model import Model, load_model
@@ -106,30 +107,54 @@ def _init(model, plan, params, grid, z, single_thread=False):
     _STATE.update(model=model, plan=plan, params=params, grid=grid, z=z)
 
 
-def _by_layer(pts, planes, lam, eps):
-    """Points grouped into buckets of one layer height, and each plane's candidate range.
+@njit(cache=True)
+def _slab_kernel(z, lo, hi, base, lam, reach, zmin, zmax):
+    # a counting sort: count each slab's points, then scatter them (in sampling order)
+    k = len(lo)
+    counts = np.zeros(k + 1, np.int64)
+    n_in = 0
+    for p in range(len(z)):
+        zp = z[p]
+        if zp >= zmin and zp <= zmax:
+            n_in += 1
+        c = int(np.floor((zp - base) / lam))
+        for j in range(max(c - reach, 0), min(c + reach + 1, k)):
+            if zp >= lo[j] and zp < hi[j]:
+                counts[j + 1] += 1
+    starts = np.cumsum(counts)
+    fill = starts[:-1].copy()
+    index = np.empty(starts[-1], np.int64)
+    for p in range(len(z)):
+        zp = z[p]
+        c = int(np.floor((zp - base) / lam))
+        for j in range(max(c - reach, 0), min(c + reach + 1, k)):
+            if zp >= lo[j] and zp < hi[j]:
+                index[fill[j]] = p
+                fill[j] += 1
+    return index, starts, n_in
 
-    A bucketed (radix) sort of small integers instead of a sort on z: within a bucket the
-    points stay in sampling order. Plane i's slab [z_i - eps, z_i + eps) lies within the
-    returned range; one bucket either side absorbs the rounding of the bucket index.
+
+def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf):
+    """Each plane's slab of points, [z_i - eps, z_i + eps), grouped plane by plane.
+
+    A point in two slabs (eps > lambda / 2) is in both groups; within a group the points keep
+    their sampling order. The slab test is the same comparison a mask would make, so rounding
+    at a slab's edge cannot move a point.
 
     Returns
     -------
-    pts : (n, 3) float64
-        Reordered.
-    bounds : (k, 2) int64
-        [a, b) into ``pts`` for each plane.
+    grouped : (m, 3) float64
+    starts : (k + 1,) int64
+        Plane i's points are ``grouped[starts[i]:starts[i + 1]]``.
+    n_in : int
+        Points within [zmin, zmax].
     """
-    # buckets a slab reaches beyond its own (none while eps <= lambda / 2)
-    eps_buckets = max(0, int(np.ceil((eps - lam / 2) / lam - 1e-9)))
-    base = planes[0] - lam / 2
-    nb = len(planes) + 2
-    b = np.clip(np.floor((pts[:, 2] - base) / lam), -1, nb - 2).astype(np.int64) + 1
-    order = np.argsort(b.astype(np.int16) if nb < 2**15 else b, kind="stable")
-    starts = np.searchsorted(b[order], np.arange(nb + 1))
-    i = np.arange(len(planes)) + 1  # plane i's own bucket
-    bounds = np.stack([starts[np.maximum(i - 1 - eps_buckets, 0)], starts[np.minimum(i + 2 + eps_buckets, nb)]], axis=1)
-    return pts[order], bounds
+    lo, hi = planes - eps, planes + eps
+    # planes a point's nearest bucket can reach, with one to spare for rounding
+    reach = int(np.ceil(eps / lam - 1e-9)) + 1
+    z = np.ascontiguousarray(pts[:, 2])
+    index, starts, n_in = _slab_kernel(z, lo, hi, planes[0] - lam / 2, lam, reach, zmin, zmax)
+    return pts[index], starts, int(n_in)
 
 
 def _run_chunk(span):
@@ -140,24 +165,21 @@ def _run_chunk(span):
     times = StageTimes()
     lo, hi = span
     t0 = time.perf_counter()
-    pts = sample(st["model"], st["plan"], z[lo] - eps, z[hi - 1] + eps, sort=False)
-    pts, bounds = _by_layer(pts, z[lo:hi], params.layer_height, eps)
+    zlo, zhi = z[lo] - eps, z[hi - 1] + eps
+    pts = sample(st["model"], st["plan"], zlo, zhi, clip=False)
+    pts, starts, n_in = _slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi)
     times.sampling += time.perf_counter() - t0
-    zs = pts[:, 2]
     layers, debug = [], {}
     for i in range(lo, hi):
-        a, b = bounds[i - lo]
-        slab = pts[a:b]
-        inside = (zs[a:b] >= z[i] - eps) & (zs[a:b] < z[i] + eps)
         layer, dbg = slice_layer(
-            slab if inside.all() else slab[inside], z[i], i, st["grid"], refine_mode=params.refine.value,
+            pts[starts[i - lo] : starts[i - lo + 1]], z[i], i, st["grid"], refine_mode=params.refine.value,
             tolerance=params.tolerance, degree=params.degree, corner_angle=params.corner_angle, close_gaps=params.close_gaps, times=times,
             debug=i in params.debug_layers,
         )
         layers.append(layer)
         if dbg is not None:
             debug[i] = dbg
-    return layers, debug, len(pts), times
+    return layers, debug, n_in, times
 
 
 def _warm_up():
@@ -171,6 +193,7 @@ def _warm_up():
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, 10)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
                    np.zeros((0, 2)), np.zeros(0, bool))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
+    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
     separate(np.array([0, 1], np.int64), 4)
     t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
     fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)

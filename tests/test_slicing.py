@@ -161,20 +161,19 @@ def test_flat_face_exactly_on_a_slicing_plane():
 @settings(max_examples=40, deadline=None)
 @given(st.floats(0.02, 0.4), st.floats(0.05, 0.5), st.integers(1, 30), st.integers(0, 2**32 - 1))
 def test_layer_buckets_hold_every_slab_point(lam, eps_ratio, k, seed):
-    # the bucketed grouping must give each plane exactly the points within its slab
-    from pointslice.api import _by_layer
+    # the grouping must give each plane exactly the points a mask of its slab selects, in order
+    from pointslice.api import _slabs
 
     eps = eps_ratio * lam * 2
     rng = np.random.default_rng(seed)
     planes = 3.0 + (np.arange(k) + 0.5) * lam
-    pts = rng.uniform([0, 0, planes[0] - eps], [1, 1, planes[-1] + eps], size=(2000, 3))
+    pts = rng.uniform([0, 0, planes[0] - 2 * eps], [1, 1, planes[-1] + 2 * eps], size=(2000, 3))
     # points on the slab edges, where the bucket index rounds either way
     edge = np.repeat(planes, 4) + np.tile([-eps, eps, 0, -eps * (1 - 1e-15)], k)
     pts[: len(edge), 2] = edge
-    out, bounds = _by_layer(pts, planes, lam, eps)
-    assert sorted(map(tuple, out)) == sorted(map(tuple, pts))
-    for zi, (a, b) in zip(planes, bounds):
-        zz = out[a:b, 2]
-        got = np.sort(zz[(zz >= zi - eps) & (zz < zi + eps)])
-        want = np.sort(pts[(pts[:, 2] >= zi - eps) & (pts[:, 2] < zi + eps), 2])
-        assert np.array_equal(got, want)
+    zmin, zmax = planes[0] - eps, planes[-1] + eps
+    out, starts, n_in = _slabs(pts, planes, lam, eps, zmin, zmax)
+    assert n_in == int(((pts[:, 2] >= zmin) & (pts[:, 2] <= zmax)).sum())
+    for i, zi in enumerate(planes):
+        want = pts[(pts[:, 2] >= zi - eps) & (pts[:, 2] < zi + eps)]
+        assert np.array_equal(out[starts[i] : starts[i + 1]], want)

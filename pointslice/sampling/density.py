@@ -412,7 +412,7 @@ def _bernstein_cached(cache, n, degree):
     return cache[key]
 
 
-def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True):
+def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True, clip=True):
     """Sample the sub-patches that reach [zlo, zhi] and keep the points inside it.
 
     Parameters
@@ -422,6 +422,9 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True)
     zlo, zhi : float
     sort : bool
         Sort the points by z (otherwise they come patch by patch).
+    clip : bool
+        Keep only the points within [zlo, zhi]; False returns every point of the sub-patches
+        that reach it, unsorted (for a caller that bins them itself).
 
     Returns
     -------
@@ -470,6 +473,8 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True)
         a, b = np.searchsorted(plan.cloud[:, 2], [zlo, zhi], side="left")
         chunks.append(plan.cloud[a:b])
     pts = np.concatenate(chunks) if chunks else np.empty((0, 3))
+    if not clip:
+        return pts
     keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
     pts = pts[keep]
     return pts[np.argsort(pts[:, 2], kind="stable")] if sort else pts

@@ -183,7 +183,10 @@ def _run_chunk(span):
 
 
 def _warm_up():
-    """Compile (or load from cache) the numba kernels before workers fork."""
+    """Compile (or load from cache) the numba kernels, and import what the workers use, before
+    they fork (or each worker would do it again)."""
+    import shapely  # noqa: F401  (contour nesting)
+
     from .fitting import fit_chain
     from .slicing.boundary import trace_outer
     from .slicing.cells import separate

@@ -26,7 +26,6 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 from numba import njit
-from scipy.interpolate import BSpline
 from scipy.sparse.linalg import spsolve
 
 from ..model.surface import basis_rows
@@ -73,7 +72,10 @@ class Contour:
         periodic = len(self.knots) > 2 * k and self.knots[0] != self.knots[k]
         return n - k if periodic else n - 1
 
-    def spline(self) -> BSpline:
+    def spline(self):
+        """The curve as a ``scipy.interpolate.BSpline`` (valid over its base interval)."""
+        from scipy.interpolate import BSpline
+
         return BSpline(self.knots, self.control_points, self.degree)
 
     def sample(self, count=None, spacing=None):
@@ -83,7 +85,8 @@ class Contour:
             length = np.linalg.norm(np.diff(self.control_points, axis=0), axis=1).sum()
             count = int(np.clip(length / (spacing or 0.01), 16, 200000))
         u = np.linspace(t0, t1, count)
-        return self.spline()(u)
+        vals, first = basis_rows(u, np.asarray(self.knots, np.float64), self.degree)
+        return _apply(vals, first[:, None] + np.arange(self.degree + 1), np.asarray(self.control_points, np.float64))
 
 
 def _chord_params(q, closed):

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 from numba import njit
-from scipy.interpolate import BSpline
 
 from ..errors import ModelError
 
@@ -98,6 +97,8 @@ def basis_matrix(x, knots, degree, deriv=0):
     -------
     (m, n) scipy.sparse.csr_array
     """
+    from scipy.interpolate import BSpline  # 0.2 s to import: only where it is used
+
     t = np.asarray(knots, dtype=np.float64)
     x = np.clip(np.asarray(x, dtype=np.float64), t[degree], t[-degree - 1])
     if deriv == 0:

@@ -76,6 +76,42 @@ def _moore(mask, seen, sy, sx, limit):
     return out[:n]
 
 
+@njit(cache=True)
+def _facing_out(path, seen, mask):
+    """The path's cells with an outside 4-neighbour, and how many distinct cells they are.
+
+    Clears ``mask`` at the cells counted (it is not needed after the trace).
+    """
+    keep = np.zeros(len(path), np.bool_)
+    distinct = 0
+    for i in range(len(path)):
+        y, x = path[i, 0], path[i, 1]
+        if seen[y, x - 1] or seen[y, x + 1] or seen[y - 1, x] or seen[y + 1, x]:
+            keep[i] = True
+            if mask[y, x]:
+                mask[y, x] = False
+                distinct += 1
+    return keep, distinct
+
+
+def _trace(cells):
+    """(border, distinct): :func:`trace_outer` and the number of distinct cells in it."""
+    lo = cells.min(axis=0) - 1
+    local = cells - lo
+    mask = np.zeros((local[:, 1].max() + 2, local[:, 0].max() + 2), np.bool_)
+    mask[local[:, 1], local[:, 0]] = True
+    # start at the left-most cell (lowest row among those): its west neighbour is outside
+    first = int(np.argmin(local[:, 0] * mask.shape[0] + local[:, 1]))
+    sx, sy = local[first]
+    seen = np.zeros_like(mask)
+    seen[int(sy), int(sx) - 1] = True
+    path = _moore(mask, seen, int(sy), int(sx), 4 * len(cells) + 8)
+    # keep the cells the paper's 4-connected outside flood fill reaches: those with an outside
+    # 4-neighbour (the trace also steps through cells that touch the outside only diagonally)
+    keep, distinct = _facing_out(path, seen, mask)
+    return path[keep][:, ::-1] + lo, distinct
+
+
 def trace_outer(cells):
     """Ordered outer border of an 8-connected set of cells.
 
@@ -90,21 +126,7 @@ def trace_outer(cells):
         Border cells in order (a cell where the curve pinches appears twice): the BLACK cells
         with a 4-neighbour outside, exactly those the paper's flood fill marks BOUNDARY.
     """
-    lo = cells.min(axis=0) - 1
-    local = cells - lo
-    mask = np.zeros((local[:, 1].max() + 2, local[:, 0].max() + 2), np.bool_)
-    mask[local[:, 1], local[:, 0]] = True
-    # start at the left-most cell (lowest row among those): its west neighbour is outside
-    order = np.lexsort((local[:, 1], local[:, 0]))
-    sx, sy = local[order[0]]
-    seen = np.zeros_like(mask)
-    seen[int(sy), int(sx) - 1] = True
-    path = _moore(mask, seen, int(sy), int(sx), 4 * len(cells) + 8)
-    # keep the cells the paper's 4-connected outside flood fill reaches: those with an outside
-    # 4-neighbour (the trace also steps through cells that touch the outside only diagonally)
-    py, px = path[:, 0], path[:, 1]
-    faces_out = seen[py, px - 1] | seen[py, px + 1] | seen[py - 1, px] | seen[py + 1, px]
-    return path[faces_out][:, ::-1] + lo
+    return _trace(cells)[0]
 
 
 def remove_corners(chain):
@@ -183,10 +205,10 @@ def order_curve(cells):
     """
     from .cells import neighbour_graph
 
-    border = dedupe_closed(trace_outer(cells))
+    border, distinct = _trace(cells)
+    border = dedupe_closed(border)
     extent = (cells.max(axis=0) - cells.min(axis=0)).max()
     area = abs(enclosed_area(border))
-    distinct = len(np.unique(border[:, 1] * (border[:, 0].max() + 1) + border[:, 0]))
     if extent <= SMALL_EXTENT or area > OPEN_AREA_PER_CELL * distinct:
         return remove_corners(border), True
     lo = cells.min(axis=0)

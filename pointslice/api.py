@@ -134,7 +134,7 @@ def _slab_kernel(z, lo, hi, base, lam, reach, zmin, zmax):
     return index, starts, n_in
 
 
-def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf):
+def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None):
     """Each plane's slab of points, [z_i - eps, z_i + eps), grouped plane by plane.
 
     A point in two slabs (eps > lambda / 2) is in both groups; within a group the points keep
@@ -154,6 +154,8 @@ def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf):
     reach = int(np.ceil(eps / lam - 1e-9)) + 1
     z = np.ascontiguousarray(pts[:, 2])
     index, starts, n_in = _slab_kernel(z, lo, hi, planes[0] - lam / 2, lam, reach, zmin, zmax)
+    if ids is not None:
+        return pts[index], starts, int(n_in), ids[index]
     return pts[index], starts, int(n_in)
 
 
@@ -166,13 +168,14 @@ def _run_chunk(span):
     lo, hi = span
     t0 = time.perf_counter()
     zlo, zhi = z[lo] - eps, z[hi - 1] + eps
-    pts = sample(st["model"], st["plan"], zlo, zhi, clip=False)
-    pts, starts, n_in = _slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi)
+    pts, ids = sample(st["model"], st["plan"], zlo, zhi, clip=False, with_ids=True)
+    pts, starts, n_in, ids = _slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi, ids)
     times.sampling += time.perf_counter() - t0
     layers, debug = [], {}
     for i in range(lo, hi):
+        a, b = starts[i - lo], starts[i - lo + 1]
         layer, dbg = slice_layer(
-            pts[starts[i - lo] : starts[i - lo + 1]], z[i], i, st["grid"], refine_mode=params.refine.value,
+            pts[a:b], z[i], i, st["grid"], surface_ids=ids[a:b], refine_mode=params.refine.value,
             tolerance=params.tolerance, degree=params.degree, corner_angle=params.corner_angle, close_gaps=params.close_gaps, times=times,
             debug=i in params.debug_layers,
         )

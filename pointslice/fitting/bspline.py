@@ -215,6 +215,42 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
     return q
 
 
+def _densify_at_corners(q, corners, loop):
+    """Points every half spacing on the chords either side of each corner, as data.
+
+    The sides of a crease are straight next to it, and a span there holds few samples: with
+    its knots refined it can swing out past the corner and back between two of them, out of
+    reach of more knots. Data along the chords pins it to the sides.
+
+    Returns
+    -------
+    q : (m', 2) float64
+    corners : (c,) int64
+        The corners' indices in the new ``q``.
+    """
+    m = len(q)
+    ends = list(corners) + ([0, m - 1] if loop else [])
+    chords = np.unique(np.clip(np.r_[np.asarray(ends, np.int64) - 1, np.asarray(ends, np.int64)], 0, m - 2))
+    seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    spacing = max(float(np.median(seg)), 1e-300)
+    count = np.zeros(m - 1, np.int64)
+    count[chords] = np.ceil(seg[chords] / (0.5 * spacing)).astype(np.int64) - 1
+    count = np.clip(count, 0, 64)
+    if not count.any():
+        return q, np.asarray(corners, np.int64)
+    chord = np.repeat(np.arange(m - 1), count)
+    pos = (np.arange(len(chord)) - np.repeat(np.cumsum(count) - count, count) + 1) / (count[chord] + 1.0)
+    extra = q[chord] + pos[:, None] * (q[chord + 1] - q[chord])
+    # each original sample moves up by the points inserted before it
+    where = np.r_[0, np.cumsum(count)] + np.arange(m)
+    out = np.empty((m + len(extra), 2))
+    out[where] = q
+    mask = np.ones(len(out), bool)
+    mask[where] = False
+    out[mask] = extra
+    return out, where[np.asarray(corners, np.int64)]
+
+
 def _between_error(t, c, degree, mode, u, q, total, corners=()):
     """Per-sample bound of the curve's distance from the chords between consecutive samples.
 
@@ -427,6 +463,8 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         q = np.vstack([np.roll(q, -corners[0], axis=0), q[corners[0] : corners[0] + 1]])
         corners = (corners - corners[0])[1:]
         mode = "loop"
+    if mode != "periodic" and len(corners) + (mode == "loop"):
+        q, corners = _densify_at_corners(q, corners, mode == "loop")
     u, total = _chord_params(q, mode == "periodic")
     if total <= 0:
         return _polyline(q[:1], closed, n_in)

@@ -412,7 +412,7 @@ def _bernstein_cached(cache, n, degree):
     return cache[key]
 
 
-def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True, clip=True):
+def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True, clip=True, with_ids=False):
     """Sample the sub-patches that reach [zlo, zhi] and keep the points inside it.
 
     Parameters
@@ -425,12 +425,17 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
     clip : bool
         Keep only the points within [zlo, zhi]; False returns every point of the sub-patches
         that reach it, unsorted (for a caller that bins them itself).
+    with_ids : bool
+        Also return which surface each point lies on (only with ``clip=False``).
 
     Returns
     -------
     (n, 3) float64
+        And, with ``with_ids``, (n,) int32: the surface's index in ``model.surfaces``, or
+        ``len(model.surfaces)`` for mesh triangles and point clouds.
     """
     chunks = []
+    owners = []  # (count, surface) per chunk
     cache = {}
     for ps in plan.patches:
         surf = model.surfaces[ps.surface]
@@ -442,6 +447,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         if ps.edge_points is not None and len(ps.edge_points):
             ez = ps.edge_points[:, 2]
             chunks.append(ps.edge_points[(ez >= zlo) & (ez <= zhi)])
+            owners.append((len(chunks[-1]), ps.surface))
         if not len(sel):
             continue
         # sub-patches with the same grid size are evaluated together: two batched matmuls,
@@ -462,18 +468,25 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
                     for j in np.nonzero(cut)[0]:
                         keep[j] = _inside_region(ps.region, ps.rects[rs[j]], a, b)
                     chunks.append(pts[keep])
+                    owners.append((len(chunks[-1]), ps.surface))
                     continue
             chunks.append(pts.reshape(-1, 3))
+            owners.append((len(chunks[-1]), ps.surface))
     ts = plan.triangles
     if ts is not None:
         sel = np.nonzero((ts.zrange[:, 1] >= zlo) & (ts.zrange[:, 0] <= zhi))[0]
         for part in np.array_split(sel, max(1, int(ts.counts[sel].sum() // 2_000_000) + 1)):
             chunks.append(ts.sample(part))
+            owners.append((len(chunks[-1]), len(model.surfaces)))
     if plan.cloud is not None:
         a, b = np.searchsorted(plan.cloud[:, 2], [zlo, zhi], side="left")
         chunks.append(plan.cloud[a:b])
+        owners.append((len(chunks[-1]), len(model.surfaces)))
     pts = np.concatenate(chunks) if chunks else np.empty((0, 3))
     if not clip:
+        if with_ids:
+            counts, surf = (np.array(v, np.int64) for v in zip(*owners)) if owners else (np.zeros(0, np.int64),) * 2
+            return pts, np.repeat(surf.astype(np.int32), counts)
         return pts
     keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
     pts = pts[keep]

@@ -10,8 +10,8 @@ import numpy as np
 from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from .boundary import enclosed_area, order_curve
-from .cells import LayerCells, classify, separate
-from .refine import cell_moments, refine
+from .cells import BLACK, LayerCells, _lookup, classify, separate
+from .refine import _surface_moments, cell_moments, refine
 
 MAX_DROPPED_RUN = 8
 #: samples closer than this (cells) but far apart along the chain: the chain folds back on itself
@@ -80,10 +80,22 @@ def _line(pts):
     return c, vt[0], sv[-1] / np.sqrt(len(pts))
 
 
-def _bridge(xy, chain, drop, closed, side=4):
+def _is_black(cells: LayerCells, x, margin=0.1):
+    """Whether a BLACK cell holds the point ``x`` (grid units), or lies within ``margin`` of it."""
+    corners = np.floor(x + np.array([[-margin, -margin], [margin, -margin], [-margin, margin], [margin, margin]]))
+    keys = (corners[:, 1] * cells.width + corners[:, 0]).astype(np.int64)
+    found = _lookup(cells.keys, keys)
+    return bool(np.any((found >= 0) & (cells.colour[np.maximum(found, 0)] == BLACK)))
+
+
+def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
     """Remove the short runs ``drop`` of unrefined samples; where the refined samples on either
     side lie on two lines that cross within the run's cells (a crease, or two surfaces passing
     through each other), put that crossing in the run's place instead of nothing.
+
+    A crease's crossing lies in a BLACK cell (both faces pass through it); where the lines
+    cross outside one, the run is a smooth turn the plane fits missed (a surface nearly
+    parallel to the plane), and a crossing there would make a false corner.
 
     xy is in grid units (cells), so the tests below are in cells.
     """
@@ -108,8 +120,8 @@ def _bridge(xy, chain, drop, closed, side=4):
             continue
         t, _ = np.linalg.solve(mat, p2 - p1)
         x = p1 + t * d1
-        cells = chain[np.arange(a, b) % n] + 0.5
-        if np.all(x >= cells.min(axis=0) - 1.0) and np.all(x <= cells.max(axis=0) + 1.0):
+        run = chain[np.arange(a, b) % n] + 0.5
+        if np.all(x >= run.min(axis=0) - 1.0) and np.all(x <= run.max(axis=0) + 1.0) and _is_black(cells, x):
             extra[a] = x
     if not extra:
         return xy[keep], chain[keep]
@@ -220,7 +232,7 @@ class StageTimes:
         return {k: getattr(self, k) for k in ("sampling", "layers", "curves", "boundary", "fit")}
 
 
-def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance, degree=3,
+def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="plane", tolerance, degree=3,
                 corner_angle=40.0, close_gaps=0.0, times: StageTimes | None = None, debug=False):
     """Slice one slab of points.
 
@@ -228,6 +240,9 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
     ----------
     points : (n, 3) float64
         Points with z - eps <= z_p < z + eps.
+    surface_ids : (n,) int, optional
+        The surface each point lies on: where the points of several surfaces share a
+        neighbourhood, the sub-cell placement fits each surface alone.
     z : float
     index : int
     grid : Grid
@@ -262,9 +277,19 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
     groups = np.split(order, np.cumsum(np.bincount(labels))[:-1])
     t2 = time.perf_counter()
     times.curves += t2 - t1
-    moments = None
+    moments = by_surface = None
     if refine_mode == "plane":
-        moments = cell_moments(cells, gx - ix - 0.5, gy - iy - 0.5, dz)
+        lx, ly = gx - ix - 0.5, gy - iy - 0.5
+        moments = cell_moments(cells, lx, ly, dz)
+        if surface_ids is not None:
+            pairs = []
+
+            def by_surface():
+                if not pairs:
+                    f = np.ascontiguousarray
+                    pairs.extend(_surface_moments(f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx),
+                                                  f(ly), f(dz), len(cells.keys)))
+                return pairs
     contours, chains, samples, closeds = [], [], [], []
     tb = tf = 0.0
     n_closed = 0
@@ -274,7 +299,7 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
         chain, closed = order_curve(cells.xy(black[g]))
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
-            xy, ok = refine(keys, cells, moments)
+            xy, ok = refine(keys, cells, moments, by_surface)
             # a spike turns back on itself at its tip: samples 3 either side within a cell
             # (about 5 cells apart on any other curve, 4 at a right-angled corner)
             if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
@@ -287,7 +312,7 @@ def slice_layer(points, z, index, grid: Grid, *, refine_mode="plane", tolerance,
             # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
             drop = _short_runs(~ok, closed, MAX_DROPPED_RUN)
             if drop.any() and (~drop).sum() >= 8:
-                xy, chain = _bridge(xy, chain, drop, closed)
+                xy, chain = _bridge(xy, chain, drop, closed, cells)
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)

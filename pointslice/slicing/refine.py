@@ -179,33 +179,39 @@ def _crossing(a):
 
 
 @njit(cache=True)
-def _refine_kernel(idx, moments, offsets, blocks, shift, ok):
+def _moved(m, dx, dy, out):
+    """A cell's moment sums moved into a neighbour's frame (x -> x + dx, y -> y + dy)."""
+    n = m[0]
+    out[0] = n
+    out[1] = m[1] + n * dx
+    out[2] = m[2] + n * dy
+    out[3] = m[3]
+    out[4] = m[4] + 2 * dx * m[1] + n * dx * dx
+    out[5] = m[5] + dy * m[1] + dx * m[2] + n * dx * dy
+    out[6] = m[6] + dx * m[3]
+    out[7] = m[7] + 2 * dy * m[2] + n * dy * dy
+    out[8] = m[8] + dy * m[3]
+    out[9] = m[9]
+
+
+@njit(cache=True)
+def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None):
     k = idx.shape[0]
     local = np.zeros((9, 10))
     acc = np.zeros(10)
     for c in range(k):
-        # the neighbours' moments moved into the centre cell's frame (x -> x + dx, y -> y + dy)
+        # the neighbours' moments moved into the centre cell's frame
         for j in range(9):
             i = idx[c, j]
             if i < 0:
                 local[j, :] = 0.0
                 continue
-            m = moments[i]
-            dx, dy = offsets[j, 0], offsets[j, 1]
-            n = m[0]
-            local[j, 0] = n
-            local[j, 1] = m[1] + n * dx
-            local[j, 2] = m[2] + n * dy
-            local[j, 3] = m[3]
-            local[j, 4] = m[4] + 2 * dx * m[1] + n * dx * dx
-            local[j, 5] = m[5] + dy * m[1] + dx * m[2] + n * dx * dy
-            local[j, 6] = m[6] + dx * m[3]
-            local[j, 7] = m[7] + 2 * dy * m[2] + n * dy * dy
-            local[j, 8] = m[8] + dy * m[3]
-            local[j, 9] = m[9]
+            _moved(moments[i], offsets[j, 0], offsets[j, 1], local[j])
         for t in range(10):
             acc[t] = local[:, t].sum()
         sx, sy, good, _ = _crossing(acc)
+        if whole is not None:
+            whole[c] = good
         if not good:
             # the four 2 x 2 blocks, then the cell alone (a sliver thinner than the blocks)
             best = np.inf
@@ -221,7 +227,126 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok):
         shift[c, 0], shift[c, 1], ok[c] = sx, sy, good
 
 
-def refine(chain_keys, cells: LayerCells, moments):
+@njit(cache=True)
+def _surface_moments(inv, sid, lx, ly, lz, m):
+    """Moment sums per (cell, surface) pair, and how many of each pair's points lie above.
+
+    Returns
+    -------
+    start : (m + 1,) int64
+        Cell c's pairs are ``start[c]:start[c + 1]``.
+    surface : (p,) int64
+    acc : (p, 11) float64
+        The ten moments of :func:`cell_moments`, then the count of points with z >= 0.
+    """
+    n = len(inv)
+    count = np.zeros(m + 1, np.int64)
+    for k in range(n):
+        count[inv[k] + 1] += 1
+    first = np.cumsum(count)
+    fill = first[:-1].copy()
+    order = np.empty(n, np.int64)
+    for k in range(n):
+        order[fill[inv[k]]] = k
+        fill[inv[k]] += 1
+    start = np.zeros(m + 1, np.int64)
+    surface = np.empty(n, np.int64)
+    acc = np.zeros((n, 11))
+    p = 0
+    for c in range(m):
+        lo = p
+        for t in range(first[c], first[c + 1]):
+            k = order[t]
+            q = -1
+            for r in range(lo, p):
+                if surface[r] == sid[k]:
+                    q = r
+                    break
+            if q < 0:
+                q = p
+                surface[q] = sid[k]
+                p += 1
+            x, y, z = lx[k], ly[k], lz[k]
+            a = acc[q]
+            a[0] += 1.0
+            a[1] += x
+            a[2] += y
+            a[3] += z
+            a[4] += x * x
+            a[5] += x * y
+            a[6] += x * z
+            a[7] += y * y
+            a[8] += y * z
+            a[9] += z * z
+            if z >= 0:
+                a[10] += 1.0
+        start[c + 1] = p
+    return start, surface[:p], acc[:p]
+
+
+MAX_SURFACES = 8  # per 3 x 3 neighbourhood; more are ignored
+
+
+@njit(cache=True)
+def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
+    # for the cells whose combined fit failed: each surface's own plane over the 3 x 3 box,
+    # among those that cross the plane there (points above and below), the nearest trace
+    sids = np.empty(MAX_SURFACES, np.int64)
+    sums = np.zeros((MAX_SURFACES, 11))
+    above = np.zeros(MAX_SURFACES, np.int64)  # bit j: the surface has points above in cell j
+    below = np.zeros(MAX_SURFACES, np.int64)
+    moved = np.zeros(10)
+    for c in rows:
+        used = 0
+        sums[:, :] = 0.0
+        above[:] = 0
+        below[:] = 0
+        for j in range(9):
+            i = idx[c, j]
+            if i < 0:
+                continue
+            for p in range(start[i], start[i + 1]):
+                slot = -1
+                for r in range(used):
+                    if sids[r] == surface[p]:
+                        slot = r
+                        break
+                if slot < 0:
+                    if used == MAX_SURFACES:
+                        continue
+                    slot = used
+                    sids[slot] = surface[p]
+                    used += 1
+                _moved(acc[p], offsets[j, 0], offsets[j, 1], moved)
+                for t in range(10):
+                    sums[slot, t] += moved[t]
+                sums[slot, 10] += acc[p, 10]
+                if acc[p, 10] > 0:
+                    above[slot] |= 1 << j
+                if acc[p, 10] < acc[p, 0]:
+                    below[slot] |= 1 << j
+        best = np.inf
+        for r in range(used):
+            if above[r] == 0 or below[r] == 0:
+                continue  # all above or all below: the surface does not cross the plane here
+            sx, sy, good, _ = _crossing(sums[r, :10])
+            # the surface must have points above and below within half a cell of its trace:
+            # beyond the end of a trimmed face (the tip of a thread) its plane's trace runs
+            # on, the face not
+            near = 0
+            for ex in (-0.5, 0.5):
+                for ey in (-0.5, 0.5):
+                    cx = int(np.floor(sx + ex + 0.5)) + 1
+                    cy = int(np.floor(sy + ey + 0.5)) + 1
+                    if 0 <= cx < 3 and 0 <= cy < 3:
+                        near |= 1 << (cy * 3 + cx)
+            d = sx * sx + sy * sy
+            if good and (above[r] & near) and (below[r] & near) and d < best:
+                best = d
+                shift[c, 0], shift[c, 1], ok[c] = sx, sy, True
+
+
+def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     """Sub-cell positions of boundary cells, in cell units of the model grid.
 
     The plane is fitted to the 3 x 3 neighbourhood; where those points are not on one plane
@@ -230,12 +355,19 @@ def refine(chain_keys, cells: LayerCells, moments):
     One compiled pass per chain: the fallback is a branch per cell, and the whole-array
     version spent its time moving (k, 9, 10) temporaries.
 
+    Where the points of several surfaces share the neighbourhood (two walls of a thin
+    edge, a face meeting another that lies just under the plane), and the surfaces are known,
+    each surface that crosses the plane there is fitted on its own, and the nearest trace kept;
+    failing that, the blocks as above.
+
     Parameters
     ----------
     chain_keys : (k,) int64
     cells : LayerCells
     moments : (m, 10) float64
         From :func:`cell_moments`.
+    by_surface : callable, optional
+        Returns :func:`_surface_moments` of the layer (called at most when needed).
 
     Returns
     -------
@@ -249,7 +381,15 @@ def refine(chain_keys, cells: LayerCells, moments):
     idx = _lookup(cells.keys, nb.ravel()).reshape(nb.shape)
     shift = np.zeros((len(chain_keys), 2))
     ok = np.zeros(len(chain_keys), bool)
-    _refine_kernel(idx, np.ascontiguousarray(moments), _OFFSETS.astype(np.float64), _BLOCKS, shift, ok)
+    whole = np.zeros(len(chain_keys), bool)
+    offsets = _OFFSETS.astype(np.float64)
+    _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole)
+    if by_surface is not None and not whole.all():
+        rows = np.nonzero(~whole)[0]
+        fs, fok = shift[rows].copy(), np.zeros(len(rows), bool)
+        _by_surface_kernel(idx[rows], np.arange(len(rows)), *by_surface(), offsets, fs, fok)
+        shift[rows[fok]] = fs[fok]
+        ok[rows[fok]] = True
     xy = cells.xy(chain_keys) + 0.5
     xy = xy + np.where(ok[:, None], shift, 0.0)
     return xy, ok

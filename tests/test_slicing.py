@@ -54,6 +54,19 @@ def test_closed_contours_are_counter_clockwise(torus_result):
             assert area > 0
 
 
+@pytest.mark.parametrize("radius", [0.2, 0.5])
+def test_thin_pin_sections_are_round(radius):
+    # a pin 4 to 10 cells across: a plane fitted over 3 x 3 cells sits inside the arc (by
+    # 0.8 eps at 0.2 mm before the chord bias was undone); every section within eps / 8
+    from pointslice.model import cylinder
+
+    r = slice_model(cylinder(radius, 1.0), 0.1, EPS, jobs=1)
+    centre = (r.bbox[0, :2] + r.bbox[1, :2]) / 2
+    for layer in r.layers[1:-1]:
+        (c,) = layer.contours
+        assert np.abs(radial_errors(c, centre, radius)).max() < EPS / 8, layer.z
+
+
 def test_paper_mode_within_eps():
     r = slice_model(sphere(8), layer_height=0.2, epsilon=EPS, refine="none", jobs=1)
     for layer in r.layers:

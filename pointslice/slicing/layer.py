@@ -11,7 +11,7 @@ from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, _lookup, classify, separate
-from .refine import _surface_moments, cell_moments, refine
+from .refine import _surface_moments, bend, cell_moments, refine
 
 MAX_DROPPED_RUN = 8
 #: samples closer than this (cells) but far apart along the chain: the chain folds back on itself
@@ -299,7 +299,8 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         chain, closed = order_curve(cells.xy(black[g]))
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
-            xy, ok = refine(keys, cells, moments, by_surface)
+            xy, ok, spread = refine(keys, cells, moments, by_surface)
+            xy = bend(xy, spread, closed)
             # a spike turns back on itself at its tip: samples 3 either side within a cell
             # (about 5 cells apart on any other curve, 4 at a right-angled corner)
             if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():

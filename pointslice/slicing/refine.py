@@ -137,7 +137,7 @@ def _plane_crossing(acc):
 
 @njit(cache=True)
 def _crossing(a):
-    """Scalar :func:`_plane_crossing` of one moment vector: (sx, sy, ok, flatness)."""
+    """Scalar :func:`_plane_crossing` of one moment vector: (sx, sy, ok, flatness, spread)."""
     n = max(a[0], 1.0)
     mx, my, mz = a[1] / n, a[2] / n, a[3] / n
     a00, a01, a02 = a[4] / n - mx * mx, a[5] / n - mx * my, a[6] / n - mx * mz
@@ -175,7 +175,12 @@ def _crossing(a):
     sx, sy = vx * f, vy * f
     flat = small / max(mid, 1e-300)
     ok = (a[0] >= MIN_POINTS) and (slope >= MIN_SLOPE) and (flat <= MAX_FLATNESS) and (sx * sx + sy * sy <= MAX_SHIFT**2)
-    return sx, sy, ok, flat
+    # along the trace (tx, ty): the points' variance, less the square of the sample's offset
+    # from their mean; a curve of curvature k bends k * spread / 2 away from the fitted line
+    tx, ty = -vy / max(slope, 1e-12), vx / max(slope, 1e-12)
+    along = (sx - mx) * tx + (sy - my) * ty
+    spread = a00 * tx * tx + 2 * a01 * tx * ty + a11 * ty * ty - along * along
+    return sx, sy, ok, flat, spread
 
 
 @njit(cache=True)
@@ -195,7 +200,7 @@ def _moved(m, dx, dy, out):
 
 
 @njit(cache=True)
-def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None):
+def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=None):
     k = idx.shape[0]
     local = np.zeros((9, 10))
     acc = np.zeros(10)
@@ -209,9 +214,11 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None):
             _moved(moments[i], offsets[j, 0], offsets[j, 1], local[j])
         for t in range(10):
             acc[t] = local[:, t].sum()
-        sx, sy, good, _ = _crossing(acc)
+        sx, sy, good, _, sp = _crossing(acc)
         if whole is not None:
             whole[c] = good
+        if spread is not None:
+            spread[c] = sp if good else np.nan
         if not good:
             # the four 2 x 2 blocks, then the cell alone (a sliver thinner than the blocks)
             best = np.inf
@@ -221,7 +228,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None):
                         acc[t] = local[blocks[b, 0], t] + local[blocks[b, 1], t] + local[blocks[b, 2], t] + local[blocks[b, 3], t]
                     else:
                         acc[t] = local[4, t]
-                bx, by, bok, bflat = _crossing(acc)
+                bx, by, bok, bflat, _ = _crossing(acc)
                 if bok and bflat < best:
                     best, sx, sy, good = bflat, bx, by, True
         shift[c, 0], shift[c, 1], ok[c] = sx, sy, good
@@ -290,7 +297,7 @@ MAX_SURFACES = 8  # per 3 x 3 neighbourhood; more are ignored
 @njit(cache=True)
 def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
     # for the cells whose combined fit failed: each surface's own plane over the 3 x 3 box,
-    # among those that cross the plane there (points above and below), the nearest trace
+    # where exactly one surface crosses the plane there (points above and below)
     sids = np.empty(MAX_SURFACES, np.int64)
     sums = np.zeros((MAX_SURFACES, 11))
     above = np.zeros(MAX_SURFACES, np.int64)  # bit j: the surface has points above in cell j
@@ -325,11 +332,12 @@ def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
                     above[slot] |= 1 << j
                 if acc[p, 10] < acc[p, 0]:
                     below[slot] |= 1 << j
-        best = np.inf
+        found = 0
+        fx = fy = 0.0
         for r in range(used):
             if above[r] == 0 or below[r] == 0:
                 continue  # all above or all below: the surface does not cross the plane here
-            sx, sy, good, _ = _crossing(sums[r, :10])
+            sx, sy, good, _, _ = _crossing(sums[r, :10])
             # the surface must have points above and below within half a cell of its trace:
             # beyond the end of a trimmed face (the tip of a thread) its plane's trace runs
             # on, the face not
@@ -340,10 +348,13 @@ def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
                     cy = int(np.floor(sy + ey + 0.5)) + 1
                     if 0 <= cx < 3 and 0 <= cy < 3:
                         near |= 1 << (cy * 3 + cx)
-            d = sx * sx + sy * sy
-            if good and (above[r] & near) and (below[r] & near) and d < best:
-                best = d
-                shift[c, 0], shift[c, 1], ok[c] = sx, sy, True
+            if good and (above[r] & near) and (below[r] & near):
+                found += 1
+                fx, fy = sx, sy
+        # two crossing surfaces (a crease, or two bodies passing through each other): which
+        # trace is the boundary is not a local question; left to the blocks and the fit
+        if found == 1:
+            shift[c, 0], shift[c, 1], ok[c] = fx, fy, True
 
 
 def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
@@ -357,8 +368,8 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
 
     Where the points of several surfaces share the neighbourhood (two walls of a thin
     edge, a face meeting another that lies just under the plane), and the surfaces are known,
-    each surface that crosses the plane there is fitted on its own, and the nearest trace kept;
-    failing that, the blocks as above.
+    the one surface that crosses the plane there is fitted on its own; where none or several
+    do, the blocks as above.
 
     Parameters
     ----------
@@ -375,6 +386,9 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         Positions in grid units (cell (ix, iy) spans [ix, ix + 1) x [iy, iy + 1)).
     refined : (k,) bool
         Where a plane fit was used.
+    spread : (k,) float64
+        For the 3 x 3 fits, the points' variance along the trace less the square of the
+        sample's offset from their mean (cells^2; NaN elsewhere): see :func:`bend`.
     """
     w = cells.width
     nb = chain_keys[:, None] + _OFFSETS[:, 1] * w + _OFFSETS[:, 0]  # (k, 9)
@@ -382,8 +396,9 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     shift = np.zeros((len(chain_keys), 2))
     ok = np.zeros(len(chain_keys), bool)
     whole = np.zeros(len(chain_keys), bool)
+    spread = np.full(len(chain_keys), np.nan)
     offsets = _OFFSETS.astype(np.float64)
-    _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole)
+    _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole, spread)
     if by_surface is not None and not whole.all():
         rows = np.nonzero(~whole)[0]
         fs, fok = shift[rows].copy(), np.zeros(len(rows), bool)
@@ -392,4 +407,51 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         ok[rows[fok]] = True
     xy = cells.xy(chain_keys) + 0.5
     xy = xy + np.where(ok[:, None], shift, 0.0)
-    return xy, ok
+    return xy, ok, spread
+
+
+#: curvature (1 / cells) above which the chain's own estimate is too rough to correct by
+MAX_BEND_CURVATURE = 1 / 1.5
+MAX_BEND = 0.25  # cells
+
+
+def bend(xy, spread, closed, k=2):
+    """Undo the plane fit's chord bias on curved boundaries.
+
+    A line fitted to points along an arc of curvature c lies inside the arc; at a sample the
+    arc is c * spread / 2 farther out (spread from :func:`refine`). The curvature comes from
+    the circle through the samples k either side. Matters where the section's radius is a
+    few cells (a small boss, the tip of a cone); on larger radii it is micrometres.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+        Ordered samples, cells.
+    spread : (n,) float64
+    closed : bool
+
+    Returns
+    -------
+    (n, 2) float64
+    """
+    n = len(xy)
+    if n < 2 * k + 3:
+        return xy
+    idx = np.arange(n)
+    if closed:
+        a, c = xy[(idx - k) % n], xy[(idx + k) % n]
+    else:
+        a, c = xy[np.maximum(idx - k, 0)], xy[np.minimum(idx + k, n - 1)]
+    b = xy
+    ab, bc, ac = b - a, c - b, c - a
+    cross = ab[:, 0] * bc[:, 1] - ab[:, 1] * bc[:, 0]
+    lens = np.linalg.norm(ab, axis=1) * np.linalg.norm(bc, axis=1) * np.linalg.norm(ac, axis=1)
+    curv = np.where(lens > 0, 2 * cross / np.maximum(lens, 1e-300), 0.0)  # > 0 turning left
+    # the left normal of the chord a -> c points to the centre where the chain turns left
+    normal = np.column_stack([-ac[:, 1], ac[:, 0]]) / np.maximum(np.linalg.norm(ac, axis=1), 1e-300)[:, None]
+    step = np.clip(curv * np.nan_to_num(spread) / 2, -MAX_BEND, MAX_BEND)
+    use = np.isfinite(spread) & (np.abs(curv) <= MAX_BEND_CURVATURE)
+    if not closed:
+        use[:k] = use[n - k :] = False
+    # away from the centre of curvature
+    return xy - np.where(use, step, 0.0)[:, None] * normal

@@ -450,16 +450,8 @@ def bend(xy, spread, closed, k=2):
     # the left normal of the chord a -> c points to the centre where the chain turns left
     normal = np.column_stack([-ac[:, 1], ac[:, 0]]) / np.maximum(np.linalg.norm(ac, axis=1), 1e-300)[:, None]
     step = np.clip(curv * np.nan_to_num(spread) / 2, -MAX_BEND, MAX_BEND)
-    # only where the samples k either side are 3 x 3 fits too: next to a crease (where the fits
-    # fail) the circle would measure the crease, not the curve
-    fitted = np.isfinite(spread)
-    window = np.ones(2 * k + 1)
-    if closed:
-        wrapped = np.r_[fitted[-k:], fitted, fitted[:k]].astype(float)
-        smooth = np.convolve(wrapped, window, "valid") == len(window)
-    else:
-        smooth = np.convolve(fitted.astype(float), window, "same") == len(window)
-        smooth[:k] = smooth[n - k :] = False
-    use = smooth & (np.abs(curv) <= MAX_BEND_CURVATURE)
+    use = np.isfinite(spread) & (np.abs(curv) <= MAX_BEND_CURVATURE)
+    if not closed:
+        use[:k] = use[n - k :] = False
     # away from the centre of curvature
     return xy - np.where(use, step, 0.0)[:, None] * normal

@@ -1,19 +1,36 @@
 """Sub-cell refinement pieces against independent references."""
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from pointslice.slicing.refine import smallest_eigen
+from pointslice.slicing.refine import MAX_SHIFT, _crossing
 
 
-def test_closed_form_eigen_matches_lapack():
-    rng = np.random.default_rng(0)
-    a = rng.normal(size=(5000, 3, 3))
-    cov = a @ a.transpose(0, 2, 1)
-    cov[:5] = np.diag([1.0, 1.0, 1e-9])  # nearly flat point sets, as on a plane
-    cov[5:10] = np.diag([2.0, 2.0, 2.0])  # isotropic: any unit vector will do
-    vals, vec = smallest_eigen(cov)
-    ref_vals, ref_vecs = np.linalg.eigh(cov)
-    assert np.allclose(vals, ref_vals, atol=1e-9)
-    assert np.allclose(np.linalg.norm(vec, axis=1), 1)
-    dots = np.abs(np.einsum("ij,ij->i", vec[10:], ref_vecs[10:, :, 0]))
-    assert np.allclose(dots, 1, atol=1e-6)
+def moments(p):
+    x, y, z = p.T
+    return np.array([len(p), x.sum(), y.sum(), z.sum(), (x * x).sum(), (x * y).sum(), (x * z).sum(),
+                     (y * y).sum(), (y * z).sum(), (z * z).sum()])
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0, 2 * np.pi), st.floats(0.1, 1.5), st.floats(-0.4, 0.4), st.integers(0, 2**32 - 1))
+def test_plane_trace_matches_lapack(azimuth, tilt, offset, seed):
+    # points on a plane through (offset along its normal's xy direction) plus noise: the shift to
+    # the trace from the closed-form eigenvector equals the one from numpy's eigh of the covariance
+    rng = np.random.default_rng(seed)
+    n = np.array([np.cos(azimuth) * np.sin(tilt), np.sin(azimuth) * np.sin(tilt), np.cos(tilt)])
+    u = np.cross(n, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    st_ = rng.uniform(-1.5, 1.5, size=(60, 2))
+    p = offset * n + st_[:, :1] * u + st_[:, 1:] * v + rng.normal(scale=1e-4, size=(60, 3))
+    sx, sy, ok, flat, _ = _crossing(moments(p))
+    vals, vecs = np.linalg.eigh(np.cov(p.T, bias=True))
+    normal = vecs[:, 0]
+    d = normal @ p.mean(axis=0)
+    ref = normal[:2] * d / (normal[:2] @ normal[:2])
+    assert ok == (np.linalg.norm(ref) <= MAX_SHIFT)
+    assert flat < 1e-5
+    assert np.allclose([sx, sy], ref, atol=1e-6)
+    assert np.isclose(flat, vals[0] / vals[1], atol=1e-9)

@@ -6,8 +6,8 @@ fit a plane to them (principal axes of their covariance) and move the sample to 
 point of that plane's trace on the slicing plane. The error is then set by the curvature
 over the box (r^2 kappa / 2, micrometres for CAD parts) instead of the grid.
 
-The covariances come from per-cell moment sums (bincount), shifted to each boundary cell's
-frame and added over the nine neighbours, so the whole layer is a handful of array passes.
+The covariances come from per-cell moment sums (one compiled pass over the slab), shifted to
+each boundary cell's frame and added over the nine neighbours.
 Where the fit is not trustworthy (too few points, the surface nearly parallel to the plane,
 points not on one plane as at a crease or where two walls meet, or a shift of more than 1.5
 cells) the cell centre is kept.
@@ -55,89 +55,29 @@ def cell_moments(cells: LayerCells, lx, ly, lz):
 _OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
 
 
-def smallest_eigen(cov):
-    """Eigenvalues (ascending) and the unit eigenvector of the smallest, for many 3 x 3 SPD matrices.
-
-    Closed form (trigonometric solution of the characteristic cubic, eigenvector from the
-    largest cross product of two rows of A - lambda I): whole-array arithmetic, several times
-    faster than a batched LAPACK call on millions of tiny matrices.
-
-    Parameters
-    ----------
-    cov : (k, 3, 3) float64
-
-    Returns
-    -------
-    vals : (k, 3) float64
-    vec : (k, 3) float64
-    """
-    a00, a01, a02 = cov[:, 0, 0], cov[:, 0, 1], cov[:, 0, 2]
-    a11, a12, a22 = cov[:, 1, 1], cov[:, 1, 2], cov[:, 2, 2]
-    q = (a00 + a11 + a22) / 3
-    p1 = a01**2 + a02**2 + a12**2
-    p2 = (a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2 * p1
-    p = np.sqrt(p2 / 6)
-    ps = np.where(p > 0, p, 1.0)
-    b00, b11, b22 = (a00 - q) / ps, (a11 - q) / ps, (a22 - q) / ps
-    b01, b02, b12 = a01 / ps, a02 / ps, a12 / ps
-    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
-    phi = np.arccos(np.clip(det / 2, -1, 1)) / 3
-    big = q + 2 * p * np.cos(phi)
-    small = q + 2 * p * np.cos(phi + 2 * np.pi / 3)
-    mid = 3 * q - big - small
-    m = cov - small[:, None, None] * np.eye(3)
-    c = np.stack([np.cross(m[:, 0], m[:, 1]), np.cross(m[:, 0], m[:, 2]), np.cross(m[:, 1], m[:, 2])], 1)
-    norms = np.linalg.norm(c, axis=2)
-    best = norms.argmax(axis=1)
-    vec = c[np.arange(len(c)), best]
-    n = norms[np.arange(len(c)), best]
-    vec = np.where(n[:, None] > 0, vec / np.where(n > 0, n, 1)[:, None], [0.0, 0.0, 1.0])
-    return np.stack([small, mid, big], axis=1), vec
-
-
 # the four 2 x 2 blocks of the 3 x 3 neighbourhood that contain the centre cell (index 4)
 _BLOCKS = np.array([[0, 1, 3, 4], [1, 2, 4, 5], [3, 4, 6, 7], [4, 5, 7, 8]])
 
 
-def _plane_crossing(acc):
+@njit(cache=True)
+def _crossing(a):
     """Shift of the centre to the fitted plane's trace, and whether the fit is trustworthy.
 
-    Parameters
-    ----------
-    acc : (k, 10) float64
-        Moment sums in the centre cell's frame.
+    The plane is the principal axes of the points' covariance (from the moment sums ``a``,
+    in the centre cell's frame); its smallest eigenvector, by the trigonometric solution of the
+    characteristic cubic and the longest cross product of two rows of A - lambda I, is the
+    normal. The sample moves to the nearest point of the plane's trace on z = 0.
 
     Returns
     -------
-    shift : (k, 2) float64
-    ok : (k,) bool
-    flatness : (k,) float64
+    sx, sy : float
+        Shift, cells.
+    ok : bool
+    flatness : float
         Smallest over middle eigenvalue: 0 for points on one plane.
+    spread : float
+        Points' variance along the trace less the square of the sample's offset from their mean.
     """
-    n = np.maximum(acc[:, 0], 1)
-    mean = acc[:, 1:4] / n[:, None]
-    cov = np.empty((len(n), 3, 3))
-    for i, j, c in ((0, 0, 4), (0, 1, 5), (0, 2, 6), (1, 1, 7), (1, 2, 8), (2, 2, 9)):
-        cov[:, i, j] = cov[:, j, i] = acc[:, c] / n - mean[:, i] * mean[:, j]
-    vals, normal = smallest_eigen(cov)
-    nxy = normal[:, :2]
-    slope = np.linalg.norm(nxy, axis=1)
-    # the plane's trace on z = 0: nxy . p = nxy . mean_xy + nz * mean_z; nearest p to the centre
-    d = np.einsum("ij,ij->i", nxy, mean[:, :2]) + normal[:, 2] * mean[:, 2]
-    shift = nxy * (d / np.maximum(slope, 1e-12) ** 2)[:, None]
-    flatness = vals[:, 0] / np.maximum(vals[:, 1], 1e-300)
-    ok = (
-        (acc[:, 0] >= MIN_POINTS)
-        & (slope >= MIN_SLOPE)
-        & (flatness <= MAX_FLATNESS)
-        & (np.linalg.norm(shift, axis=1) <= MAX_SHIFT)
-    )
-    return shift, ok, flatness
-
-
-@njit(cache=True)
-def _crossing(a):
-    """Scalar :func:`_plane_crossing` of one moment vector: (sx, sy, ok, flatness, spread)."""
     n = max(a[0], 1.0)
     mx, my, mz = a[1] / n, a[2] / n, a[3] / n
     a00, a01, a02 = a[4] / n - mx * mx, a[5] / n - mx * my, a[6] / n - mx * mz

@@ -87,6 +87,29 @@ def test_paper_statistic_matches_the_analytic_distance(sphere_result):
     assert p.max_error < 0.1 * EPS
 
 
+def test_projection_finds_a_coarse_face_beside_a_dense_one():
+    # a plane 100 mm wide (starting nodes 0.5 mm apart) and, 0.1 mm above it, a strip 1 mm wide
+    # with many knots (dense nodes): for points on the plane under the strip, half way between
+    # the plane's nodes, the nearest nodes are all the strip's; the distance is the plane's, 0
+    from pointslice.evaluation.accuracy import SurfaceDistance
+    from pointslice.model import Surface
+
+    xx, yy = np.meshgrid([-50.0, 50.0], [-50.0, 50.0], indexing="ij")
+    plane = Surface.bezier(np.stack([xx, yy, np.zeros_like(xx)], axis=-1))
+    n = 60
+    ku = np.r_[0.0, np.linspace(0, 1, n), 1.0]
+    u = np.linspace(0, 1, n)
+    ctrl = np.stack(np.meshgrid(1.0 + u, [-20.0, 20.0], indexing="ij"), axis=-1)
+    strip = Surface((1, 1), ku, np.array([0.0, 0, 1, 1]), np.concatenate([ctrl, np.full((n, 2, 1), 0.1)], axis=-1), None)
+    model = Model((plane, strip))
+    node_x = -50 + 100 / 199 * np.arange(200)
+    x = 0.5 * (node_x[101] + node_x[102])  # 1.005, inside the strip's footprint
+    pts = np.column_stack([np.full(50, x), np.linspace(-5, 5, 50), np.zeros(50)])
+    assert np.abs(SurfaceDistance(model, recheck=0.005)(pts)).max() < 1e-6
+    # the nearest nodes alone get it wrong: the check above is not vacuous
+    assert SurfaceDistance(model)(pts).max() > 0.09
+
+
 def test_paper_mode_is_near_the_paper():
     res = slice_model(sphere(10), layer_height=0.5, epsilon=EPS, refine="none", jobs=2)
     rows = [two_sided(layer, [circle(0, 0, np.sqrt(100 - (layer.z - 10) ** 2))]) for layer in res.layers]

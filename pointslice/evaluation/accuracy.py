@@ -53,9 +53,10 @@ class TwoSidedStatistics:
 class SurfaceDistance:
     """Distance from points to a model's surfaces, trims ignored (the paper's projection)."""
 
-    def __init__(self, model, spacing=0.5):
+    def __init__(self, model, spacing=0.5, recheck=None):
         self.surfaces = model.surfaces
-        nodes, owner = [], []
+        self.recheck = recheck
+        nodes, owner, self.trees, self.gaps = [], [], [], []
         for k, s in enumerate(self.surfaces):
             # starting nodes about ``spacing`` apart, so that a large face is not missed
             box = np.ptp(s.control.reshape(-1, 3), axis=0).max()
@@ -64,21 +65,48 @@ class SurfaceDistance:
             nv = int(np.clip(box / spacing / len(sv), 8, 200))
             u = np.unique(np.concatenate([np.linspace(a, b, nu) for a, b in su]))
             v = np.unique(np.concatenate([np.linspace(a, b, nv) for a, b in sv]))
-            nodes.append(s.evaluate_grid(u, v).reshape(-1, 3))
+            grid = s.evaluate_grid(u, v)
+            nodes.append(grid.reshape(-1, 3))
             owner.append(np.full(len(u) * len(v), k))
+            # the widest node cell's diagonal: every point of the face is within half of it of
+            # a node
+            steps = [np.linalg.norm(np.diff(grid, axis=a), axis=-1).max(initial=0.0) for a in (0, 1)]
+            self.gaps.append(float(np.hypot(*steps)))
         self.tree = cKDTree(np.concatenate(nodes))
         self.owner = np.concatenate(owner)
+        self.nodes = nodes
 
-    def __call__(self, points, candidates=3):
-        """(m,) float64 distances: Gauss-Newton on the few surfaces nearest each point."""
-        pts = np.asarray(points, float)
-        _, idx = self.tree.query(pts, k=min(candidates * 8, len(self.owner)))
-        idx = np.atleast_2d(idx)
+    def _project(self, pts, cand):
         best = np.full(len(pts), np.inf)
-        for k in np.unique(self.owner[idx]):
-            near = np.nonzero((self.owner[idx] == k).any(axis=1))[0]
+        for k in np.unique(self.owner[cand]):
+            near = np.nonzero((self.owner[cand] == k).any(axis=1))[0]
             _, _, d = project_points(self.surfaces[k], pts[near])
             best[near] = np.minimum(best[near], d)
+        return best
+
+    def __call__(self, points, candidates=3):
+        """(m,) float64 distances: Gauss-Newton on the few surfaces nearest each point.
+
+        The surfaces owning the nearest nodes are tried first. Where that leaves a point
+        farther than ``recheck``, every surface that could be nearer is tried too: one whose
+        nearest node is within the distance found plus half its node spacing (the nearest
+        nodes alone can pick a densely sampled small face over a coarsely sampled large one
+        beside it: the bottle's thread against its neck).
+        """
+        pts = np.asarray(points, float)
+        _, idx = self.tree.query(pts, k=min(candidates * 8, len(self.owner)))
+        best = self._project(pts, np.atleast_2d(idx))
+        if self.recheck is None:
+            return best
+        far = np.nonzero(best > self.recheck)[0]
+        if len(far):
+            sub = pts[far]
+            for k, s in enumerate(self.surfaces):
+                dk = cKDTree(self.nodes[k]).query(sub)[0]
+                near = np.nonzero(dk - 0.5 * self.gaps[k] <= best[far])[0]
+                if len(near):
+                    _, _, d = project_points(s, sub[near])
+                    best[far[near]] = np.minimum(best[far[near]], d)
         return best
 
 
@@ -88,18 +116,16 @@ def paper_statistics(result, spacing=None) -> PaperStatistics:
         raise ValueError("the paper's statistic projects onto NURBS surfaces: this model has none")
     eps = result.params.epsilon
     spacing = spacing or 4 * eps
-    dist = SurfaceDistance(result.model)
-    mins, maxs, means, counts = [], [], [], []
+    dist = SurfaceDistance(result.model, recheck=eps / 10)
+    pts = []
     for layer in result.layers:
-        if not layer.contours:
-            continue
-        xy = np.vstack([c.sample(spacing=spacing) for c in layer.contours])
-        d = dist(np.column_stack([xy, np.full(len(xy), layer.z)]))
-        mins.append(d.min())
-        maxs.append(d.max())
-        means.append(d.mean())
-        counts.append(len(d))
-    mins, maxs, means = map(np.array, (mins, maxs, means))
+        if layer.contours:
+            xy = np.vstack([c.sample(spacing=spacing) for c in layer.contours])
+            pts.append(np.column_stack([xy, np.full(len(xy), layer.z)]))
+    counts = np.array([len(p) for p in pts])
+    # all layers in one call: each surface's projection is set up once
+    d = np.split(dist(np.vstack(pts)), np.cumsum(counts)[:-1])
+    mins, maxs, means = (np.array([f(x) for x in d]) for f in (np.min, np.max, np.mean))
     return PaperStatistics(
         total_points=int(sum(counts)),
         points_per_slice=float(np.mean(counts)),

@@ -82,6 +82,9 @@ def bezier_control(surface: Surface, rects):
     return np.matmul(mv[:, None], h).reshape(r, p + 1, q + 1, 4)
 
 
+BOUND_BLOCK = 4096
+
+
 def derivative_bounds(control):
     """Upper bounds of |S_s| and |S_t| over each Bezier patch in local parameters.
 
@@ -94,6 +97,11 @@ def derivative_bounds(control):
     -------
     ms, mt : (r,) float64
     """
+    if len(control) > BOUND_BLOCK:
+        # in blocks: the temporaries are several times the nets, and the nets grow with the
+        # model's area (peak memory must not)
+        parts = [derivative_bounds(control[i : i + BOUND_BLOCK]) for i in range(0, len(control), BOUND_BLOCK)]
+        return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
     p, q = control.shape[1] - 1, control.shape[2] - 1
     w = control[..., 3]
     pts = control[..., :3] / w[..., None]

@@ -434,7 +434,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         Keep only the points within [zlo, zhi]; False returns every point of the sub-patches
         that reach it, unsorted (for a caller that bins them itself).
     with_ids : bool
-        Also return which surface each point lies on (only with ``clip=False``).
+        Also return which surface each point lies on.
 
     Returns
     -------
@@ -491,14 +491,18 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         chunks.append(plan.cloud[a:b])
         owners.append((len(chunks[-1]), len(model.surfaces)))
     pts = np.concatenate(chunks) if chunks else np.empty((0, 3))
-    if not clip:
-        if with_ids:
-            counts, surf = (np.array(v, np.int64) for v in zip(*owners)) if owners else (np.zeros(0, np.int64),) * 2
-            return pts, np.repeat(surf.astype(np.int32), counts)
-        return pts
-    keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
-    pts = pts[keep]
-    return pts[np.argsort(pts[:, 2], kind="stable")] if sort else pts
+    ids = None
+    if with_ids:
+        counts, surf = (np.array(v, np.int64) for v in zip(*owners)) if owners else (np.zeros(0, np.int64),) * 2
+        ids = np.repeat(surf.astype(np.int32), counts)
+    if clip:
+        keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
+        pts = pts[keep]
+        ids = ids[keep] if with_ids else None
+        if sort:
+            order = np.argsort(pts[:, 2], kind="stable")
+            pts, ids = pts[order], (ids[order] if with_ids else None)
+    return (pts, ids) if with_ids else pts
 
 
 def trim_region(surf: Surface):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field, replace
 
@@ -282,14 +283,10 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         lx, ly = gx - ix - 0.5, gy - iy - 0.5
         moments = cell_moments(cells, lx, ly, dz)
         if surface_ids is not None:
-            pairs = []
-
-            def by_surface():
-                if not pairs:
-                    f = np.ascontiguousarray
-                    pairs.extend(_surface_moments(f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx),
-                                                  f(ly), f(dz), len(cells.keys)))
-                return pairs
+            f = np.ascontiguousarray
+            # computed once, and only if some chain needs it
+            by_surface = functools.cache(lambda: _surface_moments(
+                f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx), f(ly), f(dz), len(cells.keys)))
     contours, chains, samples, closeds = [], [], [], []
     tb = tf = 0.0
     n_closed = 0

@@ -27,22 +27,26 @@ MAX_SHIFT = 1.5  # cells
 
 
 @njit(cache=True)
+def _add_point(a, x, y, z):
+    """Add one point to a moment row: n, x, y, z, xx, xy, xz, yy, yz, zz."""
+    a[0] += 1.0
+    a[1] += x
+    a[2] += y
+    a[3] += z
+    a[4] += x * x
+    a[5] += x * y
+    a[6] += x * z
+    a[7] += y * y
+    a[8] += y * z
+    a[9] += z * z
+
+
+@njit(cache=True)
 def _moments(inv, lx, ly, lz, m):
     # one pass instead of ten bincounts over the slab
     acc = np.zeros((m, 10))
     for k in range(len(inv)):
-        c = inv[k]
-        x, y, z = lx[k], ly[k], lz[k]
-        acc[c, 0] += 1.0
-        acc[c, 1] += x
-        acc[c, 2] += y
-        acc[c, 3] += z
-        acc[c, 4] += x * x
-        acc[c, 5] += x * y
-        acc[c, 6] += x * z
-        acc[c, 7] += y * y
-        acc[c, 8] += y * z
-        acc[c, 9] += z * z
+        _add_point(acc[inv[k]], lx[k], ly[k], lz[k])
     return acc
 
 
@@ -213,20 +217,9 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
                 q = p
                 surface[q] = sid[k]
                 p += 1
-            x, y, z = lx[k], ly[k], lz[k]
-            a = acc[q]
-            a[0] += 1.0
-            a[1] += x
-            a[2] += y
-            a[3] += z
-            a[4] += x * x
-            a[5] += x * y
-            a[6] += x * z
-            a[7] += y * y
-            a[8] += y * z
-            a[9] += z * z
-            if z >= 0:
-                a[10] += 1.0
+            _add_point(acc[q], lx[k], ly[k], lz[k])
+            if lz[k] >= 0:
+                acc[q, 10] += 1.0
         start[c + 1] = p
     return start, surface[:p], acc[:p]
 

@@ -312,10 +312,16 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
             raise Cancelled("cancelled")
 
     if jobs <= 1:
+        from threadpoolctl import threadpool_limits
+
         _init(model, plan, params, grid, z)
+        # one BLAS thread, as in each worker: the same arithmetic, so --jobs 1 and --jobs N give
+        # the same bits (a threaded BLAS sums in another order: the teapot's large curves
+        # differed in the 14th digit)
         try:
-            for span in spans:
-                collect(_run_chunk(span))
+            with threadpool_limits(1):
+                for span in spans:
+                    collect(_run_chunk(span))
         finally:
             _STATE.clear()
     else:

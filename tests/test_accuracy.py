@@ -141,3 +141,47 @@ def test_accuracy_command(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["two_sided"]["layers"] == 4
     assert data["two_sided"]["max_error"] < 0.5 * EPS
+
+
+def rounded_square(half, r, height, theta):
+    """Walls of a square prism whose vertical edges are filleted with radius r: four planes and
+    four quarter cylinders, turned by theta about z."""
+    from pointslice.model.surface import Surface
+
+    c, s = np.cos(theta), np.sin(theta)
+    turn = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    k = half - r
+    faces = []
+    for q in range(4):
+        a = q * np.pi / 2
+        ca, sa = np.cos(a), np.sin(a)
+        rot = np.array([[ca, -sa, 0], [sa, ca, 0], [0, 0, 1]])
+        wall = np.array([[[half, -k, 0], [half, -k, height]], [[half, k, 0], [half, k, height]]])
+        arc = np.array([[k + r, k], [half, half], [k, k + r]])  # quarter circle about (k, k)
+        fillet = np.stack([np.c_[arc, np.zeros(3)], np.c_[arc, np.full(3, height)]], axis=1)
+        w = np.array([[1, 1], [np.sqrt(0.5)] * 2, [1, 1]])
+        for cp, wt in ((wall, None), (fillet, w)):
+            faces.append(Surface.bezier(cp @ (turn @ rot).T, wt, name=f"face {len(faces)}"))
+    return Model(faces, source="rounded square")
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.3])
+def test_fillet_smaller_than_a_cell(theta):
+    # a 0.04 mm fillet (0.8 eps) between two walls: made sharp, the corner stands
+    # r (sqrt 2 - 1) = 0.33 eps off it
+    half, r = 5.0, 0.04
+    res = slice_model(rounded_square(half, r, 2.0, theta), layer_height=0.4, epsilon=EPS, jobs=1)
+    t = np.linspace(0, 2 * np.pi, 4000, endpoint=False)[:, None]
+    k = half - r
+    corners = np.array([[k, k], [-k, k], [-k, -k], [k, -k]])
+    exact = [np.c_[np.full(20000, side), np.linspace(-k, k, 20000)] for side in (half, -half)]
+    exact += [np.c_[np.linspace(-k, k, 20000), np.full(20000, side)] for side in (half, -half)]
+    exact += [cc + r * np.c_[np.cos(t), np.sin(t)][(np.sign(np.cos(t)) == np.sign(cc[0])).ravel() & (np.sign(np.sin(t)) == np.sign(cc[1])).ravel()] for cc in corners]
+    c, s = np.cos(theta), np.sin(theta)
+    exact = [e @ np.array([[c, s], [-s, c]]) + res.model.translate[:2] for e in exact]
+    maxes = []
+    for layer in res.layers[1:-1]:
+        assert len(layer.contours) == 1 and layer.contours[0].closed
+        maxes.append(two_sided(layer, exact)[0])
+    assert len(maxes) >= 3
+    assert max(maxes) < 0.25 * EPS, np.array(maxes) / EPS

@@ -91,3 +91,18 @@ def test_smooth_circle_has_no_corners():
     q = q[np.r_[True, np.any(np.diff(q, axis=0) != 0, axis=1)]]
     assert len(find_corners(q, True, 40)) == 0
     assert len(find_corners(square_chain(), True, 40)) == 4
+
+
+def test_tight_bend_is_not_a_corner():
+    # refined samples one cell apart on a circle 4 cells across turn by 57 degrees over the
+    # corner window, as a crease would; they lie on one circle, which a crease's do not
+    from pointslice.fitting.bspline import find_corners
+
+    t = np.arange(0, 2 * np.pi, 0.25)
+    bend = 4.0 * np.c_[np.cos(t), np.sin(t)] + np.random.default_rng(1).normal(0, 0.01, (len(t), 2))
+    assert len(find_corners(bend, True, 40)) == 0
+    for turn in (45, 90, 135):  # a crease between straight sides, at any angle past the limit
+        a = np.radians(turn)
+        side = np.arange(1, 9.0)[:, None]
+        q = np.r_[-side[::-1] * [1, 0], [[0, 0]], side * [np.cos(a), np.sin(a)]]
+        assert list(find_corners(q, False, 40)) == [8], turn

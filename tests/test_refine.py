@@ -34,3 +34,34 @@ def test_plane_trace_matches_lapack(azimuth, tilt, offset, seed):
     assert flat < 1e-5
     assert np.allclose([sx, sy], ref, atol=1e-6)
     assert np.isclose(flat, vals[0] / vals[1], atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 0.03), st.floats(-0.05, 0.05), st.floats(-0.05, 0.05), st.floats(0.02, 0.2),
+       st.floats(-0.1, 0.1), st.floats(0.02, 0.2), st.integers(0, 2**32 - 1))
+def test_height_crossing_finds_the_zero_set(c0, cx, cy, cxx, cxy, cyy, seed):
+    # a surface nearly parallel to the plane (a dome's cap): its height over the 3 x 3 box is a
+    # quadratic, and the crossing found lies on the quadratic's zero set, in the centre cell
+    from pointslice.slicing.refine import height_crossing
+
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-1.5, 1.5, size=(80, 2))
+    x, y = xy.T
+
+    def h(x, y):
+        return c0 + cx * x + cy * y - cxx * x * x + cxy * x * y - cyy * y * y
+
+    p = height_crossing(xy, h(x, y))
+    if p is None:
+        return  # no crossing in the cell (the cap misses it, or is flat there)
+    assert np.abs(p).max() <= 0.6
+    assert abs(h(*p)) < 1e-6
+
+
+def test_height_crossing_refuses_a_crease():
+    from pointslice.slicing.refine import height_crossing
+
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-1.5, 1.5, size=(80, 2))
+    # two walls meeting along x = 0 (a ridge): z is not one smooth function of x, y
+    assert height_crossing(xy, 0.2 - 0.8 * np.abs(xy[:, 0])) is None

@@ -128,8 +128,10 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW):
     """Indices of sharp corners of a chain: where the direction turns by more than ``angle_deg``
     between the ``window`` samples before and after, at a local maximum of that turn.
 
-    A smooth curve of radius R turns by only about window * spacing / R there, so with
-    cell-sized samples this finds creases, not curvature.
+    A smooth curve of radius R turns by about window * spacing / R there, so with
+    cell-sized samples this finds creases, not curvature, down to R of a few cells; a tighter
+    bend (the tip of a nearly horizontal face's section) turns as much, but its samples lie on
+    one circle, which a crease's do not (:func:`_on_circle`).
     """
     m = len(q)
     if angle_deg is None or angle_deg <= 0 or m < 4 * window:
@@ -153,7 +155,38 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW):
     peak = maximum_filter1d(turn, 2 * window + 1, mode="wrap" if closed else "nearest")
     left = np.roll(turn, 1)
     hits = (turn >= np.radians(angle_deg)) & (turn == peak) & (turn > left)
-    return np.nonzero(hits)[0]
+    hits = np.nonzero(hits)[0]
+    if len(hits):
+        hits = hits[~_on_circle(q, hits, closed, window)]
+    return hits
+
+
+#: rms of a smooth bend's samples off their circle, as a fraction of the sample spacing (a
+#: crease of 40 degrees between straight sides is 0.13 off its best circle, 90 degrees 0.31)
+BEND_RESIDUAL = 0.1
+
+
+def _on_circle(q, idx, closed, window):
+    """Whether the samples ``window`` either side of each of ``idx`` lie on one circle
+    (algebraic fit) within BEND_RESIDUAL of the spacing."""
+    m = len(q)
+    win = idx[:, None] + np.arange(-window, window + 1)
+    win = win % m if closed else np.clip(win, 0, m - 1)
+    p = q[win]  # (h, 2w + 1, 2)
+    p = p - p.mean(axis=1, keepdims=True)
+    spacing = np.median(np.linalg.norm(np.diff(p, axis=1), axis=2), axis=1)
+    a = np.concatenate([p, np.ones(p.shape[:2] + (1,))], axis=2)
+    b = -(p**2).sum(axis=2)
+    out = np.zeros(len(idx), bool)
+    for i in range(len(idx)):
+        (d, e, f), *_ = np.linalg.lstsq(a[i], b[i], rcond=None)
+        centre = -0.5 * np.array([d, e])
+        r2 = centre @ centre - f
+        if r2 <= 0:
+            continue
+        off = np.linalg.norm(p[i] - centre, axis=1) - np.sqrt(r2)
+        out[i] = np.sqrt(np.mean(off**2)) < BEND_RESIDUAL * spacing[i]
+    return out
 
 
 def _sides(q, c, closed, skip, window):
@@ -420,7 +453,7 @@ def _polyline(q, closed, n):
     return Contour(False, 1, np.r_[u[0], u, u[-1]], q.copy(), 0.0, n)
 
 
-def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None):
+def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, fillets=None):
     """Approximate an ordered chain by a B-spline within ``tolerance``.
 
     Parameters
@@ -440,6 +473,10 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     corner_angle : float, optional
         Degrees; turns sharper than this are kept as corners (knots of full multiplicity)
         instead of being rounded off. None: no corner detection.
+    fillets : (m,) int8, optional
+        Samples on a known rounding (see :func:`pointslice.slicing.fillet.round_fillets`):
+        1 on a fillet's arc, where no corner is made, 2 at its ends (the tangent points),
+        which are corners left where they are, so that the arc has spans of its own.
 
     Returns
     -------
@@ -452,11 +489,20 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     q = q[keep]
     if closed and len(q) > 1 and np.all(q[0] == q[-1]):
         q = q[:-1]
+    fillets = None if fillets is None else np.asarray(fillets, np.int8)[keep][: len(q)]
     if len(q) < 2 * degree + 2:
         return _polyline(q, closed, n_in)
     corners = find_corners(q, closed, corner_angle) if degree > 1 else np.zeros(0, np.int64)
     if len(corners):
+        if fillets is not None and fillets.any():
+            m = len(q)
+            corners = corners[~(fillets[corners] | fillets[(corners - 1) % m] | fillets[(corners + 1) % m]).astype(bool)]
         q = _sharpen(q, corners, closed)
+    if fillets is not None and (fillets == 2).any():
+        ends = np.nonzero(fillets == 2)[0]
+        if not closed:
+            ends = ends[(ends > 0) & (ends < len(q) - 1)]
+        corners = np.unique(np.r_[corners, ends]).astype(np.int64)
     mode = "periodic" if closed else "open"
     if closed and len(corners):
         # start at a corner and come back to it: the ends meet there, sharp

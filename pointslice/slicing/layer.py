@@ -10,9 +10,11 @@ import numpy as np
 
 from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
+from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, _lookup, classify, separate
-from .refine import _surface_moments, bend, cell_moments, refine
+from .fillet import round_fillets
+from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
 #: samples closer than this (cells) but far apart along the chain: the chain folds back on itself
@@ -278,10 +280,19 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     groups = np.split(order, np.cumsum(np.bincount(labels))[:-1])
     t2 = time.perf_counter()
     times.curves += t2 - t1
-    moments = by_surface = None
+    moments = by_surface = cell_points = None
     if refine_mode == "plane":
         lx, ly = gx - ix - 0.5, gy - iy - 0.5
         moments = cell_moments(cells, lx, ly, dz)
+        # the points by cell, for the few samples that need more than the moments
+        by_cell = functools.cache(lambda: _by_cell(cells.point_cell, len(cells.keys)))
+
+        def cell_points(rows):
+            order, start = by_cell()
+            idx = np.concatenate([order[start[i] : start[i + 1]] for i in rows if i >= 0] or [np.zeros(0, np.int64)])
+            sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
+            return np.c_[gx[idx], gy[idx]], dz[idx], sid
+
         if surface_ids is not None:
             f = np.ascontiguousarray
             # computed once, and only if some chain needs it
@@ -294,9 +305,12 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     for g in groups:
         ta = time.perf_counter()
         chain, closed = order_curve(cells.xy(black[g]))
+        fillets = None
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
             xy, ok, spread = refine(keys, cells, moments, by_surface)
+            if not ok.all():
+                _height_fallback(xy, ok, chain, cells, cell_points)
             xy = bend(xy, spread, closed)
             # a spike turns back on itself at its tip: samples 3 either side within a cell
             # (about 5 cells apart on any other curve, 4 at a right-angled corner)
@@ -311,6 +325,10 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             drop = _short_runs(~ok, closed, MAX_DROPPED_RUN)
             if drop.any() and (~drop).sum() >= 8:
                 xy, chain = _bridge(xy, chain, drop, closed, cells)
+            if by_surface is not None and corner_angle:
+                corners = find_corners(xy, closed, corner_angle)
+                if len(corners):
+                    xy, chain, fillets = round_fillets(xy, chain, closed, corners, cells, by_surface(), cell_points)
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)
@@ -320,8 +338,10 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         if closed and enclosed_area(mm) < 0:
             mm = mm[::-1]
             chain = chain[::-1]
+            fillets = None if fillets is None else fillets[::-1]
         tm = time.perf_counter()
-        contours.append(fit_chain(mm, closed, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle))
+        contours.append(fit_chain(mm, closed, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle,
+                                  fillets=fillets))
         te = time.perf_counter()
         tb += tm - ta
         tf += te - tm
@@ -343,6 +363,28 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     # nesting here, in the workers, rather than serially at export
     layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes)
     return replace(layer, roles=tuple(roles(layer, eps / 20))), dbg
+
+
+def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
+    """Samples the plane fits left at their cell centres, placed by :func:`height_crossing`
+    where the surface is a height field over the cell's 3 x 3 box (in place)."""
+    w = cells.width
+    box = _OFFSETS[:, :2]
+    for k in np.nonzero(~ok)[0]:
+        nb = chain[k] + box
+        rows = _lookup(cells.keys, (nb[:, 1] * w + nb[:, 0]).astype(np.int64))
+        g, h, _ = cell_points(rows)
+        centre = chain[k] + 0.5
+        shift = height_crossing(g - centre, h)
+        if shift is not None:
+            xy[k] = centre + shift
+            ok[k] = True
+
+
+def _by_cell(point_cell, m):
+    """Points grouped by cell: (order, start), cell i's points are order[start[i]:start[i + 1]]."""
+    order = np.argsort(point_cell, kind="stable")
+    return order, np.searchsorted(point_cell[order], np.arange(m + 1))
 
 
 def _gap(contour):

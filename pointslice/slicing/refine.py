@@ -388,3 +388,57 @@ def bend(xy, spread, closed, k=2):
         use[:k] = use[n - k :] = False
     # away from the centre of curvature
     return xy - np.where(use, step, 0.0)[:, None] * normal
+
+
+#: cells, rms of the points off the fitted height field
+MAX_HEIGHT_RESIDUAL = 0.03
+MIN_GRADIENT = 1e-3  # cells per cell: flatter, and the zero set is not a curve
+#: cells: the crossing must lie in the sample's own cell, give or take this (the cell is BLACK
+#: because the surface crosses there)
+CELL_MARGIN = 0.1
+
+
+def height_crossing(pts, dz):
+    """Where the plane fit fails because the surface is nearly parallel to the plane: fit its
+    height over the plane as a quadratic z(x, y) and step from the cell centre to the
+    quadratic's zero set (Newton along the gradient).
+
+    A surface close to parallel to the plane is a good height field, and it bends over the
+    box more than it tilts, which a plane cannot follow. A crease or two walls are no height
+    field: the residual refuses them. So is a crossing outside the sample's own cell.
+
+    Parameters
+    ----------
+    pts : (k, 2) float64
+        The 3 x 3 neighbourhood's points relative to the centre cell's centre, cells.
+    dz : (k,) float64
+        Their heights over the plane, cells.
+
+    Returns
+    -------
+    (2,) float64 or None
+        The shift of the sample from the cell centre, cells.
+    """
+    if len(pts) < 12:
+        return None
+    x, y = pts[:, 0], pts[:, 1]
+    a = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    coef, *_ = np.linalg.lstsq(a, dz, rcond=None)
+    if np.sqrt(np.mean((a @ coef - dz) ** 2)) > MAX_HEIGHT_RESIDUAL:
+        return None
+    c0, cx, cy, cxx, cxy, cyy = coef
+    p = np.zeros(2)
+    for _ in range(12):
+        f = c0 + cx * p[0] + cy * p[1] + cxx * p[0] ** 2 + cxy * p[0] * p[1] + cyy * p[1] ** 2
+        g = np.array([cx + 2 * cxx * p[0] + cxy * p[1], cy + cxy * p[0] + 2 * cyy * p[1]])
+        gg = g @ g
+        if gg < MIN_GRADIENT**2:
+            return None
+        p = p - f * g / gg
+        if abs(f) < 1e-9:
+            break
+    # farther, and the crossing found is another part of the surface than the cell's own (a
+    # face a fraction of a degree off the plane crosses it anywhere a micrometre puts it)
+    if abs(f) > 1e-6 or np.abs(p).max() > 0.5 + CELL_MARGIN:
+        return None
+    return p

@@ -1,0 +1,207 @@
+"""Fillets smaller than a cell.
+
+A corner of the chain is a crease where two faces meet, and the fit makes it sharp: the
+intersection of the lines through the samples on either side. Where a third face, a fillet,
+rounds the crease off, its radius is often less than a cell (a 0.05 mm fillet at eps
+0.05 mm), so no sample lies on it, or one does whose neighbourhood mixes it with the sides;
+the sharp corner then stands off the fillet by r (1 / sin(phi) - 1), 0.4 r at a right angle.
+
+The fillet's own points say where it is. At a corner whose 3 x 3 neighbourhood holds a
+surface that crosses the plane there and crosses it in none of the cells on either side,
+each cell's points of that surface give a point of its trace (a plane fit to that cell's
+points of that surface alone), and a circle tangent to both sides through those points
+replaces the corner's samples. Where the surfaces are not known, or no such surface is found,
+or the circle does not fit, the corner is left as it was.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import LayerCells, _lookup
+from .refine import MIN_POINTS, MIN_SLOPE
+
+SIDE = (2, 6)  # samples this far before and after a corner carry its sides
+MAX_RADIUS = 3.0  # cells
+MIN_RADIUS = 0.1  # cells: below, the sharp corner is as good
+MAX_RESIDUAL = 0.15  # cells, rms of the fillet's points off the circle
+#: cells: only points this close to the plane are moved onto it (the cell's plane of a
+#: curved fillet is only good near its centre)
+NEAR = 0.5
+ARC_STEP = 0.25  # cells between samples on the arc
+
+
+def _crossing_surfaces(rows, start, surface, acc):
+    """Surfaces with points above and below the plane in the cells ``rows`` (-1: no cell)."""
+    out = set()
+    for i in rows:
+        if i < 0:
+            continue
+        for p in range(start[i], start[i + 1]):
+            if 0 < acc[p, 10] < acc[p, 0]:
+                out.add(int(surface[p]))
+    return out
+
+
+def _trace_points(rows, third, cell_points):
+    """The points of the surfaces ``third`` in the cells ``rows`` that lie within NEAR of the
+    slicing plane, each moved onto it within its cell's plane of them (on the trace wherever
+    the surface is flat over a cell, however steep).
+
+    Returns
+    -------
+    (k, 2) float64
+    """
+    out = []
+    for i in rows[rows >= 0]:
+        g, h, sid = cell_points(np.array([i]))
+        m = np.isin(sid, list(third))
+        if m.sum() < MIN_POINTS:
+            continue
+        p = np.c_[g[m], h[m]]
+        centre = p.mean(axis=0)
+        _, vec = np.linalg.eigh(np.cov((p - centre).T))
+        n = vec[:, 0]
+        slope2 = n[0] ** 2 + n[1] ** 2
+        if slope2 < MIN_SLOPE**2:
+            continue
+        near = np.abs(p[:, 2]) <= NEAR
+        out.append(p[near, :2] + (n[2] * p[near, 2] / slope2)[:, None] * n[:2])
+    return np.vstack(out) if out else np.zeros((0, 2))
+
+
+def _side_line(pts):
+    centre = pts.mean(axis=0)
+    _, sv, vt = np.linalg.svd(pts - centre)
+    return centre, vt[0], sv[-1] / np.sqrt(len(pts))
+
+
+def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
+    """The arc replacing corner ``c``: (first, last, arc points), or None."""
+    start, surface, acc = pairs
+    n = len(xy)
+    lo, hi = SIDE
+    before = np.arange(c - hi, c - lo + 1)
+    after = np.arange(c + lo, c + hi + 1)
+    if closed:
+        before, after = before % n, after % n
+    elif before[0] < 0 or after[-1] >= n:
+        return None
+    a = _crossing_surfaces(lookup(cell_xy[before]), start, surface, acc)
+    b = _crossing_surfaces(lookup(cell_xy[after]), start, surface, acc)
+    if not a or not b:
+        return None
+    box = cell_xy[c] + np.array([(dx, dy) for dy in range(-2, 3) for dx in range(-2, 3)])
+    rows = lookup(box)
+    inner = (np.abs(box - cell_xy[c]) <= 1).all(axis=1)
+    third = _crossing_surfaces(rows[inner], start, surface, acc) - a - b
+    if not third:
+        return None
+    pts = _trace_points(rows, third, cell_points)
+    if len(pts) < MIN_POINTS:
+        return None
+    (p1, d1, r1), (p2, d2, r2) = _side_line(xy[before]), _side_line(xy[after])
+    if max(r1, r2) > 0.1:
+        return None
+    mat = np.column_stack([d1, -d2])
+    if abs(np.linalg.det(mat)) < 0.2:
+        return None
+    s, _ = np.linalg.solve(mat, p2 - p1)
+    x = p1 + s * d1
+    u1 = d1 if np.dot(xy[before].mean(axis=0) - x, d1) > 0 else -d1
+    u2 = d2 if np.dot(xy[after].mean(axis=0) - x, d2) > 0 else -d2
+    half = 0.5 * np.arccos(np.clip(np.dot(u1, u2), -1, 1))
+    bis = (u1 + u2) / np.linalg.norm(u1 + u2)
+    # the circle tangent to both sides: centre on the bisector, r / sin(half) from the apex
+    r = np.linspace(MIN_RADIUS, MAX_RADIUS, 291)
+    centres = x + (r / np.sin(half))[:, None] * bis
+    off = np.linalg.norm(pts[None, :, :] - centres[:, None, :], axis=2) - r[:, None]
+    cost = (off**2).mean(axis=1)
+    k = int(np.argmin(cost))
+    if k == 0 or np.sqrt(cost[k]) > MAX_RESIDUAL:
+        return None
+    r, centre = r[k], centres[k]
+    reach = r / np.tan(half)  # apex to the tangent points
+    # the samples in the corner, short of both tangent points, make way for the arc
+    def inside(j):
+        return np.dot(xy[j] - x, u1) < reach + 0.25 and np.dot(xy[j] - x, u2) < reach + 0.25
+
+    first = last = c
+    while first > c - lo and inside((first - 1) % n):
+        first -= 1
+    while last < c + lo and inside((last + 1) % n):
+        last += 1
+    t1, t2 = x + reach * u1, x + reach * u2
+    a1, a2 = np.arctan2(*(t1 - centre)[::-1]), np.arctan2(*(t2 - centre)[::-1])
+    sweep = (a2 - a1 + np.pi) % (2 * np.pi) - np.pi
+    count = max(int(np.ceil(abs(sweep) * r / ARC_STEP)), 2)
+    ang = a1 + sweep * np.linspace(0, 1, count + 1)
+    arc = centre + r * np.column_stack([np.cos(ang), np.sin(ang)])
+    return first, last, arc
+
+
+def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_points):
+    """Replace the samples at corners that a fillet rounds off by the fillet's arc.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+        Refined samples, cells.
+    chain : (n, 2) int64
+        Their cells.
+    closed : bool
+    corners : (c,) int64
+        Indices of the chain's corners.
+    cells : LayerCells
+    pairs : tuple
+        :func:`pointslice.slicing.refine._surface_moments` of the layer.
+    cell_points : callable
+        ``cell_points(rows)``: the points of those cells (indices into ``cells.keys``) as
+        ((k, 2) float64 grid positions, (k,) float64 heights over the plane in cells,
+        (k,) int64 surfaces).
+
+    Returns
+    -------
+    xy : (n', 2) float64
+    chain : (n', 2) int64
+    fillets : (n',) int8
+        1 on an arc, 2 at its ends (the tangent points), 0 elsewhere.
+    """
+    n = len(xy)
+    w = cells.width
+
+    def lookup(cxy):
+        return _lookup(cells.keys, (cxy[:, 1] * w + cxy[:, 0]).astype(np.int64))
+
+    found = []
+    for c in corners:
+        hit = _fillet(xy, int(c), chain, lookup, pairs, cell_points, closed)
+        if hit is not None:
+            found.append(hit)
+    if not found:
+        return xy, chain, np.zeros(n, np.int8)
+    pieces_xy, pieces_chain, pieces_round = [], [], []
+    # walk the chain from a sample outside every replaced run
+    taken = np.zeros(n, np.int8)
+    for first, last, _ in found:
+        taken[np.arange(first, last + 1) % n] = True
+    if taken.all():
+        return xy, chain, np.zeros(n, np.int8)
+    s = int(np.argmin(taken)) if closed else 0
+    by_first = {(first - s) % n if closed else first: (last - first, arc) for first, last, arc in found}
+    i = 0
+    while i < n:
+        if i in by_first:
+            length, arc = by_first[i]
+            j = (i + s) % n if closed else i
+            pieces_xy.append(arc)
+            pieces_chain.append(np.repeat(chain[j][None], len(arc), axis=0))
+            pieces_round.append(np.r_[2, np.ones(len(arc) - 2, np.int8), 2].astype(np.int8))
+            i += length + 1
+            continue
+        j = (i + s) % n if closed else i
+        pieces_xy.append(xy[j][None])
+        pieces_chain.append(chain[j][None])
+        pieces_round.append(np.zeros(1, np.int8))
+        i += 1
+    return np.vstack(pieces_xy), np.vstack(pieces_chain), np.concatenate(pieces_round)

@@ -124,14 +124,15 @@ def _complexity_knots(q, u, total, closed, spans):
     return np.unique(b)
 
 
-def find_corners(q, closed, angle_deg, window=CORNER_WINDOW):
+def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_residual=None):
     """Indices of sharp corners of a chain: where the direction turns by more than ``angle_deg``
     between the ``window`` samples before and after, at a local maximum of that turn.
 
     A smooth curve of radius R turns by about window * spacing / R there, so with
     cell-sized samples this finds creases, not curvature, down to R of a few cells; a tighter
     bend (the tip of a nearly horizontal face's section) turns as much, but its samples lie on
-    one circle, which a crease's do not (:func:`_on_circle`).
+    one circle, which a crease's do not (:func:`_on_circle`, within ``bend_residual`` of the
+    spacing, BEND_RESIDUAL by default); ``bends=True`` keeps those too.
     """
     m = len(q)
     if angle_deg is None or angle_deg <= 0 or m < 4 * window:
@@ -156,8 +157,8 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW):
     left = np.roll(turn, 1)
     hits = (turn >= np.radians(angle_deg)) & (turn == peak) & (turn > left)
     hits = np.nonzero(hits)[0]
-    if len(hits):
-        hits = hits[~_on_circle(q, hits, closed, window)]
+    if len(hits) and not bends:
+        hits = hits[~_on_circle(q, hits, closed, window, bend_residual or BEND_RESIDUAL)]
     return hits
 
 
@@ -166,9 +167,9 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW):
 BEND_RESIDUAL = 0.1
 
 
-def _on_circle(q, idx, closed, window):
+def _on_circle(q, idx, closed, window, residual):
     """Whether the samples ``window`` either side of each of ``idx`` lie on one circle
-    (algebraic fit) within BEND_RESIDUAL of the spacing."""
+    (algebraic fit) within ``residual`` times the spacing."""
     m = len(q)
     win = idx[:, None] + np.arange(-window, window + 1)
     win = win % m if closed else np.clip(win, 0, m - 1)
@@ -185,7 +186,7 @@ def _on_circle(q, idx, closed, window):
         if r2 <= 0:
             continue
         off = np.linalg.norm(p[i] - centre, axis=1) - np.sqrt(r2)
-        out[i] = np.sqrt(np.mean(off**2)) < BEND_RESIDUAL * spacing[i]
+        out[i] = np.sqrt(np.mean(off**2)) < residual * spacing[i]
     return out
 
 
@@ -474,14 +475,30 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         Degrees; turns sharper than this are kept as corners (knots of full multiplicity)
         instead of being rounded off. None: no corner detection.
     fillets : (m,) int8, optional
-        Samples on a known rounding (see :func:`pointslice.slicing.fillet.round_fillets`):
-        1 on a fillet's arc, where no corner is made, 2 at its ends (the tangent points),
-        which are corners left where they are, so that the arc has spans of its own.
+        What the slicing knows of the faces (see :mod:`pointslice.slicing.fillet`): 1 on a
+        fillet's arc, where no corner is made; 2 at its ends (the tangent points) and at the
+        feet of a step, corners left where they are; 3 where two faces meet at an angle too
+        small for ``corner_angle``, a corner all the same.
 
     Returns
     -------
     Contour
     """
+    if fillets is not None and np.any(np.asarray(fillets) == 3):
+        # a crease's corner can leave a neighbouring corner's spans unable to settle (they
+        # swing out further as knots are added): then the fit without the creases' corners
+        first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, fillets)
+        if first.degree > 1 and first.max_error <= tolerance:
+            return first
+        plain = np.where(np.asarray(fillets) == 3, 0, fillets).astype(np.int8)
+        second = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, plain)
+        if first.degree > 1 and (second.degree == 1 or first.max_error <= second.max_error):
+            return first
+        return second
+    return _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, fillets)
+
+
+def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, fillets):
     q = np.asarray(points, dtype=np.float64)
     n_in = len(q)
     # drop repeated consecutive samples: they carry no shape and break chord parameters
@@ -493,10 +510,15 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     if len(q) < 2 * degree + 2:
         return _polyline(q, closed, n_in)
     corners = find_corners(q, closed, corner_angle) if degree > 1 else np.zeros(0, np.int64)
+    if fillets is not None and fillets.any():
+        m = len(q)
+        placed = (fillets == 1) | (fillets == 2)
+        corners = corners[~(placed[corners] | placed[(corners - 1) % m] | placed[(corners + 1) % m])]
+        crease = np.nonzero(fillets == 3)[0]
+        if not closed:
+            crease = crease[(crease > 0) & (crease < m - 1)]
+        corners = np.unique(np.r_[corners, crease if degree > 1 else []]).astype(np.int64)
     if len(corners):
-        if fillets is not None and fillets.any():
-            m = len(q)
-            corners = corners[~(fillets[corners] | fillets[(corners - 1) % m] | fillets[(corners + 1) % m]).astype(bool)]
         q = _sharpen(q, corners, closed)
     if fillets is not None and (fillets == 2).any():
         ends = np.nonzero(fillets == 2)[0]

@@ -205,3 +205,144 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
         pieces_round.append(np.zeros(1, np.int8))
         i += 1
     return np.vstack(pieces_xy), np.vstack(pieces_chain), np.concatenate(pieces_round)
+
+
+STEP_OFFSET = (0.2, 1.5)  # cells between the two parallel sides of a step
+STEP_TURN = 15.0  # degrees between the chords into and out of a sample next to a step
+
+
+def square_steps(xy, chain, closed, marks=None):
+    """Square off steps narrower than a cell.
+
+    Where two faces meet a third at right angles a fraction of a cell apart (a shoulder on a
+    wall), the chain runs along one side, crosses on one or two samples and runs on along a
+    parallel side; the fit rounds that into an S. Where the samples before and after lie on
+    two parallel lines 0.2 to 1.5 cells apart and the ones between on neither, these are
+    replaced by the two feet of the step (across the sides, through their mean), kept as
+    corners.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+        Refined samples, cells.
+    chain : (n, 2) int64
+    closed : bool
+    marks : (n,) int8, optional
+        From :func:`round_fillets`: samples already placed are left alone.
+
+    Returns
+    -------
+    xy, chain, marks
+        As for :func:`round_fillets`; the feet are marked 2.
+    """
+    n = len(xy)
+    marks = np.zeros(n, np.int8) if marks is None else marks
+    lo, hi = SIDE
+    if n < 4 * hi:
+        return xy, chain, marks
+    a = xy - np.roll(xy, 1, axis=0)
+    b = np.roll(xy, -1, axis=0) - xy
+    cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+    turn = cos < np.cos(np.radians(STEP_TURN))
+    if not closed:
+        turn[: hi + 1] = turn[n - hi - 1 :] = False
+    busy = np.convolve(np.r_[marks[-hi:], marks, marks[:hi]] != 0, np.ones(2 * hi + 1), "valid") > 0
+    found = {}
+    last = -(10 * n)
+    for c in np.nonzero(turn & ~busy)[0]:
+        if c - last <= hi:
+            continue
+        hit = _step(xy, int(c), n)
+        if hit is not None:
+            found[hit[0]] = hit
+            last = c
+    if not found:
+        return xy, chain, marks
+    out_xy, out_chain, out_marks, skip = [], [], [], set()
+    for _, between, _ in found.values():
+        skip.update(int(j) % n for j in between)
+    for i in range(n):
+        hit = found.get(i)
+        if hit is not None:
+            out_xy.extend(hit[2])
+            out_chain.extend([chain[i]] * 2)
+            out_marks.extend([2, 2])
+        if i in skip:
+            continue
+        out_xy.append(xy[i])
+        out_chain.append(chain[i])
+        out_marks.append(marks[i])
+    return np.array(out_xy), np.array(out_chain), np.array(out_marks, np.int8)
+
+
+def _step(xy, c, n):
+    """(index where the feet go, indices of the samples they replace, the two feet), or None."""
+    lo, hi = SIDE
+    before, after = np.arange(c - hi, c - lo + 1) % n, np.arange(c + lo, c + hi + 1) % n
+    (p1, d1, r1), (p2, d2, r2) = _side_line(xy[before]), _side_line(xy[after])
+    if max(r1, r2) > 0.1 or abs(d1[0] * d2[1] - d1[1] * d2[0]) > 0.1:
+        return None
+    if np.dot(d1, xy[after].mean(axis=0) - xy[before].mean(axis=0)) < 0:
+        d1 = -d1
+    normal = np.array([-d1[1], d1[0]])
+    offset = abs(np.dot(p2 - p1, normal))
+    if not STEP_OFFSET[0] <= offset <= STEP_OFFSET[1]:
+        return None
+    near = np.arange(c - lo + 1, c + lo) % n
+    off_a = np.abs((xy[near] - p1) @ normal)
+    off_b = np.abs((xy[near] - p2) @ normal)
+    on_a, on_b = off_a < 0.2 * offset, off_b < 0.2 * offset
+    between = near[~on_a & ~on_b]
+    # the samples near the step: on side A, then on the step, then on side B, in that order
+    order = np.where(on_a, 0, np.where(on_b, 2, 1))
+    if not len(between) or np.any(np.diff(order) < 0):
+        return None
+    m = xy[between].mean(axis=0)
+    feet = [m - np.dot(m - p1, normal) * normal, m - np.dot(m - p2, normal) * normal]
+    t = (xy[near] - feet[0]) @ d1
+    if np.any(t[order == 0] > 0.25) or np.any(t[order == 2] < -0.25):
+        return None
+    return int(between[0]), between, feet
+
+
+CREASE_ANGLE = 20.0  # degrees: a turn this sharp between two faces is a crease
+CREASE_BEND = 0.04  # of the spacing: samples closer to one circle are a tangent join, bending
+
+
+def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angle):
+    """Mark (3) the turns sharper than CREASE_ANGLE, but not ``corner_angle``, where the
+    samples on either side lie on different faces: a crease at an obtuse angle, which the fit
+    would otherwise round off. Where faces meet tangentially the chain does not turn.
+
+    Returns
+    -------
+    (n,) int8
+    """
+    from ..fitting.bspline import find_corners
+
+    n = len(xy)
+    # a crease of 20 to 40 degrees is only 0.06 to 0.13 of the spacing off a circle
+    hits = find_corners(xy, closed, CREASE_ANGLE, bend_residual=CREASE_BEND)
+    if not len(hits):
+        return marks
+    strong = find_corners(xy, closed, corner_angle, bends=True)
+    marks = np.zeros(n, np.int8) if marks is None else marks.copy()
+    start, surface, acc = pairs
+    w = cells.width
+    lo, hi = SIDE
+    for c in hits:
+        near = np.arange(c - hi, c + hi + 1) % n
+        if np.any(marks[near] != 0) or np.any(np.abs(strong - c) <= 1):
+            continue
+        before, after = np.arange(c - hi, c - lo + 1), np.arange(c + lo, c + hi + 1)
+        if closed:
+            before, after = before % n, after % n
+        elif before[0] < 0 or after[-1] >= n:
+            continue
+        sides = []
+        for idx in (before, after):
+            keys = (chain[idx, 1] * w + chain[idx, 0]).astype(np.int64)
+            sides.append(_crossing_surfaces(_lookup(cells.keys, keys), start, surface, acc))
+        if sides[0] and sides[1] and not sides[0] & sides[1]:
+            marks[c] = 3
+    return marks

@@ -13,7 +13,7 @@ from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, _lookup, classify, separate
-from .fillet import round_fillets
+from .fillet import mark_creases, round_fillets, square_steps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -329,6 +329,10 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
                 corners = find_corners(xy, closed, corner_angle)
                 if len(corners):
                     xy, chain, fillets = round_fillets(xy, chain, closed, corners, cells, by_surface(), cell_points)
+            if corner_angle:
+                xy, chain, fillets = square_steps(xy, chain, closed, fillets)
+                if by_surface is not None:
+                    fillets = mark_creases(xy, chain, closed, fillets, cells, by_surface(), corner_angle)
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)

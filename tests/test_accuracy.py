@@ -185,3 +185,54 @@ def test_fillet_smaller_than_a_cell(theta):
         maxes.append(two_sided(layer, exact)[0])
     assert len(maxes) >= 3
     assert max(maxes) < 0.25 * EPS, np.array(maxes) / EPS
+
+
+def prism(outline, height, theta):
+    """Vertical walls on a closed polygon (one bilinear patch per edge), turned by theta."""
+    from pointslice.model.surface import Surface
+
+    c, s = np.cos(theta), np.sin(theta)
+    xy = np.asarray(outline, float) @ np.array([[c, s], [-s, c]])
+    faces = []
+    for a, b in zip(xy, np.roll(xy, -1, axis=0)):
+        cp = np.array([[[*a, 0.0], [*a, height]], [[*b, 0.0], [*b, height]]])
+        faces.append(Surface.bezier(cp, name=f"wall {len(faces)}"))
+    return Model(faces, source="prism"), xy
+
+
+def polygon_distance(points, poly):
+    """Distance from each point to the closed polygon's edges."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("pkj,kj->pk", points[:, None] - a, ab) / np.einsum("kj,kj->k", ab, ab), 0, 1)
+    return np.linalg.norm(points[:, None] - (a + t[..., None] * ab), axis=2).min(axis=1)
+
+
+def prism_errors(outline, theta):
+    model, poly = prism(outline, 2.0, theta)
+    res = slice_model(model, layer_height=0.4, epsilon=EPS, jobs=1)
+    poly = poly + res.model.translate[:2]
+    edges = [np.linspace(a, b, 2000) for a, b in zip(poly, np.roll(poly, -1, axis=0))]
+    out = []
+    for layer in res.layers[1:-1]:
+        assert len(layer.contours) == 1 and layer.contours[0].closed
+        got = layer.contours[0].sample(spacing=0.002)
+        back = cKDTree(got).query(np.vstack(edges))[0].max()
+        out.append(max(polygon_distance(got, poly).max(), back))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.3])
+def test_step_smaller_than_a_cell(theta):
+    # a 0.04 mm shoulder (0.8 eps) on one wall: fitted through, it becomes an S
+    outline = [(0, 0), (10, 0), (10, 5), (10.04, 5), (10.04, 10), (0, 10)]
+    err = prism_errors(outline, theta)
+    assert err.max() < 0.25 * EPS, err / EPS
+
+
+def test_obtuse_creases_stay_sharp():
+    # a 12-gon turns 30 degrees at each vertex, below the corner angle (40): the faces differ
+    # on either side, so each vertex is a crease all the same
+    t = np.arange(12) * np.pi / 6
+    err = prism_errors(np.c_[np.cos(t), np.sin(t)] * 6.0, 0.1)
+    assert err.max() < 0.15 * EPS, err / EPS

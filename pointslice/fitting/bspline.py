@@ -268,7 +268,12 @@ def _densify_at_corners(q, corners, loop):
     seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
     spacing = max(float(np.median(seg)), 1e-300)
     count = np.zeros(m - 1, np.int64)
-    count[chords] = np.ceil(seg[chords] / (0.5 * spacing)).astype(np.int64) - 1
+    # a chord from corner to corner (a step's riser) is a span of its own, free to loop
+    # between its ends unless held all along
+    end = np.zeros(m, bool)
+    end[np.asarray(ends, np.int64)] = True
+    step = np.where(end[:-1] & end[1:], 0.125, 0.5) * spacing
+    count[chords] = np.ceil(seg[chords] / step[chords]).astype(np.int64) - 1
     count = np.clip(count, 0, 64)
     if not count.any():
         return q, np.asarray(corners, np.int64)

@@ -43,31 +43,46 @@ def _crossing_surfaces(rows, start, surface, acc):
     return out
 
 
+def _plane_normal(p):
+    centre = p.mean(axis=0)
+    _, vec = np.linalg.eigh(np.cov((p - centre).T))
+    return vec[:, 0]
+
+
+def _onto_plane(p, normal):
+    """Points within NEAR of the slicing plane, moved onto it within the plane of ``normal``."""
+    slope2 = normal[0] ** 2 + normal[1] ** 2
+    if slope2 < MIN_SLOPE**2:
+        return np.zeros((0, 2))
+    near = np.abs(p[:, 2]) <= NEAR
+    return p[near, :2] + (normal[2] * p[near, 2] / slope2)[:, None] * normal[:2]
+
+
 def _trace_points(rows, third, cell_points):
     """The points of the surfaces ``third`` in the cells ``rows`` that lie within NEAR of the
     slicing plane, each moved onto it within its cell's plane of them (on the trace wherever
-    the surface is flat over a cell, however steep).
+    the surface is flat over a cell, however steep); in a cell with too few for a plane, the
+    plane of all of them in ``rows``.
 
     Returns
     -------
     (k, 2) float64
     """
+    rows = rows[rows >= 0]
+    g, h, sid = cell_points(rows)
+    mine = np.isin(sid, list(third))
+    if mine.sum() < 3:
+        return np.zeros((0, 2))
+    whole = _plane_normal(np.c_[g[mine], h[mine]])
     out = []
-    for i in rows[rows >= 0]:
+    for i in rows:
         g, h, sid = cell_points(np.array([i]))
         m = np.isin(sid, list(third))
-        if m.sum() < MIN_POINTS:
+        if not m.any():
             continue
         p = np.c_[g[m], h[m]]
-        centre = p.mean(axis=0)
-        _, vec = np.linalg.eigh(np.cov((p - centre).T))
-        n = vec[:, 0]
-        slope2 = n[0] ** 2 + n[1] ** 2
-        if slope2 < MIN_SLOPE**2:
-            continue
-        near = np.abs(p[:, 2]) <= NEAR
-        out.append(p[near, :2] + (n[2] * p[near, 2] / slope2)[:, None] * n[:2])
-    return np.vstack(out) if out else np.zeros((0, 2))
+        out.append(_onto_plane(p, _plane_normal(p) if len(p) >= MIN_POINTS else whole))
+    return np.vstack(out)
 
 
 def _side_line(pts):
@@ -76,17 +91,11 @@ def _side_line(pts):
     return centre, vt[0], sv[-1] / np.sqrt(len(pts))
 
 
-def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
-    """The arc replacing corner ``c``: (first, last, arc points), or None."""
+def _third_points(c, before, after, cell_xy, lookup, pairs, cell_points):
+    """Trace points (:func:`_trace_points`) of the surfaces that cross the plane in the 3 x 3
+    cells around sample ``c`` but in none of the cells of the samples ``before`` and
+    ``after``, over its 5 x 5 cells; None where there are none, or too few."""
     start, surface, acc = pairs
-    n = len(xy)
-    lo, hi = SIDE
-    before = np.arange(c - hi, c - lo + 1)
-    after = np.arange(c + lo, c + hi + 1)
-    if closed:
-        before, after = before % n, after % n
-    elif before[0] < 0 or after[-1] >= n:
-        return None
     a = _crossing_surfaces(lookup(cell_xy[before]), start, surface, acc)
     b = _crossing_surfaces(lookup(cell_xy[after]), start, surface, acc)
     if not a or not b:
@@ -98,7 +107,21 @@ def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
     if not third:
         return None
     pts = _trace_points(rows, third, cell_points)
-    if len(pts) < MIN_POINTS:
+    return pts if len(pts) else None
+
+
+def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
+    """The arc replacing corner ``c``: (first, last, arc points), or None."""
+    n = len(xy)
+    lo, hi = SIDE
+    before = np.arange(c - hi, c - lo + 1)
+    after = np.arange(c + lo, c + hi + 1)
+    if closed:
+        before, after = before % n, after % n
+    elif before[0] < 0 or after[-1] >= n:
+        return None
+    pts = _third_points(c, before, after, cell_xy, lookup, pairs, cell_points)
+    if pts is None or len(pts) < MIN_POINTS:
         return None
     (p1, d1, r1), (p2, d2, r2) = _side_line(xy[before]), _side_line(xy[after])
     if max(r1, r2) > 0.1:
@@ -211,7 +234,7 @@ STEP_OFFSET = (0.2, 1.5)  # cells between the two parallel sides of a step
 STEP_TURN = 15.0  # degrees between the chords into and out of a sample next to a step
 
 
-def square_steps(xy, chain, closed, marks=None):
+def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None, pairs=None, cell_points=None):
     """Square off steps narrower than a cell.
 
     Where two faces meet a third at right angles a fraction of a cell apart (a shoulder on a
@@ -219,7 +242,8 @@ def square_steps(xy, chain, closed, marks=None):
     parallel side; the fit rounds that into an S. Where the samples before and after lie on
     two parallel lines 0.2 to 1.5 cells apart and the ones between on neither, these are
     replaced by the two feet of the step (across the sides, through their mean), kept as
-    corners.
+    corners; where none lies between, the step's face (a surface crossing there and in
+    neither side's cells) gives the point the feet go through.
 
     Parameters
     ----------
@@ -229,6 +253,10 @@ def square_steps(xy, chain, closed, marks=None):
     closed : bool
     marks : (n,) int8, optional
         From :func:`round_fillets`: samples already placed are left alone.
+    cells, pairs, cell_points : optional
+        As for :func:`round_fillets`, but ``pairs`` a callable returning them (wanted only
+        where no sample lies on a step: there the trace points of the step's own face place
+        it; without them such a step is left alone).
 
     Returns
     -------
@@ -247,12 +275,23 @@ def square_steps(xy, chain, closed, marks=None):
     if not closed:
         turn[: hi + 1] = turn[n - hi - 1 :] = False
     busy = np.convolve(np.r_[marks[-hi:], marks, marks[:hi]] != 0, np.ones(2 * hi + 1), "valid") > 0
+    locate = None
+    if pairs is not None:
+        w = cells.width
+
+        def lookup(cxy):
+            return _lookup(cells.keys, (cxy[:, 1] * w + cxy[:, 0]).astype(np.int64))
+
+        def locate(c, before, after):
+            pts = _third_points(c, before, after, chain, lookup, pairs(), cell_points)
+            return None if pts is None else pts.mean(axis=0)
+
     found = {}
     last = -(10 * n)
     for c in np.nonzero(turn & ~busy)[0]:
         if c - last <= hi:
             continue
-        hit = _step(xy, int(c), n)
+        hit = _step(xy, int(c), n, locate)
         if hit is not None:
             found[hit[0]] = hit
             last = c
@@ -275,7 +314,7 @@ def square_steps(xy, chain, closed, marks=None):
     return np.array(out_xy), np.array(out_chain), np.array(out_marks, np.int8)
 
 
-def _step(xy, c, n):
+def _step(xy, c, n, locate=None):
     """(index where the feet go, indices of the samples they replace, the two feet), or None."""
     lo, hi = SIDE
     before, after = np.arange(c - hi, c - lo + 1) % n, np.arange(c + lo, c + hi + 1) % n
@@ -295,14 +334,21 @@ def _step(xy, c, n):
     between = near[~on_a & ~on_b]
     # the samples near the step: on side A, then on the step, then on side B, in that order
     order = np.where(on_a, 0, np.where(on_b, 2, 1))
-    if not len(between) or np.any(np.diff(order) < 0):
+    if np.any(np.diff(order) < 0) or (on_a & on_b).any():
         return None
-    m = xy[between].mean(axis=0)
+    if len(between):
+        m = xy[between].mean(axis=0)
+        where = int(between[0])
+    else:
+        m = None if locate is None else locate(c, before, after)
+        if m is None:
+            return None
+        where = int(near[np.argmax(order == 2)])
     feet = [m - np.dot(m - p1, normal) * normal, m - np.dot(m - p2, normal) * normal]
     t = (xy[near] - feet[0]) @ d1
     if np.any(t[order == 0] > 0.25) or np.any(t[order == 2] < -0.25):
         return None
-    return int(between[0]), between, feet
+    return where, between, feet
 
 
 CREASE_ANGLE = 20.0  # degrees: a turn this sharp between two faces is a crease
@@ -313,6 +359,7 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
     """Mark (3) the turns sharper than CREASE_ANGLE, but not ``corner_angle``, where the
     samples on either side lie on different faces: a crease at an obtuse angle, which the fit
     would otherwise round off. Where faces meet tangentially the chain does not turn.
+    ``pairs`` is a callable, as for :func:`square_steps`.
 
     Returns
     -------
@@ -327,7 +374,7 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
         return marks
     strong = find_corners(xy, closed, corner_angle, bends=True)
     marks = np.zeros(n, np.int8) if marks is None else marks.copy()
-    start, surface, acc = pairs
+    start, surface, acc = pairs()
     w = cells.width
     lo, hi = SIDE
     for c in hits:

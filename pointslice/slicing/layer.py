@@ -330,9 +330,9 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
                 if len(corners):
                     xy, chain, fillets = round_fillets(xy, chain, closed, corners, cells, by_surface(), cell_points)
             if corner_angle:
-                xy, chain, fillets = square_steps(xy, chain, closed, fillets)
+                xy, chain, fillets = square_steps(xy, chain, closed, fillets, cells, by_surface, cell_points)
                 if by_surface is not None:
-                    fillets = mark_creases(xy, chain, closed, fillets, cells, by_surface(), corner_angle)
+                    fillets = mark_creases(xy, chain, closed, fillets, cells, by_surface, corner_angle)
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)

@@ -124,7 +124,7 @@ def _complexity_knots(q, u, total, closed, spans):
     return np.unique(b)
 
 
-def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_residual=None):
+def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_residual=None, turns=False):
     """Indices of sharp corners of a chain: where the direction turns by more than ``angle_deg``
     between the ``window`` samples before and after, at a local maximum of that turn.
 
@@ -132,11 +132,12 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_r
     cell-sized samples this finds creases, not curvature, down to R of a few cells; a tighter
     bend (the tip of a nearly horizontal face's section) turns as much, but its samples lie on
     one circle, which a crease's do not (:func:`_on_circle`, within ``bend_residual`` of the
-    spacing, BEND_RESIDUAL by default); ``bends=True`` keeps those too.
+    spacing, BEND_RESIDUAL by default); ``bends=True`` keeps those too. ``turns=True`` also
+    returns each corner's turn, degrees.
     """
     m = len(q)
     if angle_deg is None or angle_deg <= 0 or m < 4 * window:
-        return np.zeros(0, dtype=np.int64)
+        return (np.zeros(0, np.int64), np.zeros(0)) if turns else np.zeros(0, dtype=np.int64)
     idx = np.arange(m)
     if closed:
         a = q - q[(idx - window) % m]
@@ -146,19 +147,23 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_r
         b = q[np.minimum(idx + window, m - 1)] - q
     na = np.linalg.norm(a, axis=1)
     nb = np.linalg.norm(b, axis=1)
-    cos = np.einsum("ij,ij->i", a, b) / np.maximum(na * nb, 1e-300)
-    turn = np.arccos(np.clip(cos, -1, 1))
+    # -cos orders the turns as the angles do, without an arccos per sample
+    turn = -np.einsum("ij,ij->i", a, b) / np.maximum(na * nb, 1e-300)
     if not closed:
-        turn[:window] = 0
-        turn[m - window :] = 0
+        turn[:window] = -2.0
+        turn[m - window :] = -2.0
+    sharp = turn >= -np.cos(np.radians(angle_deg))
+    if not sharp.any():
+        return (np.zeros(0, np.int64), np.zeros(0)) if turns else np.zeros(0, np.int64)
     from scipy.ndimage import maximum_filter1d
 
     peak = maximum_filter1d(turn, 2 * window + 1, mode="wrap" if closed else "nearest")
     left = np.roll(turn, 1)
-    hits = (turn >= np.radians(angle_deg)) & (turn == peak) & (turn > left)
-    hits = np.nonzero(hits)[0]
+    hits = np.nonzero(sharp & (turn == peak) & (turn > left))[0]
     if len(hits) and not bends:
         hits = hits[~_on_circle(q, hits, closed, window, bend_residual or BEND_RESIDUAL)]
+    if turns:
+        return hits, np.degrees(np.arccos(np.clip(-turn[hits], -1, 1)))
     return hits
 
 

@@ -369,17 +369,17 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
 
     n = len(xy)
     # a crease of 20 to 40 degrees is only 0.06 to 0.13 of the spacing off a circle
-    hits = find_corners(xy, closed, CREASE_ANGLE, bend_residual=CREASE_BEND)
+    hits, turn = find_corners(xy, closed, CREASE_ANGLE, bend_residual=CREASE_BEND, turns=True)
+    hits = hits[turn < corner_angle]  # sharper ones are the fit's own corners
     if not len(hits):
         return marks
-    strong = find_corners(xy, closed, corner_angle, bends=True)
     marks = np.zeros(n, np.int8) if marks is None else marks.copy()
     start, surface, acc = pairs()
     w = cells.width
     lo, hi = SIDE
     for c in hits:
         near = np.arange(c - hi, c + hi + 1) % n
-        if np.any(marks[near] != 0) or np.any(np.abs(strong - c) <= 1):
+        if np.any(marks[near] != 0):
             continue
         before, after = np.arange(c - hi, c - lo + 1), np.arange(c + lo, c + hi + 1)
         if closed:

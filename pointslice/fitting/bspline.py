@@ -485,7 +485,7 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         Degrees; turns sharper than this are kept as corners (knots of full multiplicity)
         instead of being rounded off. None: no corner detection.
     fillets : (m,) int8, optional
-        What the slicing knows of the faces (see :mod:`pointslice.slicing.fillet`): 1 on a
+        What the slicing knows of the faces (see :mod:`pointslice.slicing.corners`): 1 on a
         fillet's arc, where no corner is made; 2 at its ends (the tangent points) and at the
         feet of a step, corners left where they are; 3 where two faces meet at an angle too
         small for ``corner_angle``, a corner all the same.

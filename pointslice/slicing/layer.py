@@ -13,7 +13,7 @@ from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, _lookup, classify, separate
-from .fillet import mark_creases, round_fillets, square_steps
+from .corners import mark_creases, round_fillets, square_steps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8

@@ -1,17 +1,27 @@
-"""Fillets smaller than a cell.
+"""Corners from the faces: what the surfaces say where the cells are too coarse.
 
 A corner of the chain is a crease where two faces meet, and the fit makes it sharp: the
-intersection of the lines through the samples on either side. Where a third face, a fillet,
-rounds the crease off, its radius is often less than a cell (a 0.05 mm fillet at eps
-0.05 mm), so no sample lies on it, or one does whose neighbourhood mixes it with the sides;
-the sharp corner then stands off the fillet by r (1 / sin(phi) - 1), 0.4 r at a right angle.
+intersection of the lines through the samples on either side. Three kinds of corner are
+smaller than a cell, or gentler than the fit's corner angle, and each is settled by the
+points of the faces themselves (their surface ids), never by the grid:
 
-The fillet's own points say where it is. At a corner whose 3 x 3 neighbourhood holds a
-surface that crosses the plane there and crosses it in none of the cells on either side,
-each cell's points of that surface give a point of its trace (a plane fit to that cell's
-points of that surface alone), and a circle tangent to both sides through those points
-replaces the corner's samples. Where the surfaces are not known, or no such surface is found,
-or the circle does not fit, the corner is left as it was.
+- **Fillets** (:func:`round_fillets`). A third face rounds the crease off with a radius that
+  is often under a cell (a 0.05 mm fillet at eps 0.05 mm), so no sample lies on it, or one
+  does whose neighbourhood mixes it with the sides; the sharp corner then stands off the
+  fillet by r (1 / sin(phi) - 1), 0.4 r at a right angle. At a corner whose 3 x 3
+  neighbourhood holds a surface that crosses the plane there and in none of the cells on
+  either side, that surface's points near the plane, moved onto it within their cell's plane
+  of them, give its trace; a circle tangent to both sides through them replaces the
+  corner's samples, its ends kept as corners.
+- **Steps** (:func:`square_steps`). Two parallel sides a fraction of a cell apart (a shoulder
+  on a wall) come out of the fit as an S; the samples between are replaced by the step's two
+  feet, kept as corners.
+- **Obtuse creases** (:func:`mark_creases`). A turn of 20 to 40 degrees where the faces on
+  either side differ is a crease, kept as a corner.
+
+Where the surfaces are not told apart (a mesh or a point cloud: all its points share one
+id), under ``--refine none``, where nothing is found, or where the construction does not fit,
+the chain is left as it was. Positions are in grid units (cells).
 """
 
 from __future__ import annotations

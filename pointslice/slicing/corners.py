@@ -15,7 +15,7 @@ points of the faces themselves (their surface ids), never by the grid:
   corner's samples, its ends kept as corners.
 - **Steps** (:func:`square_steps`). Two parallel sides a fraction of a cell apart (a shoulder
   on a wall) come out of the fit as an S; the samples between are replaced by the step's two
-  feet, kept as corners.
+  feet, kept as corners. This one needs the faces only where no sample lies on the riser.
 - **Obtuse creases** (:func:`mark_creases`). A turn of 20 to 40 degrees where the faces on
   either side differ is a crease, kept as a corner.
 

@@ -124,6 +124,23 @@ def _complexity_knots(q, u, total, closed, spans):
     return np.unique(b)
 
 
+@njit(cache=True)
+def _turn_cos(q, window, closed):
+    """-cos of the turn at each sample between the chords ``window`` samples back and on
+    (ordered as the angles are, without an arccos); -2 within ``window`` of an open end."""
+    m = q.shape[0]
+    out = np.empty(m)
+    for i in range(m):
+        if not closed and (i < window or i >= m - window):
+            out[i] = -2.0
+            continue
+        j, k = (i - window) % m, (i + window) % m
+        ax, ay = q[i, 0] - q[j, 0], q[i, 1] - q[j, 1]
+        bx, by = q[k, 0] - q[i, 0], q[k, 1] - q[i, 1]
+        out[i] = -(ax * bx + ay * by) / max(np.sqrt((ax * ax + ay * ay) * (bx * bx + by * by)), 1e-300)
+    return out
+
+
 def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_residual=None, turns=False):
     """Indices of sharp corners of a chain: where the direction turns by more than ``angle_deg``
     between the ``window`` samples before and after, at a local maximum of that turn.
@@ -138,20 +155,7 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_r
     m = len(q)
     if angle_deg is None or angle_deg <= 0 or m < 4 * window:
         return (np.zeros(0, np.int64), np.zeros(0)) if turns else np.zeros(0, dtype=np.int64)
-    idx = np.arange(m)
-    if closed:
-        a = q - q[(idx - window) % m]
-        b = q[(idx + window) % m] - q
-    else:
-        a = q - q[np.maximum(idx - window, 0)]
-        b = q[np.minimum(idx + window, m - 1)] - q
-    na = np.linalg.norm(a, axis=1)
-    nb = np.linalg.norm(b, axis=1)
-    # -cos orders the turns as the angles do, without an arccos per sample
-    turn = -np.einsum("ij,ij->i", a, b) / np.maximum(na * nb, 1e-300)
-    if not closed:
-        turn[:window] = -2.0
-        turn[m - window :] = -2.0
+    turn = _turn_cos(np.ascontiguousarray(q, np.float64), window, closed)
     sharp = turn >= -np.cos(np.radians(angle_deg))
     if not sharp.any():
         return (np.zeros(0, np.int64), np.zeros(0)) if turns else np.zeros(0, np.int64)

@@ -468,7 +468,7 @@ def _polyline(q, closed, n):
     return Contour(False, 1, np.r_[u[0], u, u[-1]], q.copy(), 0.0, n)
 
 
-def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, fillets=None):
+def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, marks=None):
     """Approximate an ordered chain by a B-spline within ``tolerance``.
 
     Parameters
@@ -488,7 +488,7 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     corner_angle : float, optional
         Degrees; turns sharper than this are kept as corners (knots of full multiplicity)
         instead of being rounded off. None: no corner detection.
-    fillets : (m,) int8, optional
+    marks : (m,) int8, optional
         What the slicing knows of the faces (see :mod:`pointslice.slicing.corners`): 1 on a
         fillet's arc, where no corner is made; 2 at its ends (the tangent points) and at the
         feet of a step, corners left where they are; 3 where two faces meet at an angle too
@@ -498,21 +498,21 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     -------
     Contour
     """
-    if fillets is not None and np.any(np.asarray(fillets) == 3):
+    if marks is not None and np.any(np.asarray(marks) == 3):
         # a crease's corner can leave a neighbouring corner's spans unable to settle (they
         # swing out further as knots are added): then the fit without the creases' corners
-        first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, fillets)
+        first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
         if first.degree > 1 and first.max_error <= tolerance:
             return first
-        plain = np.where(np.asarray(fillets) == 3, 0, fillets).astype(np.int8)
+        plain = np.where(np.asarray(marks) == 3, 0, marks).astype(np.int8)
         second = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, plain)
         if first.degree > 1 and (second.degree == 1 or first.max_error <= second.max_error):
             return first
         return second
-    return _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, fillets)
+    return _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
 
 
-def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, fillets):
+def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks):
     q = np.asarray(points, dtype=np.float64)
     n_in = len(q)
     # drop repeated consecutive samples: they carry no shape and break chord parameters
@@ -520,22 +520,22 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
     q = q[keep]
     if closed and len(q) > 1 and np.all(q[0] == q[-1]):
         q = q[:-1]
-    fillets = None if fillets is None else np.asarray(fillets, np.int8)[keep][: len(q)]
+    marks = None if marks is None else np.asarray(marks, np.int8)[keep][: len(q)]
     if len(q) < 2 * degree + 2:
         return _polyline(q, closed, n_in)
     corners = find_corners(q, closed, corner_angle) if degree > 1 else np.zeros(0, np.int64)
-    if fillets is not None and fillets.any():
+    if marks is not None and marks.any():
         m = len(q)
-        placed = (fillets == 1) | (fillets == 2)
+        placed = (marks == 1) | (marks == 2)
         corners = corners[~(placed[corners] | placed[(corners - 1) % m] | placed[(corners + 1) % m])]
-        crease = np.nonzero(fillets == 3)[0]
+        crease = np.nonzero(marks == 3)[0]
         if not closed:
             crease = crease[(crease > 0) & (crease < m - 1)]
         corners = np.unique(np.r_[corners, crease if degree > 1 else []]).astype(np.int64)
     if len(corners):
         q = _sharpen(q, corners, closed)
-    if fillets is not None and (fillets == 2).any():
-        ends = np.nonzero(fillets == 2)[0]
+    if marks is not None and (marks == 2).any():
+        ends = np.nonzero(marks == 2)[0]
         if not closed:
             ends = ends[(ends > 0) & (ends < len(q) - 1)]
         corners = np.unique(np.r_[corners, ends]).astype(np.int64)

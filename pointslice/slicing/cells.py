@@ -63,6 +63,11 @@ class LayerCells:
         """(k, 2) int64 cell indices (ix, iy) of ``keys``."""
         return np.column_stack([keys % self.width, keys // self.width])
 
+    def rows(self, cxy):
+        """Index into ``keys`` of each cell (ix, iy) of ``cxy`` ((k, 2) int), -1 where empty."""
+        cxy = np.asarray(cxy)
+        return _lookup(self.keys, (cxy[:, 1] * self.width + cxy[:, 0]).astype(np.int64))
+
 
 def classify(ix, iy, above, width) -> LayerCells:
     """Colour the cells of one layer from its slab points.

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import LayerCells, _lookup
+from .cells import LayerCells
 from .refine import MIN_POINTS, MIN_SLOPE
 
 SIDE = (2, 6)  # samples this far before and after a corner carry its sides
@@ -197,15 +197,11 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
     -------
     xy : (n', 2) float64
     chain : (n', 2) int64
-    fillets : (n',) int8
+    marks : (n',) int8
         1 on an arc, 2 at its ends (the tangent points), 0 elsewhere.
     """
     n = len(xy)
-    w = cells.width
-
-    def lookup(cxy):
-        return _lookup(cells.keys, (cxy[:, 1] * w + cxy[:, 0]).astype(np.int64))
-
+    lookup = cells.rows
     found = []
     for c in corners:
         hit = _fillet(xy, int(c), chain, lookup, pairs, cell_points, closed)
@@ -287,13 +283,9 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
     busy = np.convolve(np.r_[marks[-hi:], marks, marks[:hi]] != 0, np.ones(2 * hi + 1), "valid") > 0
     locate = None
     if pairs is not None:
-        w = cells.width
-
-        def lookup(cxy):
-            return _lookup(cells.keys, (cxy[:, 1] * w + cxy[:, 0]).astype(np.int64))
 
         def locate(c, before, after):
-            pts = _third_points(c, before, after, chain, lookup, pairs(), cell_points)
+            pts = _third_points(c, before, after, chain, cells.rows, pairs(), cell_points)
             return None if pts is None else pts.mean(axis=0)
 
     found = {}
@@ -385,7 +377,6 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
         return marks
     marks = np.zeros(n, np.int8) if marks is None else marks.copy()
     start, surface, acc = pairs()
-    w = cells.width
     lo, hi = SIDE
     for c in hits:
         near = np.arange(c - hi, c + hi + 1) % n
@@ -396,10 +387,7 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
             before, after = before % n, after % n
         elif before[0] < 0 or after[-1] >= n:
             continue
-        sides = []
-        for idx in (before, after):
-            keys = (chain[idx, 1] * w + chain[idx, 0]).astype(np.int64)
-            sides.append(_crossing_surfaces(_lookup(cells.keys, keys), start, surface, acc))
+        sides = [_crossing_surfaces(cells.rows(chain[idx]), start, surface, acc) for idx in (before, after)]
         if sides[0] and sides[1] and not sides[0] & sides[1]:
             marks[c] = 3
     return marks

@@ -12,7 +12,7 @@ from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
-from .cells import BLACK, LayerCells, _lookup, classify, separate
+from .cells import BLACK, LayerCells, classify, separate
 from .corners import mark_creases, round_fillets, square_steps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
@@ -86,8 +86,7 @@ def _line(pts):
 def _is_black(cells: LayerCells, x, margin=0.1):
     """Whether a BLACK cell holds the point ``x`` (grid units), or lies within ``margin`` of it."""
     corners = np.floor(x + np.array([[-margin, -margin], [margin, -margin], [-margin, margin], [margin, margin]]))
-    keys = (corners[:, 1] * cells.width + corners[:, 0]).astype(np.int64)
-    found = _lookup(cells.keys, keys)
+    found = cells.rows(corners)
     return bool(np.any((found >= 0) & (cells.colour[np.maximum(found, 0)] == BLACK)))
 
 
@@ -305,7 +304,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     for g in groups:
         ta = time.perf_counter()
         chain, closed = order_curve(cells.xy(black[g]))
-        fillets = None
+        marks = None
         keys = chain[:, 1] * grid.width + chain[:, 0]
         if moments is not None:
             xy, ok, spread = refine(keys, cells, moments, by_surface)
@@ -328,11 +327,11 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             if by_surface is not None and corner_angle:
                 corners = find_corners(xy, closed, corner_angle)
                 if len(corners):
-                    xy, chain, fillets = round_fillets(xy, chain, closed, corners, cells, by_surface(), cell_points)
+                    xy, chain, marks = round_fillets(xy, chain, closed, corners, cells, by_surface(), cell_points)
             if corner_angle:
-                xy, chain, fillets = square_steps(xy, chain, closed, fillets, cells, by_surface, cell_points)
+                xy, chain, marks = square_steps(xy, chain, closed, marks, cells, by_surface, cell_points)
                 if by_surface is not None:
-                    fillets = mark_creases(xy, chain, closed, fillets, cells, by_surface, corner_angle)
+                    marks = mark_creases(xy, chain, closed, marks, cells, by_surface, corner_angle)
         else:
             xy = chain + 0.5
         mm = grid.to_mm(xy)
@@ -342,10 +341,10 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         if closed and enclosed_area(mm) < 0:
             mm = mm[::-1]
             chain = chain[::-1]
-            fillets = None if fillets is None else fillets[::-1]
+            marks = None if marks is None else marks[::-1]
         tm = time.perf_counter()
         contours.append(fit_chain(mm, closed, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle,
-                                  fillets=fillets))
+                                  marks=marks))
         te = time.perf_counter()
         tb += tm - ta
         tf += te - tm
@@ -372,12 +371,8 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
 def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
     """Samples the plane fits left at their cell centres, placed by :func:`height_crossing`
     where the surface is a height field over the cell's 3 x 3 box (in place)."""
-    w = cells.width
-    box = _OFFSETS[:, :2]
     for k in np.nonzero(~ok)[0]:
-        nb = chain[k] + box
-        rows = _lookup(cells.keys, (nb[:, 1] * w + nb[:, 0]).astype(np.int64))
-        g, h, _ = cell_points(rows)
+        g, h, _ = cell_points(cells.rows(chain[k] + _OFFSETS))
         centre = chain[k] + 0.5
         shift = height_crossing(g - centre, h)
         if shift is not None:

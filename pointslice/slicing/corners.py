@@ -95,7 +95,8 @@ def _trace_points(rows, third, cell_points):
     return np.vstack(out)
 
 
-def _side_line(pts):
+def line_through(pts):
+    """The least-squares line through points: (centre, unit direction, rms distance off it)."""
     centre = pts.mean(axis=0)
     _, sv, vt = np.linalg.svd(pts - centre)
     return centre, vt[0], sv[-1] / np.sqrt(len(pts))
@@ -133,7 +134,7 @@ def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
     pts = _third_points(c, before, after, cell_xy, lookup, pairs, cell_points)
     if pts is None or len(pts) < MIN_POINTS:
         return None
-    (p1, d1, r1), (p2, d2, r2) = _side_line(xy[before]), _side_line(xy[after])
+    (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
     if max(r1, r2) > 0.1:
         return None
     mat = np.column_stack([d1, -d2])
@@ -320,7 +321,7 @@ def _step(xy, c, n, locate=None):
     """(index where the feet go, indices of the samples they replace, the two feet), or None."""
     lo, hi = SIDE
     before, after = np.arange(c - hi, c - lo + 1) % n, np.arange(c + lo, c + hi + 1) % n
-    (p1, d1, r1), (p2, d2, r2) = _side_line(xy[before]), _side_line(xy[after])
+    (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
     if max(r1, r2) > 0.1 or abs(d1[0] * d2[1] - d1[1] * d2[0]) > 0.1:
         return None
     if np.dot(d1, xy[after].mean(axis=0) - xy[before].mean(axis=0)) < 0:

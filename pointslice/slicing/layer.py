@@ -13,7 +13,7 @@ from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, classify, separate
-from .corners import mark_creases, round_fillets, square_steps
+from .corners import line_through, mark_creases, round_fillets, square_steps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -77,12 +77,6 @@ def _spikes(xy, closed, min_sep=6):
     return drop
 
 
-def _line(pts):
-    c = pts.mean(axis=0)
-    _, sv, vt = np.linalg.svd(pts - c)
-    return c, vt[0], sv[-1] / np.sqrt(len(pts))
-
-
 def _is_black(cells: LayerCells, x, margin=0.1):
     """Whether a BLACK cell holds the point ``x`` (grid units), or lies within ``margin`` of it."""
     corners = np.floor(x + np.array([[-margin, -margin], [margin, -margin], [-margin, margin], [margin, margin]]))
@@ -116,7 +110,7 @@ def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
         idx_before, idx_after = idx_before % n, idx_after % n
         if drop[idx_before].any() or drop[idx_after].any():
             continue
-        (p1, d1, r1), (p2, d2, r2) = _line(xy[idx_before]), _line(xy[idx_after])
+        (p1, d1, r1), (p2, d2, r2) = line_through(xy[idx_before]), line_through(xy[idx_after])
         mat = np.column_stack([d1, -d2])
         if abs(np.linalg.det(mat)) < 0.2 or max(r1, r2) > 0.1:
             continue

@@ -105,7 +105,7 @@ def line_through(pts):
 def _third_points(c, before, after, cell_xy, lookup, pairs, cell_points):
     """Trace points (:func:`_trace_points`) of the surfaces that cross the plane in the 3 x 3
     cells around sample ``c`` but in none of the cells of the samples ``before`` and
-    ``after``, over its 5 x 5 cells; None where there are none, or too few."""
+    ``after``, over its 5 x 5 cells; None where there are none."""
     start, surface, acc = pairs
     a = _crossing_surfaces(lookup(cell_xy[before]), start, surface, acc)
     b = _crossing_surfaces(lookup(cell_xy[after]), start, surface, acc)
@@ -210,31 +210,44 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
             found.append(hit)
     if not found:
         return xy, chain, np.zeros(n, np.int8)
-    pieces_xy, pieces_chain, pieces_round = [], [], []
-    # walk the chain from a sample outside every replaced run
-    taken = np.zeros(n, np.int8)
+    taken = np.zeros(n, bool)
     for first, last, _ in found:
         taken[np.arange(first, last + 1) % n] = True
     if taken.all():
         return xy, chain, np.zeros(n, np.int8)
-    s = int(np.argmin(taken)) if closed else 0
-    by_first = {(first - s) % n if closed else first: (last - first, arc) for first, last, arc in found}
-    i = 0
-    while i < n:
-        if i in by_first:
-            length, arc = by_first[i]
-            j = (i + s) % n if closed else i
-            pieces_xy.append(arc)
-            pieces_chain.append(np.repeat(chain[j][None], len(arc), axis=0))
-            pieces_round.append(np.r_[2, np.ones(len(arc) - 2, np.int8), 2].astype(np.int8))
-            i += length + 1
-            continue
-        j = (i + s) % n if closed else i
-        pieces_xy.append(xy[j][None])
-        pieces_chain.append(chain[j][None])
-        pieces_round.append(np.zeros(1, np.int8))
-        i += 1
-    return np.vstack(pieces_xy), np.vstack(pieces_chain), np.concatenate(pieces_round)
+    runs = [(first % n, np.arange(first, last + 1) % n, arc, np.r_[2, np.ones(len(arc) - 2), 2])
+            for first, last, arc in found]
+    # a closed chain is walked from a sample outside every replaced run
+    return splice(xy, chain, np.zeros(n, np.int8), runs, int(np.argmin(taken)) if closed else 0)
+
+
+def splice(xy, chain, marks, runs, start=0):
+    """The chain with runs of samples replaced.
+
+    ``runs``: (where, replaced, points, their marks): the points go in before sample
+    ``where`` (in its cell), and the samples ``replaced`` (which may include ``where``, or
+    be empty) go. A closed chain is walked from sample ``start``.
+    """
+    n = len(xy)
+    at = {}
+    for w, _, pts, m in runs:
+        got = at.setdefault(int(w), ([], []))
+        got[0].extend(pts)
+        got[1].extend(m)
+    skip = {int(j) for _, rep, _, _ in runs for j in rep}
+    out_xy, out_chain, out_marks = [], [], []
+    for k in range(n):
+        i = (start + k) % n
+        if i in at:
+            pts, m = at[i]
+            out_xy.extend(pts)
+            out_chain.extend([chain[i]] * len(pts))
+            out_marks.extend(m)
+        if i not in skip:
+            out_xy.append(xy[i])
+            out_chain.append(chain[i])
+            out_marks.append(marks[i])
+    return np.array(out_xy), np.array(out_chain), np.array(out_marks, np.int8)
 
 
 STEP_OFFSET = (0.2, 1.5)  # cells between the two parallel sides of a step
@@ -300,21 +313,7 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
             last = c
     if not found:
         return xy, chain, marks
-    out_xy, out_chain, out_marks, skip = [], [], [], set()
-    for _, between, _ in found.values():
-        skip.update(int(j) % n for j in between)
-    for i in range(n):
-        hit = found.get(i)
-        if hit is not None:
-            out_xy.extend(hit[2])
-            out_chain.extend([chain[i]] * 2)
-            out_marks.extend([2, 2])
-        if i in skip:
-            continue
-        out_xy.append(xy[i])
-        out_chain.append(chain[i])
-        out_marks.append(marks[i])
-    return np.array(out_xy), np.array(out_chain), np.array(out_marks, np.int8)
+    return splice(xy, chain, marks, [(w, rep % n, feet, [2, 2]) for w, rep, feet in found.values()])
 
 
 def _step(xy, c, n, locate=None):

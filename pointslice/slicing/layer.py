@@ -13,7 +13,7 @@ from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, classify, separate
-from .corners import line_through, mark_creases, round_fillets, square_steps
+from .corners import line_through, mark_creases, round_fillets, splice, square_steps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -121,15 +121,9 @@ def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
             extra[a] = x
     if not extra:
         return xy[keep], chain[keep]
-    out_xy, out_chain = [], []
-    for i in range(n):
-        if i in extra:
-            out_xy.append(extra[i])
-            out_chain.append(chain[i])
-        if keep[i]:
-            out_xy.append(xy[i])
-            out_chain.append(chain[i])
-    return np.array(out_xy), np.array(out_chain)
+    runs = [(a, [], [x], [0]) for a, x in extra.items()] + [(0, np.nonzero(drop)[0], [], [])]
+    out_xy, out_chain, _ = splice(xy, chain, np.zeros(n, np.int8), runs)
+    return out_xy, out_chain
 
 
 @dataclass(frozen=True)

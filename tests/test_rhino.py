@@ -1,0 +1,419 @@
+"""Rhino trims: closed trimmed Breps built with rhino3dm, read back through pointslice.
+
+Each solid is written to a .3dm file and read back; its rebuilt (u, v) loops must be closed,
+simple and oriented, and a few layers sliced from it must be closed contours whose regions
+have the analytic section's area. Solids with seams and poles in different places and at
+several orientations; for faces trimmed by curves that are not iso-lines (which rhino3dm has
+no way to build), the Brep's loops are given as rhino3dm curves on a rhino3dm surface.
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import shapely
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+from pointslice import slice_model
+from pointslice.export.regions import layer_polygons
+from pointslice.model import Model, Surface
+from pointslice.model.rhino import (
+    LoopProblem,
+    face_loops,
+    nurbs_to_surface,
+    read_3dm,
+    rebuild_loop,
+    sample_trims,
+    signed_area,
+    surface_topology,
+)
+from pointslice.sampling.density import trim_region
+
+r = pytest.importorskip("rhino3dm", reason="needs the rhino extra: pip install 'pointslice[rhino]'")
+
+EPS = 0.05
+TOL = 1e-3  # the files' absolute tolerance (rhino3dm's default)
+P = r.Point3d
+
+
+# -- building solids ---------------------------------------------------------------------------
+def revolve(points, start=0.0, caps=(True, True), line=False):
+    """A closed solid of revolution about z of a profile in the (x, z) plane, capped."""
+    crv = r.LineCurve(P(*points[0]), P(*points[1])) if line else r.NurbsCurve.Create(False, 3, [P(*p) for p in points])
+    rs = r.RevSurface.Create(crv, r.Line(P(0, 0, 0), P(0, 0, 1)), start, start + 2 * np.pi)
+    return r.Brep.CreateFromRevSurface(rs, *caps), crv
+
+
+def torus(big, small, start=0.0, seam_v=0.0):
+    """A torus about z; ``start`` and ``seam_v`` move its two seams."""
+    crv = r.NurbsCurve.CreateFromCircle(r.Circle(P(0, 0, 0), small))
+    crv.Rotate(np.pi / 2, r.Vector3d(1, 0, 0), P(0, 0, 0))  # into the (x, z) plane
+    crv.Translate(r.Vector3d(big, 0, 0))
+    if seam_v:
+        crv.ChangeClosedCurveSeam(crv.Domain.T0 + seam_v)
+    rs = r.RevSurface.Create(crv, r.Line(P(0, 0, 0), P(0, 0, 1)), start, start + 2 * np.pi)
+    return r.Brep.CreateFromRevSurface(rs, False, False)
+
+
+def rotation(angle, axis):
+    return r.Transform.Rotation(angle, r.Vector3d(*axis), P(0, 0, 0))
+
+
+def rotated(brep, angle, axis=(1, 0, 0)):
+    b = brep.Duplicate()
+    b.Transform(rotation(angle, axis))
+    return b
+
+
+def write(tmp_path, name, *breps):
+    f = r.File3dm()
+    f.Settings.ModelUnitSystem = r.UnitSystem.Millimeters
+    for b in breps:
+        f.Objects.AddBrep(b)
+    path = tmp_path / f"{name}.3dm"
+    assert f.Write(str(path), 7)
+    return path
+
+
+# -- analytic sections ---------------------------------------------------------------------------
+def disk_cut(rho, delta):
+    """Area of a disk of radius rho on the side of a line at signed distance delta from its centre
+    that holds the centre when delta > 0."""
+    if delta >= rho:
+        return np.pi * rho**2
+    if delta <= -rho:
+        return 0.0
+    return rho**2 * np.arccos(-delta / rho) + delta * np.sqrt(rho**2 - delta**2)
+
+
+def torus_section(big, small, axis_up):
+    """Area of a torus's section by the plane z = h: axis vertical (an annulus) or along y."""
+    def area(h):
+        if axis_up:
+            if abs(h) >= small:
+                return 0.0
+            w = np.sqrt(small**2 - h**2)
+            return np.pi * ((big + w) ** 2 - (big - w) ** 2)
+        # (sqrt(x^2 + h^2) - big)^2 + y^2 <= small^2: integrate the chord in y over x
+        def chord(x):
+            d = small**2 - (np.hypot(x, h) - big) ** 2
+            return 2 * np.sqrt(d) if d > 0 else 0.0
+        reach = big + small
+        return 2 * quad(chord, 0, reach, limit=200, points=[np.sqrt(max((big - small) ** 2 - h**2, 0)),
+                                                            np.sqrt(max(big**2 - h**2, 0))])[0]
+    return area
+
+
+def profile_radius(crv):
+    """Radius of a solid of revolution about z at height h, from its profile curve (x, z)."""
+    t0, t1 = crv.Domain.T0, crv.Domain.T1
+
+    def area(h):
+        t = brentq(lambda s: crv.PointAt(s).Z - h, t0, t1)
+        return np.pi * crv.PointAt(t).X ** 2
+    return area
+
+
+# -- checking --------------------------------------------------------------------------------------
+def rebuilt_loops(path):
+    """(face index, is outer, RebuiltLoop) for every loop of every Brep face in a file."""
+    f = r.File3dm.Read(str(path))
+    out = []
+    for obj in f.Objects:
+        brep = obj.Geometry
+        for i in range(len(brep.Faces)):
+            face = brep.Faces[i]
+            surf = nurbs_to_surface(face.ToNurbsSurface())
+            topo = surface_topology(surf, TOL)
+            for k, lp in enumerate([face.OuterLoop] + [q for q in face.Loops if q.LoopType == r.BrepLoopType.Inner]):
+                out.append((i, k == 0, rebuild_loop(surf, topo, sample_trims(brep, lp), k == 0)))
+    return out
+
+
+def assert_loops_valid(loops):
+    for face, outer, res in loops:
+        assert res.ok, (face, res.problems)
+        uv = res.uv
+        assert len(uv) >= 3
+        assert shapely.LinearRing(uv).is_simple, face
+        assert (signed_area(uv) > 0) == outer, face  # outer counter-clockwise, holes clockwise
+
+
+def assert_sections(res, area_at, max_rel=0.01):
+    """Every contour closed; each layer's region has the analytic area (within eps of the outline)."""
+    dz = res.model.translate[2]
+    checked = 0
+    for layer in res.layers:
+        assert layer.contours, layer.index
+        assert all(c.closed for c in layer.contours), (layer.index, layer.z)
+        region = layer_polygons(layer, EPS / 20)
+        want = area_at(layer.z - dz)
+        # the outline is within eps/4 of the true one, almost everywhere
+        slack = max(max_rel * want, region.length * EPS / 8)
+        assert abs(region.area - want) < slack, (layer.index, layer.z - dz, region.area, want)
+        checked += 1
+    assert checked >= 3
+
+
+# -- primitive solids, written and read back -------------------------------------------------------
+def test_cylinder_at_three_orientations(tmp_path):
+    rad, height = 1.5, 3.0
+    base = r.Brep.CreateFromCylinder(r.Cylinder(r.Circle(P(0, 0, 0), rad), height), True, True)
+    # upright: discs; on its side: rectangles 2 sqrt(R^2 - h^2) x height; tilted: see below
+    cases = [
+        (base, lambda h: np.pi * rad**2),
+        (rotated(base, np.pi / 2), lambda h: 2 * np.sqrt(max(rad**2 - h**2, 0)) * height),
+    ]
+    for k, (brep, area) in enumerate(cases):
+        path = write(tmp_path, f"cyl{k}", brep)
+        assert_loops_valid(rebuilt_loops(path))
+        res = slice_model(str(path), layer_height=0.6, epsilon=EPS, jobs=1)
+        assert not res.model.notes
+        assert_sections(res, area)
+    # tilted 0.5 rad: planes that cut the side only give ellipses pi R^2 / cos(tilt)
+    tilt = 0.5
+    path = write(tmp_path, "cyl_tilted", rotated(base, tilt))
+    assert_loops_valid(rebuilt_loops(path))
+    res = slice_model(str(path), layer_height=0.6, epsilon=EPS, jobs=1)
+    dz = res.model.translate[2]
+    low, high = rad * np.sin(tilt), height * np.cos(tilt) - rad * np.sin(tilt)
+    middle = [lay for lay in res.layers if low + 0.1 < lay.z - dz < high - 0.1]
+    assert middle
+    for layer in res.layers:
+        assert layer.contours and all(c.closed for c in layer.contours), layer.index
+    for layer in middle:
+        assert layer_polygons(layer, EPS / 20).area == pytest.approx(np.pi * rad**2 / np.cos(tilt), rel=0.01)
+
+
+def test_sphere_poles_and_seam_in_several_places(tmp_path):
+    rad = 1.6
+    sphere = r.Brep.CreateFromSphere(r.Sphere(P(0, 0, 0), rad))
+    for k, (angle, axis) in enumerate([(0.0, (1, 0, 0)), (np.pi / 2, (1, 0, 0)), (0.7, (1, 1, 0)), (2.0, (0, 0, 1))]):
+        path = write(tmp_path, f"sphere{k}", rotated(sphere, angle, axis))
+        loops = rebuilt_loops(path)
+        assert_loops_valid(loops)
+        (_, _, res), = loops  # one face: singular trim, seam, singular trim, seam
+        assert abs(signed_area(res.uv)) == pytest.approx(2 * np.pi * np.pi * rad**2, rel=1e-3)  # the whole domain
+        out = slice_model(str(path), layer_height=0.7, epsilon=EPS, jobs=1)
+        assert_sections(out, lambda h: np.pi * max(rad**2 - h**2, 0.0))
+
+
+def test_cone_apex_is_a_pole(tmp_path):
+    rad, height = 1.5, 2.5
+    cone, _ = revolve([(rad, 0, 0), (0, 0, height)], start=0.6, caps=(True, False), line=True)
+    for k, flip in enumerate((0.0, np.pi)):  # apex up, then apex down
+        path = write(tmp_path, f"cone{k}", rotated(cone, flip))
+        assert_loops_valid(rebuilt_loops(path))
+        out = slice_model(str(path), layer_height=0.5, epsilon=EPS, jobs=1)
+        if flip:
+            area = lambda h: np.pi * (rad * (1 + h / height)) ** 2  # noqa: E731 - apex at z = -height
+        else:
+            area = lambda h: np.pi * (rad * (1 - h / height)) ** 2  # noqa: E731
+        assert_sections(out, area, max_rel=0.02)
+
+
+def test_torus_two_seams(tmp_path):
+    big, small = 1.6, 0.6
+    for k, (start, seam_v, angle) in enumerate([(0.0, 0.0, 0.0), (2.0, 1.3, 0.0), (2.0, 1.3, np.pi / 2)]):
+        path = write(tmp_path, f"torus{k}", rotated(torus(big, small, start, seam_v), angle))
+        assert_loops_valid(rebuilt_loops(path))
+        out = slice_model(str(path), layer_height=0.3 if angle == 0 else 0.8, epsilon=EPS, jobs=1)
+        assert_sections(out, torus_section(big, small, axis_up=angle == 0), max_rel=0.02)
+
+
+def test_capped_nurbs_profile_and_box(tmp_path):
+    vase, profile = revolve([(1.2, 0, 0), (1.8, 0, 0.8), (0.9, 0, 1.6), (1.3, 0, 2.4)], start=0.4)
+    path = write(tmp_path, "vase", vase)
+    assert_loops_valid(rebuilt_loops(path))
+    out = slice_model(str(path), layer_height=0.5, epsilon=EPS, jobs=1)
+    assert_sections(out, profile_radius(profile))
+    box = r.Brep.CreateFromBox(r.Box(r.BoundingBox(0, 0, 0, 3, 2, 1.5)))
+    path = write(tmp_path, "box", rotated(box, np.pi / 2, (0, 1, 0)))
+    assert_loops_valid(rebuilt_loops(path))
+    out = slice_model(str(path), layer_height=0.6, epsilon=EPS, jobs=1)
+    assert_sections(out, lambda h: 1.5 * 2.0)
+
+
+# -- faces trimmed by curves that are not iso-lines ---------------------------------------------
+class FakeBrep:
+    """A Brep face's topology as rhino3dm shows it (loops of trims, each with an edge index and a
+    reversal flag, edges as 3-D curves), over real rhino3dm curves: rhino3dm can read such
+    faces from a file but has no way to build them."""
+
+    def __init__(self, loops, mesh=None):
+        self.Edges = []
+        built = []
+        for kind, trims in loops:
+            out = []
+            for crv, rev in trims:
+                if crv is None:
+                    out.append(SimpleNamespace(EdgeIndex=-1, IsReversed=False))
+                    continue
+                if crv not in self.Edges:
+                    self.Edges.append(crv)
+                out.append(SimpleNamespace(EdgeIndex=self.Edges.index(crv), IsReversed=rev))
+            built.append(SimpleNamespace(LoopType=kind, Trims=out))
+        self.face = SimpleNamespace(OuterLoop=built[0], Loops=built, GetMesh=lambda kind: mesh)
+
+
+def sheared_circle(rad, z0, sx=0.0, sy=0.0, transform=None):
+    """The ellipse where the plane z = z0 + sx x + sy y cuts the cylinder x^2 + y^2 = rad^2,
+    starting on its seam (x = rad, y = 0) and running counter-clockwise about z."""
+    c = r.NurbsCurve.CreateFromCircle(r.Circle(P(0, 0, 0), rad))
+    t = r.Transform.Identity()
+    t.M20, t.M21, t.M23 = sx, sy, z0
+    c.Transform(t)
+    if transform is not None:
+        c.Transform(transform)
+    return c
+
+
+def cut_cylinder(rad, spin):
+    """A cylinder cut by z = 1 + 0.3 x' (below) and z = 4 - 0.2 y' (above), (x', y') turned by
+    ``spin`` about z against the seam: the side face, trimmed, and the two caps as Breps."""
+    ca, sa = np.cos(spin), np.sin(spin)
+    lo = (1.0, 0.3 * ca, 0.3 * sa)  # z0, sx, sy of the bottom plane
+    hi = (4.0, 0.2 * sa, -0.2 * ca)
+    side = r.Cylinder(r.Circle(P(0, 0, 0), rad), 5.0).ToNurbsSurface()
+    bottom, top = sheared_circle(rad, *lo), sheared_circle(rad, *hi)
+    seam = r.LineCurve(bottom.PointAtStart, top.PointAtStart)
+    brep = FakeBrep([(r.BrepLoopType.Outer, [(bottom, False), (seam, False), (top, True), (seam, True)])])
+    caps = []
+    for (z0, sx, sy), crv in ((lo, bottom), (hi, top)):
+        plane = r.Plane(P(0, 0, z0), r.Vector3d(1, 0, sx), r.Vector3d(0, 1, sy))
+        caps.append(r.Brep.CreateTrimmedPlane(plane, crv))
+
+    def area(h):  # at most one cut reaches each height
+        for z0, sx, sy in (lo, hi):
+            g = np.hypot(sx, sy)
+            if abs(h - z0) <= g * rad:
+                keep_below = z0 == hi[0]
+                delta = (h - z0) / g if not keep_below else (z0 - h) / g
+                return disk_cut(rad, delta)
+        return np.pi * rad**2 if lo[0] < h < hi[0] else 0.0
+    return side, brep, caps, area
+
+
+def solid_model(tmp_path, name, faces, caps):
+    """A model of rebuilt faces (surface, FakeBrep) plus cap Breps read from a file."""
+    surfaces = list(read_3dm(write(tmp_path, name, *caps)).surfaces)
+    notes = []
+    for k, (ns, brep) in enumerate(faces):
+        surf = nurbs_to_surface(ns, f"side {k}")
+        loops, face_notes = face_loops(brep, brep.face, surf, TOL)
+        notes += face_notes
+        surfaces.append(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights, tuple(loops)))
+    return Model(surfaces, source=name), notes
+
+
+@pytest.mark.parametrize("spin", [0.0, 2.2])
+def test_cylinder_cut_by_oblique_planes(tmp_path, spin):
+    side, brep, caps, area = cut_cylinder(1.5, spin)
+    surf = nurbs_to_surface(side)
+    res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
+    assert_loops_valid([(0, True, res)])
+    model, notes = solid_model(tmp_path, f"cut{spin}", [(side, brep)], caps)
+    assert not notes
+    out = slice_model(model, layer_height=0.45, epsilon=EPS, jobs=1)
+    assert_sections(out, area)
+
+
+def tilted_dome(rad, tilt, d, spin):
+    """The part of a sphere below the plane n . x = d, n tilted by ``tilt`` from z, and the flat
+    disc closing it; ``spin`` turns the cut about z against the sphere's seam."""
+    sphere = r.Sphere(P(0, 0, 0), rad).ToNurbsSurface()
+    surf = nurbs_to_surface(sphere)
+    (u0, _), (v0, _) = surf.domain
+    n = np.array([np.sin(tilt) * np.cos(spin), np.sin(tilt) * np.sin(spin), np.cos(tilt)])
+    # where the seam meridian (u = u0) meets the plane: the cut circle starts there
+    vc = brentq(lambda v: surf.evaluate([u0], [v])[0] @ n - d, v0, np.pi / 2)
+    start = surf.evaluate([u0], [vc])[0]
+    centre, rho = d * n, np.sqrt(rad**2 - d**2)
+    xaxis = (start - centre) / rho
+    yaxis = np.cross(n, xaxis)
+    plane = r.Plane(P(*centre), r.Vector3d(*xaxis), r.Vector3d(*yaxis))
+    circle = r.NurbsCurve.CreateFromCircle(r.Circle(P(0, 0, 0), rho))
+    circle.Transform(r.Transform.PlaneToPlane(r.Plane.WorldXY(), plane))
+    meridian = sphere.IsoCurve(1, u0).Trim(v0, vc)
+    # south pole (singular), up the seam at u1, round the cut against u, down the seam at u0
+    brep = FakeBrep([(r.BrepLoopType.Outer, [(None, False), (meridian, False), (circle, True), (meridian, True)])])
+    cap = r.Brep.CreateTrimmedPlane(plane, circle)
+
+    def area(h):
+        ring = rad**2 - h**2
+        if ring <= 0:
+            return 0.0
+        g = np.hypot(n[0], n[1])
+        return disk_cut(np.sqrt(ring), (d - n[2] * h) / g)
+    return sphere, brep, [cap], area
+
+
+@pytest.mark.parametrize("tilt, spin", [(0.4, 0.0), (0.4, 2.5), (1.1, 4.0)])
+def test_sphere_cut_by_a_tilted_plane(tmp_path, tilt, spin):
+    sphere, brep, caps, area = tilted_dome(1.6, tilt, 0.5, spin)
+    surf = nurbs_to_surface(sphere)
+    res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
+    assert_loops_valid([(0, True, res)])
+    model, notes = solid_model(tmp_path, f"dome{spin}", [(sphere, brep)], caps)
+    assert not notes
+    out = slice_model(model, layer_height=0.5, epsilon=EPS, jobs=1)
+    assert_sections(out, area, max_rel=0.02)
+
+
+# -- what the checks report ------------------------------------------------------------------------
+def test_a_wrong_way_loop_is_reported_and_reversed(tmp_path):
+    side, brep, caps, area = cut_cylinder(1.5, 0.0)
+    # the same loop listed the other way round: clockwise, which openNURBS never writes
+    outer = brep.face.OuterLoop
+    flipped = [SimpleNamespace(EdgeIndex=t.EdgeIndex, IsReversed=not t.IsReversed) for t in outer.Trims[::-1]]
+    brep.face.OuterLoop = brep.face.Loops[0] = SimpleNamespace(LoopType=outer.LoopType, Trims=flipped)
+    model, notes = solid_model(tmp_path, "flipped", [(side, brep)], caps)
+    assert len(notes) == 1 and LoopProblem.ORIENTATION.value in notes[0]
+    (loop,) = model.surfaces[-1].trims
+    assert signed_area(loop) > 0  # taken the right way round
+    out = slice_model(model, layer_height=0.9, epsilon=EPS, jobs=1)
+    assert_sections(out, area)
+
+
+def test_render_mesh_agreement(tmp_path):
+    """A render mesh of the trimmed face (an independent picture) agrees; one of the whole
+    cylinder (the trims ignored) is reported."""
+    rad = 1.5
+    side, _, _, _ = cut_cylinder(rad, 0.0)
+    surf = nurbs_to_surface(side)
+
+    def cylinder_mesh(z_lo, z_hi, n=96):
+        m = r.Mesh()
+        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        for ang in a:  # bottom row then top row, on the cut planes
+            x, y = rad * np.cos(ang), rad * np.sin(ang)
+            m.Vertices.Add(x, y, z_lo(x, y))
+            m.Vertices.Add(x, y, z_hi(x, y))
+        for i in range(n):
+            j = (i + 1) % n
+            m.Faces.AddFace(2 * i, 2 * j, 2 * j + 1, 2 * i + 1)
+        return m
+
+    good = cylinder_mesh(lambda x, y: 1 + 0.3 * x, lambda x, y: 4 - 0.2 * y)
+    whole = cylinder_mesh(lambda x, y: 0.0, lambda x, y: 5.0)
+    for mesh, ok in ((good, True), (whole, False)):
+        _, brep, _, _ = cut_cylinder(rad, 0.0)
+        brep.face.GetMesh = lambda kind, m=mesh: m
+        loops, notes = face_loops(brep, brep.face, surf, TOL)
+        assert (not notes) == ok, notes
+        if not ok:
+            assert LoopProblem.MESH.value in notes[0]
+
+
+def test_trim_region_keeps_only_polygons():
+    """A loop with a spike (make_valid gives a polygon and a line) and a crossing hole: the
+    region is a valid polygon, combined by even-odd, never a mixed collection."""
+    spike = np.array([(0.25, 0.25), (0.75, 0.25), (0.75, 0.75), (0.25, 0.75), (0.25, 0.25), (0.0, 0.0)])
+    bow = np.array([(0.3, 0.3), (0.4, 0.4), (0.4, 0.3), (0.3, 0.4)])  # two triangles of 0.0025
+    flat = np.array([(0.5, 0.5), (0.6, 0.6), (0.7, 0.7)])  # no area at all
+    base = Surface.bezier(np.array([[[0, 0, 0], [0, 1, 0]], [[1, 0, 0], [1, 1, 0]]], float))
+    surf = Surface(base.degree, base.knots_u, base.knots_v, base.control, base.weights, trims=(spike, bow, flat))
+    region = trim_region(surf)
+    assert region.is_valid and region.geom_type in ("Polygon", "MultiPolygon")
+    assert region.area == pytest.approx(0.25 - 2 * 0.0025)

@@ -47,8 +47,8 @@ MAX_EDGE_SAMPLES = 4000
 POLE_FACTOR = 1.0
 #: The render mesh's area and the rebuilt region's may differ by this share (chords, quadrature).
 MESH_AREA_TOLERANCE = 0.03
-#: Quadrature nodes per direction for a trimmed region's area.
-AREA_NODES = 160
+#: Cells per direction for a trimmed region's area.
+AREA_NODES = 64
 
 
 class LoopProblem(enum.Enum):
@@ -397,7 +397,9 @@ def _join_problems(uv, owner, trims, free, topo):
     out = []
     n = len(uv)
     step = uv[(np.arange(n) + 1) % n] - uv
-    tol_uv = 1e-4 * topo.period
+    # a seam or pole put wrong is a jump of a good share of the domain; edges meeting within
+    # the file's tolerance leave far less
+    tol_uv = 1e-3 * topo.period
     # within a trim, a step of half a period is a sample put on the wrong side of a seam
     same = owner[(np.arange(n) + 1) % n] == owner
     nxt = (np.arange(n) + 1) % n
@@ -458,53 +460,74 @@ def covers_domain(uv, topo: Topology):
 
 
 # -- the render mesh as an independent check ---------------------------------------------------
-def mesh_area(mesh):
-    """Area of a rhino3dm mesh (quads as two triangles), or None where it has no faces."""
-    nv = len(mesh.Vertices)
-    nf = mesh.Faces.Count
+def mesh_triangles(mesh):
+    """(t, 3, 3) float64 triangles of a rhino3dm mesh (quads split in two); None without faces."""
+    nv, nf = len(mesh.Vertices), mesh.Faces.Count
     if not nv or not nf:
         return None
     v = np.array([(p.X, p.Y, p.Z) for p in (mesh.Vertices[i] for i in range(nv))], dtype=float)
     f = np.array([tuple(mesh.Faces[i]) for i in range(nf)], dtype=np.int64)
     tris = np.concatenate([f[:, [0, 1, 2]], f[f[:, 2] != f[:, 3]][:, [0, 2, 3]]])
-    a, b, c = v[tris[:, 0]], v[tris[:, 1]], v[tris[:, 2]]
-    return 0.5 * float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+    return v[tris]
 
 
-def region_area(surf: Surface, loops, n=AREA_NODES):
-    """3-D area of a surface inside its trim loops (midpoint rule on an n x n grid, even-odd)."""
+def region_area(surf: Surface, region, n=AREA_NODES):
+    """3-D area of a surface over a (u, v) region.
+
+    The domain is cut into n x n cells, each clipped to the region (shapely); each piece's
+    area times the area element at its centroid.
+    """
     import shapely
 
     (u0, u1), (v0, v1) = surf.domain
-    hu, hv = (u1 - u0) / n, (v1 - v0) / n
-    uu, vv = np.meshgrid(u0 + hu * (np.arange(n) + 0.5), v0 + hv * (np.arange(n) + 0.5), indexing="ij")
-    uu, vv = uu.ravel(), vv.ravel()
-    inside = np.ones(len(uu), bool) if not loops else np.zeros(len(uu), bool)
-    for loop in loops:
-        if len(loop) >= 3:
-            inside ^= shapely.contains_xy(shapely.Polygon(loop), uu, vv)
-    if not inside.any():
+    eu, ev = np.linspace(u0, u1, n + 1), np.linspace(v0, v1, n + 1)
+    iu, iv = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    iu, iv = iu.ravel(), iv.ravel()
+    pieces = shapely.intersection(shapely.box(eu[iu], ev[iv], eu[iu + 1], ev[iv + 1]), region)
+    area = shapely.area(pieces)
+    keep = area > 0
+    if not keep.any():
         return 0.0
-    _, su, sv = surf.derivatives(uu[inside], vv[inside])
-    return float(np.linalg.norm(np.cross(su, sv), axis=1).sum() * hu * hv)
+    c = shapely.get_coordinates(shapely.centroid(pieces[keep]))
+    _, su, sv = surf.derivatives(c[:, 0], c[:, 1])
+    return float((np.linalg.norm(np.cross(su, sv), axis=1) * area[keep]).sum())
 
 
 def mesh_problem(face, surf: Surface, loops):
-    """A note where the face's render mesh and the rebuilt region differ in area, else None."""
+    """Where the face's render mesh and the rebuilt region disagree: (LoopProblem.MESH, detail)
+    or None (also where the file stores no mesh).
+
+    Two independent checks: the areas (the mesh's triangles against the region's integral) and
+    the coverage (the feet of the triangles' centroids on the surface lie in the region).
+    """
     import rhino3dm as r
+    import shapely
+
+    from ..sampling.density import trim_region
 
     try:
         mesh = face.GetMesh(r.MeshType.Any)
     except Exception:  # some faces raise instead of returning None
         mesh = None
-    if mesh is None:
+    tris = None if mesh is None else mesh_triangles(mesh)
+    if tris is None:
         return None
-    ref = mesh_area(mesh)
-    if not ref:
+    ref = 0.5 * float(np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1).sum())
+    if ref <= 0:
         return None
-    got = region_area(surf, loops)
+    (u0, u1), (v0, v1) = surf.domain
+    whole = shapely.box(u0, v0, u1, v1)
+    region = trim_region(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights,
+                                 tuple(loops))) if loops else whole
+    got = region_area(surf, region)
     if abs(got - ref) > MESH_AREA_TOLERANCE * ref:
-        return (LoopProblem.MESH, f"area {got:.4g} against the mesh's {ref:.4g}")
+        return LoopProblem.MESH, f"area {got:.4g} against the mesh's {ref:.4g}"
+    # a triangle's centroid lies inside the face, away from its trims and seams (by a share of
+    # the triangle), so its foot's (u, v) is unambiguous
+    u, v, _ = project_points(surf, tris.mean(axis=1))
+    out = 1.0 - shapely.contains_xy(region, u, v).mean()
+    if out > MESH_AREA_TOLERANCE:
+        return LoopProblem.MESH, f"{100 * out:.0f}% of the mesh lies outside the rebuilt region"
     return None
 
 
@@ -521,6 +544,8 @@ def face_loops(brep, face, surf: Surface, tol: float):
     import rhino3dm as r
 
     topo = surface_topology(surf, tol)
+    if face.OuterLoop is None:
+        return [], ["no outer loop; sampled untrimmed"]
     inner = [lp for lp in face.Loops if lp.LoopType == r.BrepLoopType.Inner]
     outer_uv, holes, notes = None, [], []
     for k, lp in enumerate([face.OuterLoop] + inner):
@@ -538,6 +563,8 @@ def face_loops(brep, face, surf: Surface, tol: float):
             what = "outer loop" if is_outer else f"inner loop {k}"
             notes.append(f"{what} " + "; ".join(f"{p.value}{' ' + d if d else ''}" for p, d in res.problems))
         if len(uv) < 3:
+            if is_outer:
+                notes[-1] += "; sampled untrimmed"
             continue  # nothing to bound: the note says so
         if any(p is LoopProblem.ORIENTATION for p, _ in res.problems):
             uv = uv[::-1]  # a loop the wrong way round bounds the same region
@@ -602,7 +629,10 @@ def read_3dm(path: Path) -> Model:
                 continue
             loops = []
             if brep is not None:
-                loops, notes = face_loops(brep, face, surf, tol)
+                try:
+                    loops, notes = face_loops(brep, face, surf, tol)
+                except Exception as exc:  # rhino3dm raises assorted errors on bad geometry
+                    loops, notes = [], [f"trim loops could not be rebuilt ({exc}); sampled untrimmed"]
                 trim_notes += [f"{name}: {n}" for n in notes]
             surfaces.append(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights,
                                     trims=tuple(loops), name=name))
@@ -611,7 +641,7 @@ def read_3dm(path: Path) -> Model:
         notes.append(f"{path}: skipped {len(skipped)} face(s): {', '.join(skipped[:10])}")
     if trim_notes:
         more = f" (and {len(trim_notes) - 10} more)" if len(trim_notes) > 10 else ""
-        notes.append(f"{path}: trim loops of {len(trim_notes)} face(s) failed their checks: "
+        notes.append(f"{path}: {len(trim_notes)} trim loop problem(s): "
                      + "; ".join(trim_notes[:10]) + more)
     if not surfaces:
         raise ModelError(f"{path}: no surfaces (Breps, NURBS surfaces or extrusions) in the file")

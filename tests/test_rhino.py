@@ -396,14 +396,46 @@ def test_render_mesh_agreement(tmp_path):
         return m
 
     good = cylinder_mesh(lambda x, y: 1 + 0.3 * x, lambda x, y: 4 - 0.2 * y)
-    whole = cylinder_mesh(lambda x, y: 0.0, lambda x, y: 5.0)
-    for mesh, ok in ((good, True), (whole, False)):
+    whole = cylinder_mesh(lambda x, y: 0.0, lambda x, y: 5.0)  # area 5/3 of the face's
+    moved = cylinder_mesh(lambda x, y: 1.8 + 0.3 * x, lambda x, y: 4.8 - 0.2 * y)  # same area, 0.8 up
+    for mesh, words in ((good, None), (whole, "area"), (moved, "outside")):
         _, brep, _, _ = cut_cylinder(rad, 0.0)
         brep.face.GetMesh = lambda kind, m=mesh: m
         loops, notes = face_loops(brep, brep.face, surf, TOL)
-        assert (not notes) == ok, notes
-        if not ok:
-            assert LoopProblem.MESH.value in notes[0]
+        if words is None:
+            assert not notes, notes
+        else:
+            assert len(notes) == 1 and LoopProblem.MESH.value in notes[0] and words in notes[0], notes
+
+
+def test_hole_in_a_curved_face():
+    """An inner loop of four iso-curves on the cut cylinder's side: rebuilt clockwise, and the
+    trimmed region's 3-D area is the side's (2 pi R x 3, the cuts' tilts cancel) less the window's."""
+    from pointslice.model.rhino import region_area
+
+    rad = 1.5
+    side, brep, _, _ = cut_cylinder(rad, 0.0)
+    surf = nurbs_to_surface(side)
+    (u0, u1), _ = surf.domain
+    ua, ub, va, vb = u0 + 0.3 * (u1 - u0), u0 + 0.55 * (u1 - u0), 2.0, 3.0
+    left, right = side.IsoCurve(1, ua).Trim(va, vb), side.IsoCurve(1, ub).Trim(va, vb)
+    low, high = side.IsoCurve(0, va).Trim(ua, ub), side.IsoCurve(0, vb).Trim(ua, ub)
+    # clockwise: up the left side, along the top, down the right side, back along the bottom
+    hole = FakeBrep([(r.BrepLoopType.Inner, [(left, False), (high, False), (right, True), (low, True)])])
+    outer = brep.face.OuterLoop
+    edges = brep.Edges + hole.Edges
+    inner = hole.face.OuterLoop
+    inner.Trims = [SimpleNamespace(EdgeIndex=t.EdgeIndex + len(brep.Edges), IsReversed=t.IsReversed) for t in inner.Trims]
+    brep.Edges = edges
+    brep.face.Loops = [outer, inner]
+    loops, notes = face_loops(brep, brep.face, surf, TOL)
+    assert not notes, notes
+    assert len(loops) == 2 and signed_area(loops[0]) > 0 > signed_area(loops[1])
+    pa, pb = surf.evaluate([ua, ub], [va, va])
+    angle = np.mod(np.arctan2(pb[1], pb[0]) - np.arctan2(pa[1], pa[0]), 2 * np.pi)
+    want = 2 * np.pi * rad * 3.0 - rad * angle * (vb - va)
+    region = trim_region(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights, tuple(loops)))
+    assert region_area(surf, region) == pytest.approx(want, rel=2e-3)
 
 
 def test_trim_region_keeps_only_polygons():

@@ -49,6 +49,8 @@ POLE_FACTOR = 1.0
 MESH_AREA_TOLERANCE = 0.03
 #: Cells per direction for a trimmed region's area.
 AREA_NODES = 64
+#: Samples over a render mesh's triangles for its coverage (at most, about).
+MESH_SAMPLES = 20000
 
 
 class LoopProblem(enum.Enum):
@@ -471,6 +473,31 @@ def mesh_triangles(mesh):
     return v[tris]
 
 
+def _triangle_samples(tris, budget=MESH_SAMPLES):
+    """Points spread evenly over triangles (the centroids of each one's k x k sub-triangles),
+    with the area each stands for.
+
+    Every sample lies inside its triangle, off its edges and corners, so its foot on the
+    surface has one (u, v) even beside a seam, and lies inside the face's trims where the
+    triangle does.
+
+    Returns
+    -------
+    points : (m, 3) float64
+    weight : (m,) float64
+    """
+    k = int(np.clip(np.sqrt(budget / max(len(tris), 1)), 1, 4))
+    i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+    up = (i + j <= k - 1).ravel()
+    down = (i + j <= k - 2).ravel()
+    a = np.r_[(i.ravel()[up] + 1 / 3), (i.ravel()[down] + 2 / 3)] / k
+    b = np.r_[(j.ravel()[up] + 1 / 3), (j.ravel()[down] + 2 / 3)] / k
+    e1, e2 = tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]
+    pts = tris[:, None, 0] + a[None, :, None] * e1[:, None] + b[None, :, None] * e2[:, None]
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    return pts.reshape(-1, 3), np.repeat(area / len(a), len(a))
+
+
 def region_area(surf: Surface, region, n=AREA_NODES):
     """3-D area of a surface over a (u, v) region.
 
@@ -498,7 +525,7 @@ def mesh_problem(face, surf: Surface, loops):
     or None (also where the file stores no mesh).
 
     Two independent checks: the areas (the mesh's triangles against the region's integral) and
-    the coverage (the feet of the triangles' centroids on the surface lie in the region).
+    the coverage (the share of the mesh's area whose feet on the surface lie outside the region).
     """
     import rhino3dm as r
     import shapely
@@ -522,10 +549,9 @@ def mesh_problem(face, surf: Surface, loops):
     got = region_area(surf, region)
     if abs(got - ref) > MESH_AREA_TOLERANCE * ref:
         return LoopProblem.MESH, f"area {got:.4g} against the mesh's {ref:.4g}"
-    # a triangle's centroid lies inside the face, away from its trims and seams (by a share of
-    # the triangle), so its foot's (u, v) is unambiguous
-    u, v, _ = project_points(surf, tris.mean(axis=1))
-    out = 1.0 - shapely.contains_xy(region, u, v).mean()
+    pts, weight = _triangle_samples(tris)
+    u, v, _ = project_points(surf, pts)
+    out = float(weight[~shapely.contains_xy(region, u, v)].sum() / weight.sum())
     if out > MESH_AREA_TOLERANCE:
         return LoopProblem.MESH, f"{100 * out:.0f}% of the mesh lies outside the rebuilt region"
     return None

@@ -449,3 +449,34 @@ def test_trim_region_keeps_only_polygons():
     region = trim_region(surf)
     assert region.is_valid and region.geom_type in ("Polygon", "MultiPolygon")
     assert region.area == pytest.approx(0.25 - 2 * 0.0025)
+
+
+def test_extrusion_of_a_periodic_curve(tmp_path):
+    """An extruded periodic NURBS curve, capped: the side face's knots are unclamped (periodic)
+    and its seam is where the curve starts; sections are the curve's area (upright) and that
+    over cos(tilt) where a plane cuts the side only (tilted)."""
+    t = np.linspace(0, 2 * np.pi, 9)[:-1]
+    rho = 1 + 0.3 * np.cos(3 * t)
+    crv = r.NurbsCurve.Create(True, 3, [P(1.6 * np.cos(a) * g, 1.2 * np.sin(a) * g, 0) for a, g in zip(t, rho)])
+    dom = crv.Domain
+    ring = [crv.PointAt(s) for s in np.linspace(dom.T0, dom.T1, 4000, endpoint=False)]
+    area = shapely.Polygon([(p.X, p.Y) for p in ring]).area  # the profile's own area, from rhino3dm
+    height, tilt = 2.5, 0.6
+    brep = r.Extrusion.Create(crv, height, True).ToBrep(True)
+    for k, angle in enumerate((0.0, tilt)):
+        path = write(tmp_path, f"blob{k}", rotated(brep, angle))
+        assert_loops_valid(rebuilt_loops(path))
+        out = slice_model(str(path), layer_height=0.5, epsilon=EPS, jobs=1)
+        assert not out.model.notes
+        for layer in out.layers:
+            assert layer.contours and all(c.closed for c in layer.contours), layer.index
+        if angle == 0:
+            assert_sections(out, lambda h: area)
+            continue
+        dz = out.model.translate[2]
+        zs = np.array([p.Y * np.sin(angle) for p in ring])  # the base's heights once tilted
+        reach = max(abs(zs.min()), zs.max())
+        middle = [lay for lay in out.layers if reach + 0.1 < lay.z - dz < height * np.cos(angle) - reach - 0.1]
+        assert middle
+        for layer in middle:
+            assert layer_polygons(layer, EPS / 20).area == pytest.approx(area / np.cos(angle), rel=0.01)

@@ -480,3 +480,24 @@ def test_extrusion_of_a_periodic_curve(tmp_path):
         assert middle
         for layer in middle:
             assert layer_polygons(layer, EPS / 20).area == pytest.approx(area / np.cos(angle), rel=0.01)
+
+
+def test_poles_and_seam_in_v():
+    """The tilted dome on its sphere with u and v swapped: the poles now free v and the seam is
+    in v, and the loop (listed the other way round, as the swap mirrors the domain) is rebuilt
+    counter-clockwise; its region's 3-D area is the zone's, 2 pi R (R + d)."""
+    from pointslice.model.rhino import region_area
+
+    rad, d = 1.6, 0.5
+    sphere, brep, _, _ = tilted_dome(rad, 0.4, d, 2.5)
+    s = nurbs_to_surface(sphere)
+    swapped = Surface(s.degree[::-1], s.knots_v, s.knots_u, s.control.transpose(1, 0, 2), s.weights.T)
+    topo = surface_topology(swapped, TOL)
+    assert list(topo.closed) == [False, True] and {a for a, _, _ in topo.poles} == {1}  # v free
+    loop = brep.face.OuterLoop
+    loop.Trims = [SimpleNamespace(EdgeIndex=t.EdgeIndex, IsReversed=not t.IsReversed) for t in loop.Trims[::-1]]
+    res = rebuild_loop(swapped, topo, sample_trims(brep, loop), True)
+    assert_loops_valid([(0, True, res)])
+    region = trim_region(Surface(swapped.degree, swapped.knots_u, swapped.knots_v, swapped.control,
+                                 swapped.weights, (res.uv,)))
+    assert region_area(swapped, region) == pytest.approx(2 * np.pi * rad * (rad + d), rel=2e-3)

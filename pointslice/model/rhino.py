@@ -94,9 +94,10 @@ class Topology:
         ((u0, u1), (v0, v1)).
     closed : (2,) bool
         The u = u0 and u = u1 sides coincide (closed in u), and likewise in v.
-    poles : tuple of (axis, side, (3,) float64)
-        Collapsed sides: ``axis`` 1 for a side v = const (u is free there), 0 for u = const;
-        ``side`` 0 for the low end, 1 for the high end; the pole's point.
+    poles : tuple of (axis, end, (3,) float64)
+        Collapsed sides: ``axis`` the coordinate that is free there (0, u, on a side v = const;
+        1, v, on a side u = const); ``end`` 0 where the other coordinate is at its low end, 1 at
+        its high end; the pole's point.
     tol : float
         3-D tolerance: points this close are the same point.
     """

@@ -319,9 +319,10 @@ def test_cylinder_cut_by_oblique_planes(tmp_path, spin):
     assert_sections(out, area)
 
 
-def tilted_dome(rad, tilt, d, spin):
+def tilted_dome(rad, tilt, d, spin, collapsed=False):
     """The part of a sphere below the plane n . x = d, n tilted by ``tilt`` from z, and the flat
-    disc closing it; ``spin`` turns the cut about z against the sphere's seam."""
+    disc closing it; ``spin`` turns the cut about z against the sphere's seam. The south pole's
+    trim is singular (no edge), or with ``collapsed`` has an edge of zero length there."""
     sphere = r.Sphere(P(0, 0, 0), rad).ToNurbsSurface()
     surf = nurbs_to_surface(sphere)
     (u0, _), (v0, _) = surf.domain
@@ -337,7 +338,11 @@ def tilted_dome(rad, tilt, d, spin):
     circle.Transform(r.Transform.PlaneToPlane(r.Plane.WorldXY(), plane))
     meridian = sphere.IsoCurve(1, u0).Trim(v0, vc)
     # south pole (singular), up the seam at u1, round the cut against u, down the seam at u0
-    brep = FakeBrep([(r.BrepLoopType.Outer, [(None, False), (meridian, False), (circle, True), (meridian, True)])])
+    pole = None
+    if collapsed:
+        south = P(0, 0, -rad)
+        pole = r.NurbsCurve.Create(False, 1, [south, south])
+    brep = FakeBrep([(r.BrepLoopType.Outer, [(pole, False), (meridian, False), (circle, True), (meridian, True)])])
     cap = r.Brep.CreateTrimmedPlane(plane, circle)
 
     def area(h):
@@ -349,9 +354,9 @@ def tilted_dome(rad, tilt, d, spin):
     return sphere, brep, [cap], area
 
 
-@pytest.mark.parametrize("tilt, spin", [(0.4, 0.0), (0.4, 2.5), (1.1, 4.0)])
-def test_sphere_cut_by_a_tilted_plane(tmp_path, tilt, spin):
-    sphere, brep, caps, area = tilted_dome(1.6, tilt, 0.5, spin)
+@pytest.mark.parametrize("tilt, spin, collapsed", [(0.4, 0.0, False), (0.4, 2.5, True), (1.1, 4.0, False)])
+def test_sphere_cut_by_a_tilted_plane(tmp_path, tilt, spin, collapsed):
+    sphere, brep, caps, area = tilted_dome(1.6, tilt, 0.5, spin, collapsed)
     surf = nurbs_to_surface(sphere)
     res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
     assert_loops_valid([(0, True, res)])

@@ -269,14 +269,15 @@ def sheared_circle(rad, z0, sx=0.0, sy=0.0, transform=None):
     return c
 
 
-def cut_cylinder(rad, spin):
+def cut_cylinder(rad, spin, edge_offset=0.0):
     """A cylinder cut by z = 1 + 0.3 x' (below) and z = 4 - 0.2 y' (above), (x', y') turned by
-    ``spin`` about z against the seam: the side face, trimmed, and the two caps as Breps."""
+    ``spin`` about z against the seam: the side face, trimmed, and the two caps as Breps. With
+    ``edge_offset`` the edges lie that far outside the side face (as within a file's tolerance)."""
     ca, sa = np.cos(spin), np.sin(spin)
     lo = (1.0, 0.3 * ca, 0.3 * sa)  # z0, sx, sy of the bottom plane
     hi = (4.0, 0.2 * sa, -0.2 * ca)
     side = r.Cylinder(r.Circle(P(0, 0, 0), rad), 5.0).ToNurbsSurface()
-    bottom, top = sheared_circle(rad, *lo), sheared_circle(rad, *hi)
+    bottom, top = sheared_circle(rad + edge_offset, *lo), sheared_circle(rad + edge_offset, *hi)
     seam = r.LineCurve(bottom.PointAtStart, top.PointAtStart)
     brep = FakeBrep([(r.BrepLoopType.Outer, [(bottom, False), (seam, False), (top, True), (seam, True)])])
     caps = []
@@ -307,9 +308,9 @@ def solid_model(tmp_path, name, faces, caps):
     return Model(surfaces, source=name), notes
 
 
-@pytest.mark.parametrize("spin", [0.0, 2.2])
-def test_cylinder_cut_by_oblique_planes(tmp_path, spin):
-    side, brep, caps, area = cut_cylinder(1.5, spin)
+@pytest.mark.parametrize("spin, offset", [(0.0, 0.0), (2.2, 0.0), (4.0, 0.6 * TOL)])
+def test_cylinder_cut_by_oblique_planes(tmp_path, spin, offset):
+    side, brep, caps, area = cut_cylinder(1.5, spin, offset)
     surf = nurbs_to_surface(side)
     res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
     assert_loops_valid([(0, True, res)])

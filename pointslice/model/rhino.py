@@ -45,8 +45,9 @@ SAMPLES_PER_SPAN = 24
 MAX_EDGE_SAMPLES = 4000
 #: A side of the domain is a pole where its 3-D length is below this many tolerances.
 POLE_FACTOR = 1.0
-#: The render mesh's area and the rebuilt region's may differ by this share (chords, quadrature).
-MESH_AREA_TOLERANCE = 0.03
+#: The render mesh's area and the rebuilt region's may differ by this share, and this share of
+#: the mesh may lie outside the region (a coarse render mesh's chords cut curved faces short).
+MESH_AREA_TOLERANCE = 0.05
 #: Cells per direction for a trimmed region's area.
 AREA_NODES = 64
 #: Samples over a render mesh's triangles for its coverage (at most, about).

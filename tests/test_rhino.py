@@ -507,3 +507,54 @@ def test_poles_and_seam_in_v():
     region = trim_region(Surface(swapped.degree, swapped.knots_u, swapped.knots_v, swapped.control,
                                  swapped.weights, (res.uv,)))
     assert region_area(swapped, region) == pytest.approx(2 * np.pi * rad * (rad + d), rel=2e-3)
+
+
+def test_cut_crossing_the_seam_twice(tmp_path):
+    """A sphere less the cap x . n > d around its seam: the cut circle crosses the seam twice,
+    so the one loop has eight trims (two singular, four on the seam, two arcs) and the region
+    is the domain less a notch on each side; the zone's area is 2 pi R (R + d)."""
+    from pointslice.model.rhino import region_area
+
+    rad, tilt, d = 1.6, 1.4, 0.8
+    sphere = r.Sphere(P(0, 0, 0), rad).ToNurbsSurface()
+    surf = nurbs_to_surface(sphere)
+    (u0, _), (v0, v1) = surf.domain
+    n = np.array([np.sin(tilt), 0.0, np.cos(tilt)])
+    f = lambda v: surf.evaluate([u0], [v])[0] @ n - d  # noqa: E731 - the seam meridian against the plane
+    top = v0 + (v1 - v0) * np.argmax([f(v) for v in np.linspace(v0, v1, 200)]) / 199
+    va, vb = brentq(f, v0, top), brentq(f, top, v1)
+    a, b = surf.evaluate([u0, u0], [va, vb])
+    centre, rho = d * n, np.sqrt(rad**2 - d**2)
+    xaxis = (a - centre) / rho
+    yaxis = np.cross(n, xaxis)
+    plane = r.Plane(P(*centre), r.Vector3d(*xaxis), r.Vector3d(*yaxis))
+    circle = r.NurbsCurve.CreateFromCircle(r.Circle(P(0, 0, 0), rho))
+    circle.Transform(r.Transform.PlaneToPlane(r.Plane.WorldXY(), plane))
+    t0, t1 = circle.Domain.T0, circle.Domain.T1
+
+    def angle(q):  # of a point about the circle's centre, from A, in [0, 2 pi)
+        w = np.asarray(q, float) - centre
+        return np.mod(np.arctan2(w @ yaxis, w @ xaxis), 2 * np.pi)
+
+    point = lambda t: (lambda p: (p.X, p.Y, p.Z))(circle.PointAt(t))  # noqa: E731
+    tb = brentq(lambda t: angle(point(t)) - angle(b), t0 + 1e-9 * (t1 - t0), t1 - 1e-9 * (t1 - t0))
+    first, second = circle.Trim(t0, tb), circle.Trim(tb, t1)  # A -> B and B -> A
+    first_negative_y = first.PointAt(0.5 * (first.Domain.T0 + first.Domain.T1)).Y < 0
+    # the notch at u1 (y < 0) is run from A to B, the one at u0 (y > 0) from B to A
+    at_u1 = (first, False) if first_negative_y else (second, True)
+    at_u0 = (second, False) if first_negative_y else (first, True)
+    low, high = sphere.IsoCurve(1, u0).Trim(v0, va), sphere.IsoCurve(1, u0).Trim(vb, v1)
+    brep = FakeBrep([(r.BrepLoopType.Outer, [(None, False), (low, False), at_u1, (high, False),
+                                             (None, False), (high, True), at_u0, (low, True)])])
+    res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
+    assert_loops_valid([(0, True, res)])
+    loops, notes = face_loops(brep, brep.face, surf, TOL)
+    assert not notes
+    region = trim_region(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights, tuple(loops)))
+    assert region_area(surf, region) == pytest.approx(2 * np.pi * rad * (rad + d), rel=2e-3)
+    model, notes = solid_model(tmp_path, "notched", [(sphere, brep)], [r.Brep.CreateTrimmedPlane(plane, circle)])
+
+    def area(h):
+        ring = rad**2 - h**2
+        return disk_cut(np.sqrt(ring), (d - n[2] * h) / n[0]) if ring > 0 else 0.0
+    assert_sections(slice_model(model, layer_height=0.7, epsilon=EPS, jobs=1), area, max_rel=0.02)

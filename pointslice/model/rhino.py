@@ -213,8 +213,9 @@ def project_loop(surf: Surface, topo: Topology, xyz):
     """(u, v) of a loop's samples on a surface, and their distances from it.
 
     A grid start can land on the wrong point next to a pole (every node there is the same 3-D
-    point, with any u) or fold: samples left further off than the tolerance start again from
-    their neighbours' feet along the loop, which lie close by.
+    point, with any u, and Gauss-Newton gets no gradient in u there) or fold: samples left
+    further off than a tenth of the tolerance start again a step off the pole, then from their
+    neighbours' feet along the loop (which lie close by), a step along the loop per pass.
 
     Parameters
     ----------
@@ -228,15 +229,30 @@ def project_loop(surf: Surface, topo: Topology, xyz):
     """
     u, v, d = project_points(surf, xyz)
     n = len(xyz)
-    for _ in range(4):
+
+    def retry(sel, su, sv):
+        nu, nv, nd = _newton(surf, topo, xyz[sel], su, sv)
+        better = nd < d[sel]
+        u[sel[better]], v[sel[better]], d[sel[better]] = nu[better], nv[better], nd[better]
+        return better.any()
+
+    bad = np.nonzero(d > 0.1 * topo.tol)[0]
+    if len(bad):
+        # a start on a pole has no gradient in the free coordinate: step off the pole first
+        su, sv = u[bad].copy(), v[bad].copy()
+        for axis, end, _ in topo.poles:
+            x = sv if axis == 0 else su
+            lo, hi = topo.domain[1 - axis]
+            edge = hi if end else lo
+            x[np.abs(x - edge) < 1e-9 * (hi - lo)] = edge + (-1e-2 if end else 1e-2) * (hi - lo)
+        retry(bad, su, sv)
+    # then from the neighbours' feet, a step along the loop per pass, while that helps
+    for _ in range(n):
         bad = np.nonzero(d > 0.1 * topo.tol)[0]
         if not len(bad):
             break
-        for shift in (-1, 1):
-            src = (bad + shift) % n
-            nu, nv, nd = _newton(surf, topo, xyz[bad], u[src], v[src])
-            better = nd < d[bad]
-            u[bad[better]], v[bad[better]], d[bad[better]] = nu[better], nv[better], nd[better]
+        if not any([retry(bad, u[(bad + s) % n], v[(bad + s) % n]) for s in (-1, 1)]):
+            break
     return np.column_stack([u, v]), d
 
 

@@ -558,3 +558,43 @@ def test_cut_crossing_the_seam_twice(tmp_path):
         ring = rad**2 - h**2
         return disk_cut(np.sqrt(ring), (d - n[2] * h) / n[0]) if ring > 0 else 0.0
     assert_sections(slice_model(model, layer_height=0.7, epsilon=EPS, jobs=1), area, max_rel=0.02)
+
+
+WRITE_WITH_MESH = """
+import os, sys
+import numpy as np
+import rhino3dm as r
+rad, height, top, path = 1.5, 3.0, float(sys.argv[1]), sys.argv[2]
+brep = r.Brep.CreateFromCylinder(r.Cylinder(r.Circle(r.Point3d(0, 0, 0), rad), height), True, True)
+mesh, n = r.Mesh(), 96
+for a in np.linspace(0, 2 * np.pi, n, endpoint=False):
+    mesh.Vertices.Add(rad * np.cos(a), rad * np.sin(a), 0.0)
+    mesh.Vertices.Add(rad * np.cos(a), rad * np.sin(a), top)
+for i in range(n):
+    j = (i + 1) % n
+    mesh.Faces.AddFace(2 * i, 2 * j, 2 * j + 1, 2 * i + 1)
+side = [i for i in range(len(brep.Faces)) if brep.Faces[i].IsClosed(0) or brep.Faces[i].IsClosed(1)][0]
+brep.Faces[side].SetMesh(mesh, r.MeshType.Render)
+f = r.File3dm()
+f.Objects.AddBrep(brep)
+ok = f.Write(path, 7)
+sys.stdout.flush()
+os._exit(0 if ok else 1)  # rhino3dm 8 crashes freeing a Brep whose face mesh was set from Python
+"""
+
+
+@pytest.mark.parametrize("top, agrees", [(3.0, True), (1.5, False)])
+def test_render_mesh_read_from_a_file(tmp_path, top, agrees):
+    """A cylinder whose side face stores a render mesh: of the whole side (no note), or of its
+    lower half only (the note names the face and the mesh)."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "meshed.3dm"
+    subprocess.run([sys.executable, "-c", WRITE_WITH_MESH, str(top), str(path)], check=True, timeout=60)
+    model = read_3dm(path)
+    if agrees:
+        assert not model.notes
+    else:
+        (note,) = model.notes
+        assert "face 0" in note and LoopProblem.MESH.value in note

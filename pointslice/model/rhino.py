@@ -4,7 +4,8 @@ rhino3dm gives each Brep face's NURBS surface and its loops (``BrepFace.Loops``,
 3-D edge, ``EdgeIndex`` and ``IsReversed``), but not the 2-D trim curves. Each loop is rebuilt
 in the NURBS surface's (u, v): the trims' 3-D edges are sampled in loop order (reversed where
 the trim runs against its edge) and projected onto the surface (closest points,
-:func:`project_points`). A projection alone is ambiguous in two places, and both are resolved
+:func:`project_points`, restarted off a pole or from the neighbouring samples' feet where a
+grid start went wrong). A projection alone is ambiguous in two places, and both are resolved
 from the loop's own order:
 
 - on a seam of a closed surface u0 and u1 are the same points: a run of samples along the seam
@@ -16,10 +17,12 @@ from the loop's own order:
 
 Each rebuilt loop is checked: closed in (u, v) where its trims meet, simple, oriented (outer
 counter-clockwise, inner clockwise), and, where the file stores a render mesh of the face
-(``BrepFace.GetMesh``), covering the same area as that mesh. A loop failing a check is
-reported in the model's notes with its face; the face is still sampled (an outer loop running
-round the whole domain becomes the untrimmed face, a wrongly oriented loop is reversed, a
-self-crossing one is taken by even-odd in sampling). The file's unit system is kept on the
+(``BrepFace.GetMesh``), the region agrees with the mesh (the same area; the mesh's area lies
+inside it). A loop failing a check is reported in the model's notes with its face, never
+dropped silently; the face is still sampled (an outer loop running round the whole domain is
+the untrimmed face, a loop written the wrong way round is rebuilt with its seams on the other
+side and reversed, a self-crossing one is taken by even-odd in sampling, a face whose outer
+loop cannot be rebuilt at all is sampled untrimmed). The file's unit system is kept on the
 model and converted to millimetres on loading.
 """
 
@@ -204,7 +207,7 @@ def _newton(surf: Surface, topo: Topology, pts, u, v, iterations=30):
                 x[:] = lo[axis] + np.mod(x - lo[axis], hi[axis] - lo[axis])
             else:
                 np.clip(x, lo[axis], hi[axis], out=x)
-        if np.sqrt(a11 * du**2 + a22 * dv**2).max() < 1e-12 * max(1.0, topo.tol):
+        if np.sqrt(a11 * du**2 + a22 * dv**2).max() < 1e-6 * topo.tol:
             break
     return u, v, np.linalg.norm(surf.evaluate(u, v) - pts, axis=1)
 

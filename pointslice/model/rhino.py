@@ -235,7 +235,9 @@ def project_loop(surf: Surface, topo: Topology, xyz):
 
     def retry(sel, su, sv):
         nu, nv, nd = _newton(surf, topo, xyz[sel], su, sv)
-        better = nd < d[sel]
+        # only a real gain counts: an edge lying off its face within the file's tolerance must
+        # not keep the passes going on rounding noise
+        better = nd < d[sel] - 0.05 * topo.tol
         u[sel[better]], v[sel[better]], d[sel[better]] = nu[better], nv[better], nd[better]
         return better.any()
 

@@ -55,6 +55,8 @@ MESH_AREA_TOLERANCE = 0.05
 AREA_NODES = 64
 #: Samples over a render mesh's triangles for its coverage (at most, about).
 MESH_SAMPLES = 20000
+#: Passes restarting a projection from its neighbours along the loop, at most.
+NEIGHBOUR_PASSES = 16
 
 
 class LoopProblem(enum.Enum):
@@ -181,35 +183,75 @@ def sample_trims(brep, loop) -> list:
 
 
 # -- rebuilding a loop in (u, v) ---------------------------------------------------------------
-def _newton(surf: Surface, topo: Topology, pts, u, v, iterations=30):
+def _newton(surf: Surface, topo: Topology, pts, u, v, iterations=20):
     """Closest points by damped Gauss-Newton from the given starts (wrapping closed directions).
 
-    The damping keeps a step finite where the Jacobian is singular (next to a pole).
+    The damping keeps a step finite where the Jacobian is singular (next to a pole); a sample
+    stops iterating once its step moves the foot by less than a millionth of the tolerance.
 
     Returns
     -------
     u, v, distance : (m,) float64
     """
     lo, hi = topo.domain[:, 0], topo.domain[:, 1]
-    u, v = u.astype(float).copy(), v.astype(float).copy()
+    uv = np.column_stack([u, v]).astype(float)
+    active = np.arange(len(uv))
     for _ in range(iterations):
-        s, su, sv = surf.derivatives(u, v)
-        r = s - pts
+        if not len(active):
+            break
+        s, su, sv = surf.derivatives(uv[active, 0], uv[active, 1])
+        r = s - pts[active]
         a11, a12, a22 = (np.einsum("ij,ij->i", a, b) for a, b in ((su, su), (su, sv), (sv, sv)))
         b1, b2 = -np.einsum("ij,ij->i", su, r), -np.einsum("ij,ij->i", sv, r)
         damp = 1e-12 * (a11 + a22) + 1e-300
         a11, a22 = a11 + damp, a22 + damp
         det = a11 * a22 - a12 * a12
-        du, dv = (a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det
-        u, v = u + du, v + dv
-        for axis, x in ((0, u), (1, v)):
-            if topo.closed[axis]:
-                x[:] = lo[axis] + np.mod(x - lo[axis], hi[axis] - lo[axis])
-            else:
-                np.clip(x, lo[axis], hi[axis], out=x)
-        if np.sqrt(a11 * du**2 + a22 * dv**2).max() < 1e-6 * topo.tol:
-            break
-    return u, v, np.linalg.norm(surf.evaluate(u, v) - pts, axis=1)
+        step = np.column_stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det])
+        x = uv[active] + step
+        wrap = topo.closed
+        x[:, wrap] = lo[wrap] + np.mod(x[:, wrap] - lo[wrap], hi[wrap] - lo[wrap])
+        x[:, ~wrap] = np.clip(x[:, ~wrap], lo[~wrap], hi[~wrap])
+        uv[active] = x
+        active = active[np.sqrt(a11 * step[:, 0] ** 2 + a22 * step[:, 1] ** 2) >= 1e-6 * topo.tol]
+    return uv[:, 0], uv[:, 1], np.linalg.norm(surf.evaluate(uv[:, 0], uv[:, 1]) - pts, axis=1)
+
+
+def _pole_starts(surf: Surface, topo: Topology, pts, count=128):
+    """Starts for samples near a pole, where a grid start gives no u: a search along the free
+    coordinate at the offset from the pole that the sample's distance from it suggests.
+
+    Returns
+    -------
+    u, v : (m,) float64
+        Starts for each sample (from its nearest pole).
+    """
+    best = np.full(len(pts), np.inf)
+    start = np.zeros((len(pts), 2))
+    for axis, end, point in topo.poles:
+        fixed = 1 - axis
+        lo, hi = topo.domain[fixed]
+        flo, fhi = topo.domain[axis]
+        # the surface's speed away from the pole, from a point a hundredth of the range off it
+        off = lo + 1e-2 * (hi - lo) if end == 0 else hi - 1e-2 * (hi - lo)
+        probe = np.zeros((8, 2))
+        probe[:, axis] = np.linspace(flo, fhi, 8)
+        probe[:, fixed] = off
+        speed = np.linalg.norm(surf.evaluate(probe[:, 0], probe[:, 1]) - point, axis=1).mean() / abs(off - (hi if end else lo))
+        gap = np.linalg.norm(pts - point, axis=1)
+        depth = np.clip(gap / max(speed, 1e-300), 1e-6 * (hi - lo), 0.25 * (hi - lo))
+        at = (hi - depth) if end else (lo + depth)
+        free = np.linspace(flo, fhi, count)
+        cand = np.zeros((len(pts), count, 2))
+        cand[..., axis] = free[None, :]
+        cand[..., fixed] = at[:, None]
+        flat = cand.reshape(-1, 2)
+        dist = np.linalg.norm(surf.evaluate(flat[:, 0], flat[:, 1]).reshape(len(pts), count, 3) - pts[:, None], axis=2)
+        k = dist.argmin(axis=1)
+        d = dist[np.arange(len(pts)), k]
+        better = d < best
+        best[better] = d[better]
+        start[better] = cand[np.arange(len(pts)), k][better]
+    return start[:, 0], start[:, 1]
 
 
 def project_loop(surf: Surface, topo: Topology, xyz):
@@ -217,8 +259,9 @@ def project_loop(surf: Surface, topo: Topology, xyz):
 
     A grid start can land on the wrong point next to a pole (every node there is the same 3-D
     point, with any u, and Gauss-Newton gets no gradient in u there) or fold: samples left
-    further off than a tenth of the tolerance start again a step off the pole, then from their
-    neighbours' feet along the loop (which lie close by), a step along the loop per pass.
+    further off than a tenth of the tolerance start again from a search along the pole's free
+    coordinate (:func:`_pole_starts`), then from their neighbours' feet along the loop (which
+    lie close by), a step along the loop per pass.
 
     Parameters
     ----------
@@ -242,17 +285,11 @@ def project_loop(surf: Surface, topo: Topology, xyz):
         return better.any()
 
     bad = np.nonzero(d > 0.1 * topo.tol)[0]
-    if len(bad):
-        # a start on a pole has no gradient in the free coordinate: step off the pole first
-        su, sv = u[bad].copy(), v[bad].copy()
-        for axis, end, _ in topo.poles:
-            x = sv if axis == 0 else su
-            lo, hi = topo.domain[1 - axis]
-            edge = hi if end else lo
-            x[np.abs(x - edge) < 1e-9 * (hi - lo)] = edge + (-1e-2 if end else 1e-2) * (hi - lo)
-        retry(bad, su, sv)
+    if len(bad) and topo.poles:
+        # a start on a pole has no gradient in the free coordinate: search along it, off the pole
+        retry(bad, *_pole_starts(surf, topo, xyz[bad]))
     # then from the neighbours' feet, a step along the loop per pass, while that helps
-    for _ in range(n):
+    for _ in range(NEIGHBOUR_PASSES):
         bad = np.nonzero(d > 0.1 * topo.tol)[0]
         if not len(bad):
             break

@@ -197,6 +197,13 @@ def test_sphere_poles_and_seam_in_several_places(tmp_path):
         assert abs(signed_area(res.uv)) == pytest.approx(2 * np.pi * np.pi * rad**2, rel=1e-3)  # the whole domain
         out = slice_model(str(path), layer_height=0.7, epsilon=EPS, jobs=1)
         assert_sections(out, lambda h: np.pi * max(rad**2 - h**2, 0.0))
+    # a reversed face (normals inward) keeps its loops in the surface's own sense
+    flipped = sphere.Duplicate()
+    flipped.Flip()
+    assert flipped.Faces[0].OrientationIsReversed
+    path = write(tmp_path, "flipped", flipped)
+    assert_loops_valid(rebuilt_loops(path))
+    assert not read_3dm(path).notes
 
 
 def test_cone_apex_is_a_pole(tmp_path):

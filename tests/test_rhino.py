@@ -605,3 +605,60 @@ def test_render_mesh_read_from_a_file(tmp_path, top, agrees):
     else:
         (note,) = model.notes
         assert "face 0" in note and LoopProblem.MESH.value in note
+
+
+def cross_drilled(rad=1.5, height=3.0, drill=0.6, zd=1.5, n=400):
+    """A cylinder about z drilled through along y: the side face with two holes, the drill's
+    wall (closed, its seam on top) between the two curves where the cylinders meet, and the
+    two discs. The meeting curves are NURBS through 400 of their points, starting on the
+    drill's seam (within 1e-4 of both cylinders)."""
+    th = np.linspace(0, 2 * np.pi, n)
+    x, z = drill * np.sin(th), zd + drill * np.cos(th)
+
+    def meet(sign):
+        pts = [P(a, sign * np.sqrt(rad**2 - a**2), b) for a, b in zip(x, z)]
+        pts[-1] = pts[0]
+        return r.NurbsCurve.Create(False, 3, pts)
+
+    near, far = meet(-1.0), meet(1.0)  # y < 0 and y > 0; theta runs +u on the drill's wall
+    main = r.Cylinder(r.Circle(P(0, 0, 0), rad), height).ToNurbsSurface()
+    bottom = r.NurbsCurve.CreateFromCircle(r.Circle(P(0, 0, 0), rad))
+    top = r.NurbsCurve.CreateFromCircle(r.Circle(P(0, 0, height), rad))
+    seam = r.LineCurve(P(rad, 0, 0), P(rad, 0, height))
+    # holes clockwise in the side's (u, v): the far one runs against theta, the near one with it
+    side = FakeBrep([(r.BrepLoopType.Outer, [(bottom, False), (seam, False), (top, True), (seam, True)]),
+                     (r.BrepLoopType.Inner, [(far, True)]), (r.BrepLoopType.Inner, [(near, False)])])
+    plane = r.Plane(P(0, -rad - 0.5, zd), r.Vector3d(0, 0, 1), r.Vector3d(1, 0, 0))  # normal +y
+    circle = r.Circle(P(0, 0, 0), drill)
+    circle.Transform(r.Transform.PlaneToPlane(r.Plane.WorldXY(), plane))
+    wall_surface = r.Cylinder(circle, 2 * rad + 1).ToNurbsSurface()
+    wall_seam = r.LineCurve(near.PointAtStart, far.PointAtStart)
+    wall = FakeBrep([(r.BrepLoopType.Outer, [(near, False), (wall_seam, False), (far, True), (wall_seam, True)])])
+    caps = [r.Brep.CreateTrimmedPlane(r.Plane(P(0, 0, h), r.Vector3d(1, 0, 0), r.Vector3d(0, 1, 0)), c)
+            for h, c in ((0.0, bottom), (height, top))]
+
+    def area(h):
+        if not 0 < h < height:
+            return 0.0
+        w = np.sqrt(max(drill**2 - (h - zd) ** 2, 0.0))  # the drill takes |x| < w
+        return np.pi * rad**2 - 2 * (w * np.sqrt(rad**2 - w**2) + rad**2 * np.arcsin(w / rad))
+    return [(main, side), (wall_surface, wall)], caps, area
+
+
+def test_cross_drilled_cylinder(tmp_path):
+    """A closed solid whose faces are trimmed by curves on two curved faces: holes in a closed
+    face, and a closed face (the drill's wall) trimmed between two such curves."""
+    faces, caps, area = cross_drilled()
+    for ns, brep in faces:
+        surf = nurbs_to_surface(ns)
+        topo = surface_topology(surf, TOL)
+        loops = brep.face.Loops
+        assert_loops_valid([(0, k == 0, rebuild_loop(surf, topo, sample_trims(brep, lp), k == 0))
+                            for k, lp in enumerate(loops)])
+    model, notes = solid_model(tmp_path, "drilled", faces, caps)
+    assert not notes
+    out = slice_model(model, layer_height=0.35, epsilon=EPS, jobs=1)
+    dz = out.model.translate[2]
+    through = [lay for lay in out.layers if abs(lay.z - dz - 1.5) < 0.6]
+    assert through and all(len(lay.contours) == 2 for lay in through)  # the drill splits the section
+    assert_sections(out, area)

@@ -423,22 +423,7 @@ def rebuild_loop(surf: Surface, topo: Topology, trims, outer: bool, face_left=Tr
     far = dist.max()
     if far > 10 * topo.tol:
         problems.append((LoopProblem.OFF_SURFACE, f"by up to {far:.3g}"))
-    lo = topo.domain[:, 0]
-    # samples at a pole: the free coordinate is unknown, the other is the pole's side
-    free = np.zeros((len(uv), 2), bool)
-    for axis, end, point in topo.poles:
-        at = np.linalg.norm(xyz - point, axis=1) < topo.tol
-        free[at, axis] = True
-        uv[at, 1 - axis] = topo.domain[1 - axis, end]
-    on_seam = np.zeros((len(uv), 2), bool)
-    for axis in (0, 1):
-        if not topo.closed[axis]:
-            continue
-        # on the seam where the point at lo (same other coordinate) is the sample's own point
-        probe = uv.copy()
-        probe[:, axis] = lo[axis]
-        seam_pt = surf.evaluate(probe[:, 0], probe[:, 1])
-        on_seam[:, axis] = (np.linalg.norm(seam_pt - xyz, axis=1) < topo.tol) & ~free[:, axis]
+    free, on_seam = _ambiguous(surf, topo, xyz, uv)
     for axis in (0, 1):
         if topo.closed[axis]:
             _resolve_seams(uv, axis, topo, on_seam[:, axis], ~on_seam[:, axis] & ~free[:, axis], face_left)
@@ -446,7 +431,7 @@ def rebuild_loop(surf: Surface, topo: Topology, trims, outer: bool, face_left=Tr
         if free[:, axis].any():
             _fill_free(uv, axis, free[:, axis], ~free[:, axis])
     uv = np.clip(uv, topo.domain[:, 0], topo.domain[:, 1])
-    problems += _join_problems(uv, owner, trims, free, topo)
+    problems += _join_problems(uv, owner, free, topo)
     # consecutive duplicates (trim ends, samples at a pole) say nothing about the shape
     keep = np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1) > 1e-12 * topo.period.max()
     uv = uv[keep] if keep.any() else uv[:1]
@@ -454,7 +439,34 @@ def rebuild_loop(surf: Surface, topo: Topology, trims, outer: bool, face_left=Tr
     return RebuiltLoop(uv, tuple(problems))
 
 
-def _join_problems(uv, owner, trims, free, topo):
+def _ambiguous(surf: Surface, topo: Topology, xyz, uv):
+    """Which samples' coordinates a projection cannot tell: at a pole, or on a seam.
+
+    Sets the fixed coordinate of the samples at a pole (the pole's side) in ``uv``.
+
+    Returns
+    -------
+    free : (n, 2) bool
+        The coordinate is free: the sample is at a pole.
+    on_seam : (n, 2) bool
+        The coordinate is lo or hi of a closed direction: the sample is on its seam.
+    """
+    free = np.zeros((len(uv), 2), bool)
+    for axis, end, point in topo.poles:
+        at = np.linalg.norm(xyz - point, axis=1) < topo.tol
+        free[at, axis] = True
+        uv[at, 1 - axis] = topo.domain[1 - axis, end]
+    on_seam = np.zeros((len(uv), 2), bool)
+    for axis in np.nonzero(topo.closed)[0]:
+        # on the seam where the seam's point (same other coordinate) is the sample's own point
+        probe = uv.copy()
+        probe[:, axis] = topo.domain[axis, 0]
+        seam_pt = surf.evaluate(probe[:, 0], probe[:, 1])
+        on_seam[:, axis] = (np.linalg.norm(seam_pt - xyz, axis=1) < topo.tol) & ~free[:, axis]
+    return free, on_seam
+
+
+def _join_problems(uv, owner, free, topo):
     """Gaps in (u, v) where one trim ends and the next begins, and jumps across a seam."""
     out = []
     n = len(uv)
@@ -462,15 +474,15 @@ def _join_problems(uv, owner, trims, free, topo):
     # a seam or pole put wrong is a jump of a good share of the domain; edges meeting within
     # the file's tolerance leave far less
     tol_uv = 1e-3 * topo.period
-    # within a trim, a step of half a period is a sample put on the wrong side of a seam
-    same = owner[(np.arange(n) + 1) % n] == owner
     nxt = (np.arange(n) + 1) % n
-    jump = same & np.any((np.abs(step) > topo.period / 2) & ~(free & free[nxt]), axis=1)
+    # where trims meet (and where the loop closes), the end of one is the start of the next
+    # (along a pole, if singular)
+    join = (owner[nxt] != owner) | (np.arange(n) == n - 1)
+    # within a trim, a step of half a period is a sample put on the wrong side of a seam
+    jump = ~join & np.any((np.abs(step) > topo.period / 2) & ~(free & free[nxt]), axis=1)
     if jump.any():
         out.append((LoopProblem.SEAM_JUMP, f"in trim {int(owner[np.argmax(jump)])}"))
-    # where trims meet, the end of one is the start of the next (along a pole, if singular)
-    joins = np.nonzero(~same)[0] if n > 1 else np.zeros(0, int)
-    for j in joins:
+    for j in np.nonzero(join)[0] if n > 1 else ():
         k = (j + 1) % n
         along_pole = free[j] & free[k]
         gap = np.abs(step[j]) * ~along_pole

@@ -14,6 +14,7 @@ from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
+from .gaps import SAME_SURFACE, Piece, contour_ends, join, true_gaps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -285,9 +286,8 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             # computed once, and only if some chain needs it
             by_surface = functools.cache(lambda: _surface_moments(
                 f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx), f(ly), f(dz), len(cells.keys)))
-    contours, chains, samples, closeds = [], [], [], []
-    tb = tf = 0.0
-    n_closed = 0
+    pieces, chains, samples, closeds = [], [], [], []
+    tb = 0.0
     n_spikes = 0
     for g in groups:
         ta = time.perf_counter()
@@ -322,34 +322,13 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
                     marks = mark_creases(xy, chain, closed, marks, cells, by_surface, corner_angle)
         else:
             xy = chain + 0.5
-        mm = grid.to_mm(xy)
-        if not closed and close_gaps > 0 and len(mm) > 2 and np.linalg.norm(mm[0] - mm[-1]) <= close_gaps:
-            closed = True
-            n_closed += 1
-        if closed and enclosed_area(mm) < 0:
-            mm = mm[::-1]
-            chain = chain[::-1]
-            marks = None if marks is None else marks[::-1]
-        tm = time.perf_counter()
-        contours.append(fit_chain(mm, closed, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle,
-                                  marks=marks))
-        te = time.perf_counter()
-        tb += tm - ta
-        tf += te - tm
-        if debug:
-            chains.append(chain)
-            samples.append(mm)
-            closeds.append(closed)
+        pieces.append(Piece(grid.to_mm(xy), closed, marks, chain))
+        tb += time.perf_counter() - ta
     times.boundary += tb
-    times.fit += tf
-    dropped = 0
-    if any(not c.closed for c in contours) and any(c.closed for c in contours):
-        keep = _outside_material(contours, eps)
-        dropped = len(contours) - int(keep.sum())
-        contours = [c for c, k in zip(contours, keep) if k]
-        if debug:
-            chains, samples, closeds = ([x for x, k in zip(seq, keep) if k] for seq in (chains, samples, closeds))
-    gaps = tuple(_gap(c) for c in contours if not c.closed)
+    contours, pieces, dropped, n_closed, gaps = _close_and_fit(pieces, eps, close_gaps, times, tolerance=tolerance,
+                                                               degree=degree, corner_angle=corner_angle)
+    if debug:
+        chains, samples, closeds = [p.cells for p in pieces], [p.xy for p in pieces], [p.closed for p in pieces]
     dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
     # nesting here, in the workers, rather than serially at export
     layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes)
@@ -374,11 +353,45 @@ def _by_cell(point_cell, m):
     return order, np.searchsorted(point_cell[order], np.arange(m + 1))
 
 
-def _gap(contour):
-    """(x, y, width): where an open contour's ends are, and how far apart."""
-    ends = contour.spline()([contour.knots[contour.degree], contour.knots[-contour.degree - 1]])
-    mid = ends.mean(axis=0)
-    return (float(mid[0]), float(mid[1]), float(np.linalg.norm(ends[1] - ends[0])))
+def _fit_piece(piece: Piece, eps, **fit):
+    """(Contour, Piece): a closed piece turned counter-clockwise, and its fitted B-spline."""
+    if piece.closed and enclosed_area(piece.xy) < 0:
+        piece = Piece(piece.xy[::-1], True, None if piece.marks is None else piece.marks[::-1], piece.cells[::-1])
+    return fit_chain(piece.xy, piece.closed, hard_tolerance=eps, marks=piece.marks, **fit), piece
+
+
+def _close_and_fit(pieces, eps, close_gaps, times: StageTimes, **fit):
+    """Fit a layer's curves; drop open ones inside the material; join the open ones whose ends
+    meet (within eps always, within ``close_gaps`` where asked, see :mod:`.gaps`).
+
+    Returns
+    -------
+    contours : list of Contour
+    pieces : list of Piece
+        What was fitted, one per contour.
+    dropped, closed_gaps : int
+    gaps : tuple of (x, y, width)
+        The open curves' true gaps (:func:`.gaps.true_gaps`).
+    """
+    t0 = time.perf_counter()
+    fitted = [_fit_piece(p, eps, **fit) for p in pieces]
+    contours, pieces = [c for c, _ in fitted], [p for _, p in fitted]
+    dropped = n_closed = 0
+    if any(not c.closed for c in contours) and any(c.closed for c in contours):
+        keep = _outside_material(contours, eps)
+        dropped = len(contours) - int(keep.sum())
+        contours, pieces = [c for c, k in zip(contours, keep) if k], [p for p, k in zip(pieces, keep) if k]
+    if any(not c.closed for c in contours):
+        same = SAME_SURFACE * eps  # faces this close are one surface at the printer's resolution
+        joined, widths = join(pieces, max(same, close_gaps))
+        if len(widths):
+            n_closed = int((widths > same).sum())
+            known = {id(p): c for p, c in zip(pieces, contours)}
+            refit = [(known[id(p)], p) if id(p) in known else _fit_piece(p, eps, **fit) for p in joined]
+            contours, pieces = [c for c, _ in refit], [p for _, p in refit]
+    gaps = true_gaps([contour_ends(c) for c in contours if not c.closed])
+    times.fit += time.perf_counter() - t0
+    return contours, pieces, dropped, n_closed, gaps
 
 
 def _outside_material(contours, eps):

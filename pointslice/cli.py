@@ -150,10 +150,15 @@ def cmd_slice(args):
     gaps = [(layer.index, layer.z, g) for layer in result.layers for g in layer.gaps]
     if gaps:
         shown = "; ".join(f"layer {i} (z {z:.2f}): {g[2]:.3f} mm at ({g[0]:.2f}, {g[1]:.2f})" for i, z, g in gaps[:8])
-        print(f"warning: {len(gaps)} open contour(s), gaps: {shown}{' ...' if len(gaps) > 8 else ''}", file=sys.stderr)
+        widest = max(g[2] for _, _, g in gaps)
+        print(f"warning: {n_open} open contour(s), gaps between the nearest free ends: {shown}"
+              f"{' ...' if len(gaps) > 8 else ''} (widest {widest:.3f} mm; --close-gaps W joins ends up to W mm apart)",
+              file=sys.stderr)
     closed = [layer.index for layer in result.layers if layer.closed_gaps]
     if closed:
-        print(f"closed gaps up to {args.close_gaps:g} mm in layers {closed}")
+        n_bridged = sum(layer.closed_gaps for layer in result.layers)
+        shown = ", ".join(map(str, closed[:12])) + (" ..." if len(closed) > 12 else "")
+        print(f"closed {n_bridged} gap(s) up to {args.close_gaps:g} mm in {len(closed)} layer(s): {shown}")
     dropped = sum(layer.dropped for layer in result.layers)
     if dropped:
         print(f"note: dropped {dropped} open curve(s) lying inside the material (internal fins, tube ends)")

@@ -136,7 +136,7 @@ def test_cracks_are_reported_with_their_true_width_and_place(cracked):
         assert d.min(axis=1).max() < EPS, (layer.index, layer.gaps)  # one gap at each crack
         assert sorted(d.argmin(axis=1)) == [0, 1]
         for _, _, w in layer.gaps:
-            assert w == pytest.approx(chord(CRACK / R), abs=EPS / 2), (layer.index, layer.gaps)
+            assert w == pytest.approx(chord(CRACK / R), abs=EPS / 4), (layer.index, layer.gaps)
 
 
 def test_close_gaps_joins_the_two_curves_into_the_circle(cracked):

@@ -123,6 +123,71 @@ def true_gaps(curves):
     return tuple((float(x), float(y), float(w)) for (x, y), w in zip(mid, distance[first]))
 
 
+#: How far past an open curve's last sample its face is looked for (eps): the chain stops at the
+#: last BLACK cell, up to a cell or so before the face itself ends.
+END_REACH = 2.0
+#: Points this far from the curve's tangent line (eps) are off it (another stretch of the face).
+END_LATERAL = 0.5
+#: Points this far from the plane (eps) count for where the face ends: a face edge that is
+#: not vertical ends elsewhere above and below the plane.
+END_DZ = 0.5
+
+
+def extend_ends(pieces, points, surface_ids, z, eps):
+    """Open pieces with each free end moved out to where its own face ends near the plane.
+
+    The chain of cells ends at its last BLACK cell, and the sample there is that cell's
+    crossing: where a face ends (a crack, a missing patch) the face itself goes on for up to
+    a cell or two, and a gap measured between the samples would be that much wider than the
+    crack. Each end is carried along its tangent to the furthest slab point of the same face
+    (the surface of the points nearest the end) close to the plane and to the tangent line.
+
+    Parameters
+    ----------
+    pieces : sequence of Piece
+    points : (n, 3) float64
+        The layer's slab points, mm.
+    surface_ids : (n,) int or None
+        The surface of each point; without them nothing is moved (the face across a narrow
+        crack could not be told from the end's own).
+    z, eps : float
+
+    Returns
+    -------
+    list of Piece
+    """
+    from scipy.spatial import cKDTree
+
+    if surface_ids is None or not any(not p.closed and len(p.xy) >= 3 for p in pieces):
+        return list(pieces)
+    near = np.abs(points[:, 2] - z) <= END_DZ * eps
+    xy, ids = points[near, :2], np.asarray(surface_ids)[near]
+    if not len(xy):
+        return list(pieces)
+    tree = cKDTree(xy)
+    out = []
+    for p in pieces:
+        if p.closed or len(p.xy) < 3:
+            out.append(p)
+            continue
+        ends = []
+        for tip, back in ((p.xy[0], p.xy[min(3, len(p.xy) - 1)]), (p.xy[-1], p.xy[-1 - min(3, len(p.xy) - 1)])):
+            t = tip - back
+            t = t / max(np.linalg.norm(t), 1e-300)
+            idx = np.asarray(tree.query_ball_point(tip, END_REACH * eps), np.int64)
+            own = ids[tree.query(tip)[1]]
+            rel = xy[idx] - tip
+            along = rel @ t
+            ok = (ids[idx] == own) & (np.abs(rel @ [-t[1], t[0]]) <= END_LATERAL * eps) & (along > 0)
+            ends.append(tip + along[ok].max() * t if ok.any() else None)
+        xy_new = np.vstack([e for e in [ends[0]] if e is not None] + [p.xy] + [e for e in [ends[1]] if e is not None])
+        marks = p.marks
+        if marks is not None:
+            marks = np.r_[np.zeros(int(ends[0] is not None), np.int8), marks, np.zeros(int(ends[1] is not None), np.int8)]
+        out.append(Piece(xy_new, False, marks, p.cells))
+    return out
+
+
 def _walk(partner, start_end):
     """Pieces of the chain that enters piece ``start_end // 2`` at end ``start_end``, in
     order: list of (piece, reversed), and whether the chain comes back to its start."""
@@ -227,4 +292,4 @@ def join(pieces, width):
     return out, widths
 
 
-__all__ = ["Piece", "SAME_SURFACE", "contour_ends", "free_ends", "join", "match_ends", "true_gaps"]
+__all__ = ["Piece", "SAME_SURFACE", "contour_ends", "extend_ends", "free_ends", "join", "match_ends", "true_gaps"]

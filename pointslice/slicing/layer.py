@@ -14,7 +14,7 @@ from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
-from .gaps import SAME_SURFACE, Piece, contour_ends, join, true_gaps
+from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -325,6 +325,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         pieces.append(Piece(grid.to_mm(xy), closed, marks, chain))
         tb += time.perf_counter() - ta
     times.boundary += tb
+    pieces = extend_ends(pieces, points, surface_ids, z, eps)
     contours, pieces, dropped, n_closed, gaps = _close_and_fit(pieces, eps, close_gaps, times, tolerance=tolerance,
                                                                degree=degree, corner_angle=corner_angle)
     if debug:

@@ -100,24 +100,28 @@ def test_join_chains_three_pieces_and_keeps_closed_ones():
 # -- a cylinder of patches with two cracks of 0.1 mm ----------------------------------------
 
 
-@pytest.fixture(scope="module")
-def cracked():
+def cracked_cylinder(crack=CRACK, turn=TURN):
     """The cylinder's side in four quarter patches, two of them turned about the axis by
-    CRACK / R: each opens a crack of CRACK (arc length) at one side and overlaps its neighbour
-    at the other. The cracks are at the patches' starts, 90 and 270 degrees, and the whole
-    model is turned by TURN."""
+    crack / R: each opens a crack of ``crack`` (arc length) at one side and overlaps its
+    neighbour at the other. The cracks are at the patches' starts, 90 and 270 degrees, and the
+    whole model is turned by ``turn``."""
     split = defects.split_bezier(cylinder(R, 20.0))
     side = [i for i, s in enumerate(split.surfaces) if "side" in s.name]
     assert len(side) == 4
-    model = defects.crack(defects.crack(split, side[1], CRACK), side[3], CRACK)
-    c, s = np.cos(TURN), np.sin(TURN)
+    model = defects.crack(defects.crack(split, side[1], crack), side[3], crack)
+    c, s = np.cos(turn), np.sin(turn)
     turned = [x.transformed(matrix=[[c, -s, 0], [s, c, 0], [0, 0, 1]]) for x in model.surfaces]
     return Model(turned, source="cylinder with two cracks")
 
 
-def crack_middles():
-    g = CRACK / R
-    ang = TURN + np.array([np.pi / 2, 3 * np.pi / 2]) + g / 2
+@pytest.fixture(scope="module")
+def cracked():
+    return cracked_cylinder()
+
+
+def crack_middles(crack=CRACK, turn=TURN):
+    g = crack / R
+    ang = turn + np.array([np.pi / 2, 3 * np.pi / 2]) + g / 2
     return R * np.cos(g / 2) * np.c_[np.cos(ang), np.sin(ang)]
 
 
@@ -137,6 +141,16 @@ def test_cracks_are_reported_with_their_true_width_and_place(cracked):
         assert sorted(d.argmin(axis=1)) == [0, 1]
         for _, _, w in layer.gaps:
             assert w == pytest.approx(chord(CRACK / R), abs=EPS / 4), (layer.index, layer.gaps)
+
+
+def test_a_crack_just_wider_than_eps_reads_its_own_width():
+    """The chain stops at its last BLACK cell, a cell or more short of the face's edge: the
+    gap is measured to where each face ends at the plane, not between the last samples."""
+    crack = 1.4 * EPS
+    res = slice_cracked(cracked_cylinder(crack, turn=1.0))
+    widths = [w for layer in res.layers for _, _, w in layer.gaps]
+    assert len(widths) >= len(res.layers)  # it does split (at one crack or both)
+    assert np.allclose(widths, chord(crack / R), atol=EPS / 5), widths
 
 
 def test_close_gaps_joins_the_two_curves_into_the_circle(cracked):
@@ -225,9 +239,9 @@ def test_bearing_gaps_are_its_holes(bearing):
     for x, y, w in layer.gaps:
         # a hole of the exact section: its two free ends, nearest to each other, either side
         k = np.argsort(np.linalg.norm(free - [x, y], axis=1))[:2]
-        assert np.linalg.norm(free[k].mean(axis=0) - [x, y]) < 2 * EPS
-        assert w == pytest.approx(np.linalg.norm(free[k[0]] - free[k[1]]), abs=2 * EPS)
-        assert w == pytest.approx(widths[k[0]], abs=2 * EPS)
+        assert np.linalg.norm(free[k].mean(axis=0) - [x, y]) < EPS
+        assert w == pytest.approx(np.linalg.norm(free[k[0]] - free[k[1]]), abs=EPS / 2)
+        assert w == pytest.approx(widths[k[0]], abs=EPS / 2)
     # above the holes (z 0.35) the faces meet: closed, as OpenCascade's section is
     assert not len(exact_free_ends(model, above.z)[0])
     assert above.contours and all(c.closed for c in above.contours)

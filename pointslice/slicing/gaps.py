@@ -128,9 +128,29 @@ def true_gaps(curves):
 END_REACH = 2.0
 #: Points this far from the curve's tangent line (eps) are off it (another stretch of the face).
 END_LATERAL = 0.5
-#: Points this far from the plane (eps) count for where the face ends: a face edge that is
-#: not vertical ends elsewhere above and below the plane.
-END_DZ = 0.5
+#: Where a face's points lie all above (or all below) the plane, those within this height
+#: (eps) still say where it ends.
+END_DZ = 0.25
+
+
+def _end_at_plane(along, dz, eps):
+    """How far a face reaches along the tangent at dz = 0, from its points' ``along`` and
+    heights ``dz`` (mm): the upper hull of the points (dz, along) at dz = 0.
+
+    A face edge that is not vertical ends further out above the plane than below it (or the
+    other way round): its points fill the region below a line in (dz, along), and the hull's
+    crossing of dz = 0 is that line's, within the sample spacing, whatever the points inside.
+    """
+    lo, hi = dz <= 0, dz >= 0
+    if not lo.any() or not hi.any():
+        near = np.abs(dz) <= END_DZ * eps
+        return float(along[near].max()) if near.any() else None
+    a0, d0 = along[lo][:, None], dz[lo][:, None]
+    a1, d1 = along[hi][None, :], dz[hi][None, :]
+    span = d1 - d0
+    # each segment from a point below to one above the plane, where it crosses the plane
+    at0 = np.where(span > 0, a0 + (a1 - a0) * (-d0) / np.where(span > 0, span, 1.0), np.maximum(a0, a1))
+    return float(at0.max())
 
 
 def extend_ends(pieces, points, surface_ids, z, eps):
@@ -139,8 +159,8 @@ def extend_ends(pieces, points, surface_ids, z, eps):
     The chain of cells ends at its last BLACK cell, and the sample there is that cell's
     crossing: where a face ends (a crack, a missing patch) the face itself goes on for up to
     a cell or two, and a gap measured between the samples would be that much wider than the
-    crack. Each end is carried along its tangent to the furthest slab point of the same face
-    (the surface of the points nearest the end) close to the plane and to the tangent line.
+    crack. Each end is carried along its tangent to where the same face (the surface of the
+    point nearest the end) ends at the plane, read off the slab points near the tangent line.
 
     Parameters
     ----------
@@ -160,10 +180,7 @@ def extend_ends(pieces, points, surface_ids, z, eps):
 
     if surface_ids is None or not any(not p.closed and len(p.xy) >= 3 for p in pieces):
         return list(pieces)
-    near = np.abs(points[:, 2] - z) <= END_DZ * eps
-    xy, ids = points[near, :2], np.asarray(surface_ids)[near]
-    if not len(xy):
-        return list(pieces)
+    xy, dz, ids = points[:, :2], points[:, 2] - z, np.asarray(surface_ids)
     tree = cKDTree(xy)
     out = []
     for p in pieces:
@@ -175,11 +192,12 @@ def extend_ends(pieces, points, surface_ids, z, eps):
             t = tip - back
             t = t / max(np.linalg.norm(t), 1e-300)
             idx = np.asarray(tree.query_ball_point(tip, END_REACH * eps), np.int64)
-            own = ids[tree.query(tip)[1]]
+            own = ids[idx[np.argmin(np.linalg.norm(xy[idx] - tip, axis=1))]] if len(idx) else -1
             rel = xy[idx] - tip
             along = rel @ t
-            ok = (ids[idx] == own) & (np.abs(rel @ [-t[1], t[0]]) <= END_LATERAL * eps) & (along > 0)
-            ends.append(tip + along[ok].max() * t if ok.any() else None)
+            ok = (ids[idx] == own) & (np.abs(rel @ [-t[1], t[0]]) <= END_LATERAL * eps)
+            reach = _end_at_plane(along[ok], dz[idx][ok], eps) if ok.sum() else None
+            ends.append(tip + min(reach, END_REACH * eps) * t if reach is not None and reach > 0 else None)
         xy_new = np.vstack([e for e in [ends[0]] if e is not None] + [p.xy] + [e for e in [ends[1]] if e is not None])
         marks = p.marks
         if marks is not None:

@@ -169,10 +169,12 @@ class Layer:
     n_points : int
         Slab points used.
     gaps : tuple of (x, y, width)
-        For each open contour left: the middle of its gap and the gap's width, mm (where a
-        patch is missing, or the surface is open).
+        One per open contour left (where a patch is missing, or the surface is open): the
+        middle of a gap between the nearest free ends, of different curves or of one curve's
+        own two ends (:func:`.gaps.true_gaps`), and its width, mm.
     closed_gaps : int
-        Open curves closed because their gap was at most ``close_gaps``.
+        Gaps wider than eps bridged because they were at most ``close_gaps`` (ends of two
+        curves joined, or a chain's own ends closed); ends within eps are always joined.
     dropped : int
         Open curves dropped because they lay inside the material (fins, tube ends inside).
     spikes : int

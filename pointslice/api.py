@@ -15,7 +15,8 @@ from .errors import MemoryEstimateError, ParameterError, PointsliceError
 from .model import Model, load_model
 from .params import Refine, SliceParams
 from .sampling import SamplingPlan, plan_sampling, sample
-from .slicing.layer import Grid, Layer, LayerDebug, StageTimes, slice_layer
+from .slicing.bodies import body_index, slice_bodies
+from .slicing.layer import Grid, Layer, LayerDebug, StageTimes
 
 #: Working bytes per slab point while a layer is processed (points, cells, sort, moments).
 BYTES_PER_SLAB_POINT = 200
@@ -104,7 +105,7 @@ def _init(model, plan, params, grid, z, single_thread=False):
         from threadpoolctl import threadpool_limits
 
         _STATE["limits"] = threadpool_limits(1)
-    _STATE.update(model=model, plan=plan, params=params, grid=grid, z=z)
+    _STATE.update(model=model, plan=plan, params=params, grid=grid, z=z, bodies=body_index(model))
 
 
 @njit(cache=True)
@@ -174,8 +175,8 @@ def _run_chunk(span):
     layers, debug = [], {}
     for i in range(lo, hi):
         a, b = starts[i - lo], starts[i - lo + 1]
-        layer, dbg = slice_layer(
-            pts[a:b], z[i], i, st["grid"], surface_ids=ids[a:b], refine_mode=params.refine.value,
+        layer, dbg = slice_bodies(
+            pts[a:b], z[i], i, st["grid"], surface_ids=ids[a:b], bodies=st["bodies"], refine_mode=params.refine.value,
             tolerance=params.tolerance, degree=params.degree, corner_angle=params.corner_angle, close_gaps=params.close_gaps, times=times,
             debug=i in params.debug_layers,
         )

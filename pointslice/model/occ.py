@@ -276,14 +276,17 @@ def shape_to_surfaces(shape, source="shape"):
         pass  # convert as it is; faces that then fail are reported below
     from OCP.BRepAdaptor import BRepAdaptor_Surface
 
-    surfaces, skipped = [], []
+    from .assembly import face_bodies
+
+    surfaces, skipped, body_of = [], [], face_bodies(shape)
     for k, face in enumerate(_faces(shape)):
         try:
             kind = str(BRepAdaptor_Surface(face, False).GetType()).split(".")[-1].replace("GeomAbs_", "")
             conv, bs = _convert(face)
             deg, ku, kv, ctrl, w = _surface_arrays(bs)
             loops = _trims(conv)
-            surfaces.append(Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=f"face {k}: {kind}"))
+            surfaces.append(Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=f"face {k}: {kind}",
+                                    body=body_of[k]))
         except Exception as exc:  # OCC's exceptions are not Python's; report and go on
             skipped.append((k, _area(face), str(exc) or type(exc).__name__))
     notes = []

@@ -159,6 +159,11 @@ class Surface:
         Empty for an untrimmed surface.
     name : str
         Where the surface came from (face number, patch name), for messages.
+    body : int
+        The body (solid, shell, Brep) the surface bounds, for assemblies: a layer cutting
+        several bodies is the union of each body's own section (:mod:`pointslice.slicing.bodies`),
+        so that a chamber enclosed by touching bodies stays a hole. 0 where the source has one
+        body or says nothing.
     """
 
     degree: tuple[int, int]
@@ -168,6 +173,7 @@ class Surface:
     weights: np.ndarray
     trims: tuple = field(default=())
     name: str = ""
+    body: int = 0
 
     def __post_init__(self):
         p, q = (int(d) for d in self.degree)
@@ -200,6 +206,7 @@ class Surface:
         object.__setattr__(self, "control", cp)
         object.__setattr__(self, "weights", w)
         object.__setattr__(self, "trims", tuple(np.asarray(t, float) for t in self.trims))
+        object.__setattr__(self, "body", int(self.body))
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -217,7 +224,7 @@ class Surface:
         if matrix is not None:
             cp = cp @ np.asarray(matrix, float).T
         cp = cp + np.asarray(translate, float)
-        return Surface(self.degree, self.knots_u, self.knots_v, cp, self.weights, self.trims, self.name)
+        return Surface(self.degree, self.knots_u, self.knots_v, cp, self.weights, self.trims, self.name, self.body)
 
     # -- properties -----------------------------------------------------------------------
     @property

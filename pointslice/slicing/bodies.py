@@ -1,0 +1,216 @@
+"""Layers of assemblies: the union of each body's own section.
+
+The boundary trace keeps, of each 8-connected curve of BLACK cells, the cells facing the
+outside (the paper's 4-connected flood fill from outside). Where the walls of several bodies
+touch, a chamber they enclose is bounded by one curve together with the outer walls, so it is
+never reached from outside and would be printed as material. Sliced body by body, each body's
+outline is right (its own holes included); the layer is then the union of the bodies' regions
+(positive winding), whose rings become the contours. Walls where two bodies touch lie inside
+the union and vanish; the chamber they enclose is a hole.
+
+A body that gives open curves on a layer (an open shell, a defect) has no region of its own:
+those bodies' points are sliced together, as a model of one body would be, and their closed
+contours join the union while their open ones are kept (unless they lie in the material).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..export.regions import layer_polygons, polyline, roles
+from ..fitting import fit_chain
+from .layer import Layer, _gap, _short_runs, slice_layer
+
+#: a ring of the union is a body's own contour, kept as fitted, when within this (eps) of it
+SAME_RING = 0.25
+#: gaps and notches narrower than twice this (eps) where bodies touch are closed
+CLOSE = 0.5
+#: slivers thinner than twice this (eps) sticking out of the union are cut off
+OPEN = 0.1
+#: spacing of the samples a refitted ring is fitted to (eps)
+SPACING = 0.5
+#: where two bodies' outlines come within this (eps) of each other, the union's ring runs
+#: through a junction: each body's corner there is a little off (cut or rounded, as corners
+#: of a layer are), and together they leave a notch that is neither body's shape
+JUNCTION = 0.5
+#: a ring's run of samples in a junction at most this long (eps) is left out of its fit, which
+#: bridges it (a corner there is put back where the sides either side of it cross); a longer
+#: run is where two outlines run together, and is kept
+BRIDGE = 4.0
+#: where the outline turns by more than this between two straight sides shorter than a
+#: sample apart it is a corner (the body contours are sampled within eps / 20)
+MITRE_LIMIT = 10.0
+
+
+def body_index(model):
+    """(n + 1,) int64: the body of each of the model's n surfaces, and -1 for the points of
+    mesh triangles and clouds (surface id n); None where there are fewer than two bodies."""
+    bodies = np.array([s.body for s in model.surfaces] + [-1], np.int64)
+    return bodies if len(np.unique(bodies[:-1])) > 1 else None
+
+
+def slice_bodies(points, z, index, grid, *, surface_ids=None, bodies=None, debug=False, **options):
+    """:func:`slice_layer`, body by body where the slab holds points of several bodies.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    z, index, grid :
+        As for :func:`slice_layer`.
+    surface_ids : (n,) int
+        The surface of each point.
+    bodies : (s + 1,) int64 or None
+        :func:`body_index` of the model; None slices the slab as one.
+    debug : bool
+        The cell pictures are those of the whole slab.
+    **options :
+        The other keywords of :func:`slice_layer` (``tolerance`` and ``corner_angle`` among them).
+
+    Returns
+    -------
+    Layer, LayerDebug or None
+    """
+    if bodies is None or surface_ids is None:
+        return slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=debug, **options)
+    body = bodies[np.asarray(surface_ids)]
+    present = np.unique(body)
+    if len(present) < 2:
+        return slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=debug, **options)
+    ids = np.asarray(surface_ids)
+    parts, rest = [], np.zeros(len(points), bool)
+    for b in present:
+        m = body == b
+        layer, _ = slice_layer(points[m], z, index, grid, surface_ids=ids[m], **options)
+        if any(not c.closed for c in layer.contours):
+            rest |= m  # no region of its own: sliced with the other open bodies below
+        elif layer.contours:
+            parts.append(layer)
+    if rest.all():
+        return slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=debug, **options)
+    if rest.any():
+        parts.append(slice_layer(points[rest], z, index, grid, surface_ids=ids[rest], **options)[0])
+    layer = union_layer(parts, index, z, len(points), grid.eps, options["tolerance"],
+                        options.get("degree", 3), options.get("corner_angle", 40.0))
+    dbg = slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=True, **options)[1] if debug else None
+    return layer, dbg
+
+
+def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angle=40.0):
+    """One layer from the layers of its bodies: the union of their regions.
+
+    A ring of the union that is a body's own contour (within SAME_RING eps both ways) keeps
+    that contour as it was fitted; the others (rings made of pieces of several bodies'
+    contours) are fitted again from samples along them. Open contours are kept unless they lie
+    inside the union's material.
+
+    Parameters
+    ----------
+    parts : list of Layer
+        One per body (or group of bodies), sliced on the same plane.
+    index, z, n_points :
+        Of the layer made.
+    eps, tolerance : float
+        Cell size and fit tolerance, mm.
+    degree : int
+    corner_angle : float
+        Degrees.
+
+    Returns
+    -------
+    Layer
+    """
+    import shapely
+
+    tol = eps / 20
+    regions = [layer_polygons(p, tol) for p in parts]
+    union = shapely.union_all(regions)
+    # touching walls, each within the fit tolerance of the true face, leave slits and notches
+    # between the bodies: close them; mitred offsets keep the corners sharp
+    mitre = {"join_style": "mitre", "mitre_limit": MITRE_LIMIT}
+    union = union.buffer(CLOSE * eps, **mitre).buffer(-CLOSE * eps, **mitre)
+    union = union.buffer(-OPEN * eps, **mitre).buffer(OPEN * eps, **mitre)
+    union = shapely.make_valid(union)
+    own = [(c, shapely.LinearRing(polyline(c, tol))) for p in parts for c in p.contours
+           if c.closed and len(polyline(c, tol)) >= 3]
+    junction = None
+    contours = []
+    for ring in _rings(union):
+        match = [c for c, r in own if shapely.hausdorff_distance(r, ring) <= SAME_RING * eps]
+        if match:
+            contours.append(match[0])
+            continue
+        junction = _junctions(regions, JUNCTION * eps) if junction is None else junction
+        contours.append(_refit(np.asarray(ring.coords)[:-1], junction, eps, tolerance, degree, corner_angle))
+    inner = union.buffer(-eps)
+    kept_open = [c for p in parts for c in p.contours if not c.closed
+                 and (inner.is_empty or not inner.contains(shapely.LineString(c.sample(spacing=eps))))]
+    dropped = sum(p.dropped for p in parts) + sum(not c.closed for p in parts for c in p.contours) - len(kept_open)
+    contours += kept_open
+    layer = Layer(index, float(z), tuple(contours), n_points, tuple(_gap(c) for c in kept_open),
+                  sum(p.closed_gaps for p in parts), dropped, sum(p.spikes for p in parts))
+    return replace(layer, roles=tuple(roles(layer, tol)))
+
+
+def _rings(region):
+    """The exterior and interior rings of a (Multi)Polygon or collection, largest first."""
+    import shapely
+
+    polys = [g for g in shapely.get_parts(region) if isinstance(g, shapely.Polygon) and not g.is_empty]
+    rings = [r for p in polys for r in (p.exterior, *p.interiors)]
+    return sorted(rings, key=lambda r: -shapely.Polygon(r).area)
+
+
+def _junctions(regions, reach):
+    """Where the outlines of two bodies come within ``2 reach`` of each other (a polygon)."""
+    import shapely
+
+    bands = shapely.buffer(np.array([shapely.boundary(r) for r in regions]), reach)
+    i, j = shapely.STRtree(bands).query(bands, predicate="intersects")
+    pair = i < j
+    return shapely.union_all(shapely.intersection(bands[i[pair]], bands[j[pair]]))
+
+
+def _refit(xy, junction, eps, tolerance, degree, corner_angle):
+    """A closed contour fitted to a ring of the union.
+
+    The ring (k, 2), mm, without its closing point, is sampled every SPACING eps,
+    counter-clockwise like every closed contour of a layer, through its vertices where it
+    turns by more than ``corner_angle`` (the body contours' corners, and where two of them
+    cross); the fit finds the corners among the samples and sharpens them. Short runs of
+    samples in a ``junction`` are left out (see BRIDGE).
+    """
+    import shapely
+
+    x, y = xy[:, 0], xy[:, 1]
+    if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:
+        xy = xy[::-1]
+    d_in = xy - np.roll(xy, 1, axis=0)
+    d_out = np.roll(xy, -1, axis=0) - xy
+    cos = np.einsum("ij,ij->i", d_in, d_out) / np.maximum(
+        np.linalg.norm(d_in, axis=1) * np.linalg.norm(d_out, axis=1), 1e-300)
+    samples = _resample(xy, cos < np.cos(np.radians(corner_angle or 180.0)), SPACING * eps)
+    inside = shapely.contains_xy(junction, samples[:, 0], samples[:, 1])
+    drop = _short_runs(inside, True, int(BRIDGE / SPACING))
+    if (~drop).sum() >= 8:
+        samples = samples[~drop]
+    return fit_chain(samples, True, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle)
+
+
+def _resample(xy, keep, spacing):
+    """(m, 2) float64: samples about ``spacing`` apart along a closed polyline (k, 2), through
+    its vertices ``keep`` (k,) bool."""
+    closed = np.vstack([xy, xy[:1]])
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))]
+    total = s[-1]
+    stops = s[:-1][keep]
+    stops = np.r_[stops, total + stops[:1]] if len(stops) else np.array([0.0, total])
+    counts = np.maximum(np.ceil(np.diff(stops) / spacing).astype(np.int64), 1)
+    piece = np.repeat(np.arange(len(counts)), counts)
+    frac = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)) / counts[piece]
+    t = (stops[piece] + frac * np.diff(stops)[piece]) % total
+    return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
+
+
+__all__ = ["body_index", "slice_bodies", "union_layer"]

@@ -13,7 +13,7 @@ shapely = pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
 from OCP.BRep import BRep_Builder  # noqa: E402
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut, BRepAlgoAPI_Splitter  # noqa: E402
-from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder  # noqa: E402
+from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder, BRepPrimAPI_MakeSphere  # noqa: E402
 from OCP.collections import List_TopoDS_Shape  # noqa: E402
 from OCP.gp import gp_Pnt  # noqa: E402
 from OCP.IFSelect import IFSelect_RetDone  # noqa: E402
@@ -89,27 +89,32 @@ def _two_way(points, exact):
     return max(float(cKDTree(exact).query(points)[0].max()), float(cKDTree(points).query(exact)[0].max()))
 
 
-def _check_layers(result, outer, hole, walls):
+def _check_layers(result, outer, hole, walls, count=4):
     """Every layer: one outer, one hole, each on its exact ring (area and distance both ways),
-    and the union's region with no wall left where the solids touch."""
-    assert len(result.layers) == 4
+    and the union's region with no wall left where the solids touch.
+
+    ``outer``, ``hole``: (n, 2) points densely along the exact rings, or callables of z giving
+    them; ``walls``: (k, 2) points on the lines where two solids touch.
+    """
+    assert len(result.layers) == count
     for layer in result.layers:
         where = f"layer {layer.index} (z {layer.z:g})"
+        exact = {role: ring(layer.z) if callable(ring) else ring for role, ring in (("outer", outer), ("hole", hole))}
         assert sorted(layer.roles) == ["hole", "outer"], f"{where}: roles {layer.roles}"
         assert all(c.closed for c in layer.contours)
         for contour, role in zip(layer.contours, layer.roles):
-            exact = outer if role == "outer" else hole
-            ring = shapely.LinearRing(exact)
-            points = contour.sample(spacing=EPS / 100)
+            ring = shapely.LinearRing(exact[role])
+            # the curve's end repeats its start (to rounding: leave it out, as export does)
+            points = contour.sample(spacing=EPS / 100)[:-1]
             area = shapely.Polygon(points).area
             # a contour off by eps/10 all round changes the area by perimeter x eps/10
             assert abs(area - shapely.Polygon(ring).area) <= ring.length * EPS / 10, f"{where}: {role} area {area:.5f}"
             assert shapely.LinearRing(points).is_simple, f"{where}: {role} crosses itself"
-            assert _two_way(points, exact) <= EPS / 4, f"{where}: {role} off the exact ring"
+            assert _two_way(points, exact[role]) <= EPS / 4, f"{where}: {role} off the exact ring"
         region = layer_polygons(layer, EPS / 20)
         assert region.is_valid
-        exact_region = shapely.Polygon(outer, [hole])
-        assert abs(region.area - exact_region.area) <= (exact_region.length) * EPS / 10
+        exact_region = shapely.Polygon(exact["outer"], [exact["hole"]])
+        assert abs(region.area - exact_region.area) <= exact_region.length * EPS / 10
         # where two solids touch, the material runs on: the region's boundary is the wall's
         # half thickness away, not a wall of its own
         pts = shapely.points(walls)
@@ -157,3 +162,20 @@ def test_tube_in_two_halves_keeps_its_bore(tmp_path):
     r = slice_model(str(path), layer_height=0.5, epsilon=EPS, jobs=1)
     mid = (R_OUT + R_IN) / 2
     _check_layers(r, _circle(R_OUT), _circle(R_IN), np.array([[mid, 0.0], [-mid, 0.0]]))
+
+
+def test_spherical_chamber_between_two_blocks(tmp_path):
+    """A block with a spherical void, split through the void's centre: the chamber's walls
+    are curved and belong to two solids, and its circle changes from layer to layer."""
+    a, h, r = 20.0, 10.0, 6.0
+    block = BRepAlgoAPI_Cut(_box(0, 0, a, a, h), BRepPrimAPI_MakeSphere(gp_Pnt(a / 2, a / 2, h / 2), r).Shape()).Shape()
+    halves = [BRepAlgoAPI_Cut(block, _box(x0, -1, x1, a + 1, h + 1)).Shape() for x0, x1 in ((a / 2, a + 1), (-1, a / 2))]
+    path = _write(_compound(halves), tmp_path / "chamber.step")
+    res = slice_model(str(path), layer_height=2.0, epsilon=EPS, jobs=1)
+
+    def chamber(z):
+        return _circle(np.sqrt(r**2 - (z - h / 2) ** 2)) + a / 2
+
+    # the two solids touch on x = a/2 outside the sphere: on its lines y in (0, 10 - r') and beyond
+    walls = np.array([[a / 2, 1.0], [a / 2, a - 1.0]])
+    _check_layers(res, _square(0, a), chamber, walls, count=5)

@@ -15,6 +15,7 @@ contours join the union while their open ones are kept (unless they lie in the m
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -23,6 +24,8 @@ from ..export.regions import layer_polygons, polyline, roles
 from ..fitting import fit_chain
 from .layer import Layer, _gap, _short_runs, slice_layer
 
+#: bodies whose points come this close (eps) share cells or their neighbours: sliced apart
+NEAR = 3.0
 #: a ring of the union is a body's own contour, kept as fitted, when within this (eps) of it
 SAME_RING = 0.25
 #: gaps and notches narrower than twice this (eps) where bodies touch are closed
@@ -72,29 +75,48 @@ def slice_bodies(points, z, index, grid, *, surface_ids=None, bodies=None, debug
     -------
     Layer, LayerDebug or None
     """
-    if bodies is None or surface_ids is None:
-        return slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=debug, **options)
-    body = bodies[np.asarray(surface_ids)]
-    present = np.unique(body)
-    if len(present) < 2:
-        return slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=debug, **options)
+    whole = functools.partial(slice_layer, points, z, index, grid, surface_ids=surface_ids, debug=debug, **options)
+    if bodies is None or surface_ids is None or not len(points):
+        return whole()
     ids = np.asarray(surface_ids)
-    parts, rest = [], np.zeros(len(points), bool)
-    for b in present:
+    body = bodies[ids]
+    present, near = _neighbours(points, body, NEAR * grid.eps)
+    if not near.any():
+        return whole()  # no two bodies share a cell's neighbourhood: sliced as one, as before
+    parts, rest = [], ~np.isin(body, present[near])
+    for b in present[near]:
         m = body == b
         layer, _ = slice_layer(points[m], z, index, grid, surface_ids=ids[m], **options)
         if any(not c.closed for c in layer.contours):
-            rest |= m  # no region of its own: sliced with the other open bodies below
+            rest |= m  # no region of its own: sliced with the bodies on their own, below
         elif layer.contours:
             parts.append(layer)
     if rest.all():
-        return slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=debug, **options)
+        return whole()
     if rest.any():
         parts.append(slice_layer(points[rest], z, index, grid, surface_ids=ids[rest], **options)[0])
     layer = union_layer(parts, index, z, len(points), grid.eps, options["tolerance"],
                         options.get("degree", 3), options.get("corner_angle", 40.0))
     dbg = slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=True, **options)[1] if debug else None
     return layer, dbg
+
+
+def _neighbours(points, body, reach):
+    """The bodies in a slab, and which of them come within ``reach`` of another (their points'
+    bounding boxes in x and y, grown by ``reach``, overlap).
+
+    Returns
+    -------
+    present : (k,) int64
+    near : (k,) bool
+    """
+    order = np.argsort(body, kind="stable")
+    sorted_body = body[order]
+    starts = np.r_[0, np.nonzero(np.diff(sorted_body))[0] + 1]
+    xy = points[order, :2]
+    lo, hi = np.minimum.reduceat(xy, starts), np.maximum.reduceat(xy, starts)
+    overlap = np.all((lo[:, None] <= hi[None] + reach) & (lo[None] <= hi[:, None] + reach), axis=2)
+    return sorted_body[starts], overlap.sum(axis=1) > 1
 
 
 def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angle=40.0):
@@ -132,12 +154,12 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     union = union.buffer(CLOSE * eps, **mitre).buffer(-CLOSE * eps, **mitre)
     union = union.buffer(-OPEN * eps, **mitre).buffer(OPEN * eps, **mitre)
     union = shapely.make_valid(union)
-    own = [(c, shapely.LinearRing(polyline(c, tol))) for p in parts for c in p.contours
-           if c.closed and len(polyline(c, tol)) >= 3]
+    own = [(c, polyline(c, tol)) for p in parts for c in p.contours if c.closed]
+    own = [(c, shapely.LinearRing(xy)) for c, xy in own if len(xy) >= 3]
     junction = None
     contours = []
     for ring in _rings(union):
-        match = [c for c, r in own if shapely.hausdorff_distance(r, ring) <= SAME_RING * eps]
+        match = [c for c, r in own if _same_ring(r, ring, SAME_RING * eps)]
         if match:
             contours.append(match[0])
             continue
@@ -162,11 +184,26 @@ def _rings(region):
     return sorted(rings, key=lambda r: -shapely.Polygon(r).area)
 
 
+def _same_ring(a, b, tol):
+    """Whether two rings lie within ``tol`` of each other both ways (to within tol / 4)."""
+    import shapely
+    from scipy.spatial import cKDTree
+
+    if np.max(np.abs(np.subtract(a.bounds, b.bounds))) > tol:
+        return False
+    if abs(shapely.Polygon(a).area - shapely.Polygon(b).area) > tol * max(a.length, b.length):
+        return False
+    pa, pb = (shapely.get_coordinates(shapely.segmentize(r, tol / 2)) for r in (a, b))
+    return max(cKDTree(pb).query(pa, distance_upper_bound=2 * tol)[0].max(),
+               cKDTree(pa).query(pb, distance_upper_bound=2 * tol)[0].max()) <= tol
+
+
 def _junctions(regions, reach):
     """Where the outlines of two bodies come within ``2 reach`` of each other (a polygon)."""
     import shapely
 
-    bands = shapely.buffer(np.array([shapely.boundary(r) for r in regions]), reach)
+    # a coarse round end will do: this only says where the junctions are
+    bands = shapely.buffer(np.array([shapely.boundary(r) for r in regions]), reach, quad_segs=2)
     i, j = shapely.STRtree(bands).query(bands, predicate="intersects")
     pair = i < j
     return shapely.union_all(shapely.intersection(bands[i[pair]], bands[j[pair]]))

@@ -179,3 +179,19 @@ def test_spherical_chamber_between_two_blocks(tmp_path):
     # the two solids touch on x = a/2 outside the sphere: on its lines y in (0, 10 - r') and beyond
     walls = np.array([[a / 2, 1.0], [a / 2, a - 1.0]])
     _check_layers(res, _square(0, a), chamber, walls, count=5)
+
+
+def test_rhino_breps_are_bodies(tmp_path):
+    """The same four walls as four Rhino Breps: one body each, the chamber kept."""
+    r = pytest.importorskip("rhino3dm", reason="needs the rhino extra")
+    f = r.File3dm()
+    f.Settings.ModelUnitSystem = r.UnitSystem.Millimeters
+    a, t = SIDE, WALL
+    for x0, y0, x1, y1 in [(0, 0, a, t), (0, a - t, a, a), (0, t, t, a - t), (a - t, t, a, a - t)]:
+        f.Objects.AddBrep(r.Brep.CreateFromBoundingBox(r.BoundingBox(r.Point3d(x0, y0, 0), r.Point3d(x1, y1, HEIGHT))))
+    path = tmp_path / "walls.3dm"
+    assert f.Write(str(path), 7)
+    assert len({s.body for s in load_model(str(path)).surfaces}) == 4
+    res = slice_model(str(path), layer_height=0.5, epsilon=EPS, jobs=1)
+    contacts = np.array([[t / 2, t], [t / 2, a - t], [a - t / 2, t], [a - t / 2, a - t]])
+    _check_layers(res, _square(0, a), _square(t, a - t), contacts)

@@ -8,9 +8,11 @@ outline is right (its own holes included); the layer is then the union of the bo
 (positive winding), whose rings become the contours. Walls where two bodies touch lie inside
 the union and vanish; the chamber they enclose is a hole.
 
-A body that gives open curves on a layer (an open shell, a defect) has no region of its own:
-those bodies' points are sliced together, as a model of one body would be, and their closed
-contours join the union while their open ones are kept (unless they lie in the material).
+Only bodies that come near another on a layer are sliced apart. The others, and the bodies
+that give open curves on the layer (an open shell, a defect: they have no region of their
+own), are sliced together as a model of one body would be; their closed contours join the
+union, their open ones are kept unless they lie in its material. A layer with no two bodies
+near each other is sliced as before.
 """
 
 from __future__ import annotations
@@ -42,8 +44,7 @@ JUNCTION = 0.5
 #: bridges it (a corner there is put back where the sides either side of it cross); a longer
 #: run is where two outlines run together, and is kept
 BRIDGE = 4.0
-#: where the outline turns by more than this between two straight sides shorter than a
-#: sample apart it is a corner (the body contours are sampled within eps / 20)
+#: mitre limit of the closing's offsets: corners down to about 11 degrees stay sharp
 MITRE_LIMIT = 10.0
 
 
@@ -95,8 +96,13 @@ def slice_bodies(points, z, index, grid, *, surface_ids=None, bodies=None, debug
         return whole()
     if rest.any():
         parts.append(slice_layer(points[rest], z, index, grid, surface_ids=ids[rest], **options)[0])
-    layer = union_layer(parts, index, z, len(points), grid.eps, options["tolerance"],
-                        options.get("degree", 3), options.get("corner_angle", 40.0))
+    from shapely.errors import GEOSException
+
+    try:
+        layer = union_layer(parts, index, z, len(points), grid.eps, options["tolerance"],
+                            options.get("degree", 3), options.get("corner_angle", 40.0))
+    except GEOSException:
+        return whole()  # an overlay GEOS cannot do: the layer as one body, as before
     dbg = slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=True, **options)[1] if debug else None
     return layer, dbg
 
@@ -146,7 +152,7 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     import shapely
 
     tol = eps / 20
-    regions = [layer_polygons(p, tol) for p in parts]
+    regions = [_polygonal(layer_polygons(p, tol)) for p in parts]
     union = shapely.union_all(regions)
     # touching walls, each within the fit tolerance of the true face, leave slits and notches
     # between the bodies: close them; mitred offsets keep the corners sharp
@@ -173,6 +179,15 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     layer = Layer(index, float(z), tuple(contours), n_points, tuple(_gap(c) for c in kept_open),
                   sum(p.closed_gaps for p in parts), dropped, sum(p.spikes for p in parts))
     return replace(layer, roles=tuple(roles(layer, tol)))
+
+
+def _polygonal(region):
+    """A valid (Multi)Polygon of a region (what make_valid leaves of lines and points is
+    dropped: an overlay of mixed dimensions fails)."""
+    import shapely
+
+    parts = shapely.get_parts(shapely.make_valid(region))
+    return shapely.union_all([g for g in parts if isinstance(g, (shapely.Polygon, shapely.MultiPolygon))])
 
 
 def _rings(region):

@@ -195,3 +195,45 @@ def test_rhino_breps_are_bodies(tmp_path):
     res = slice_model(str(path), layer_height=0.5, epsilon=EPS, jobs=1)
     contacts = np.array([[t / 2, t], [t / 2, a - t], [a - t / 2, t], [a - t / 2, a - t]])
     _check_layers(res, _square(0, a), _square(t, a - t), contacts)
+
+
+def _sub_shapes(shape, kind):
+    from OCP.TopExp import TopExp_Explorer
+
+    ex, out = TopExp_Explorer(shape, kind), []
+    while ex.More():
+        out.append(ex.Current())
+        ex.Next()
+    return out
+
+
+def test_closed_shells_are_bodies_open_shells_are_not():
+    """A closed shell outside any solid encloses material like a solid; an open one may be one
+    wall of a hollow (the tube's inner wall alone), so its faces stay with the rest."""
+    from OCP.TopAbs import TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID
+    from OCP.TopoDS import TopoDS_Shell
+
+    walls = [_sub_shapes(s, TopAbs_SHELL)[0] for s in _sub_shapes(_walls(), TopAbs_SOLID)]
+    assert sorted(set(face_bodies(_compound(walls)))) == [0, 1, 2, 3]
+    # the tube's faces in two open shells: its inner wall (the smallest face: 2 pi 3 x 2
+    # against 2 pi 5 x 2 and the annuli's 16 pi), and the rest
+    b = BRep_Builder()
+    faces = _sub_shapes(_ring(), TopAbs_FACE)
+    inner = min(range(len(faces)), key=lambda i: _face_area(faces[i]))
+    shells = []
+    for part in ([f for i, f in enumerate(faces) if i != inner], [faces[inner]]):
+        sh = TopoDS_Shell()
+        b.MakeShell(sh)
+        for f in part:
+            b.Add(sh, f)
+        shells.append(sh)
+    assert set(face_bodies(_compound(shells))) == {0}
+
+
+def _face_area(face):
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    g = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(face, g)
+    return g.Mass()

@@ -1,8 +1,12 @@
-"""Which body (solid, or shell outside any solid) each face of an OpenCascade shape bounds.
+"""Which body (a solid, or a closed shell outside any solid) each face of an OpenCascade shape
+bounds.
 
 An assembly's layer is the union of each body's own section (:mod:`pointslice.slicing.bodies`):
 read as one cloud, the walls of a chamber that several touching solids enclose join the outer
-walls into one curve, and the chamber would be printed solid.
+walls into one curve, and the chamber would be printed solid. Only what encloses material
+alone is a body: an open shell or a free face may be one wall of a hollow (the inner wall of a
+neck), whose section unioned as a region of its own would fill the hollow; those faces are
+sliced together, as a model of one body is.
 """
 
 from __future__ import annotations
@@ -33,8 +37,9 @@ def _walk(shape, kind, avoid=None):
 def face_bodies(shape):
     """The body of every face, in the order ``TopExp_Explorer(shape, TopAbs_FACE)`` visits them.
 
-    Bodies are numbered 0, 1, ... over the solids, then the shells that lie in no solid; faces
-    in neither share one more number. A face shared by two solids (a split assembly whose
+    Bodies are numbered 0, 1, ... over the solids, then the closed shells that lie in no solid
+    (``BRep_Tool.IsClosed``: every edge shared by two faces); the other faces share one more
+    number. A face shared by two solids (a split assembly whose
     pieces share their cut faces) is visited once per solid and given to each in turn, so each
     body keeps all its walls. Everything is body 0 where there are fewer than two bodies.
 
@@ -42,11 +47,13 @@ def face_bodies(shape):
     -------
     list of int
     """
+    from OCP.BRep import BRep_Tool
     from OCP.TopAbs import TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID
 
     faces = _map(shape, TopAbs_FACE)
     owners = [[] for _ in range(faces.Extent())]
-    containers = list(_walk(shape, TopAbs_SOLID)) + list(_walk(shape, TopAbs_SHELL, TopAbs_SOLID))
+    shells = [s for s in _walk(shape, TopAbs_SHELL, TopAbs_SOLID) if BRep_Tool.IsClosed_s(s)]
+    containers = list(_walk(shape, TopAbs_SOLID)) + shells
     for body, c in enumerate(containers):
         own = _map(c, TopAbs_FACE)
         for j in range(1, own.Extent() + 1):

@@ -107,7 +107,8 @@ def read_3dm(path: Path) -> Model:
                         (u0, u1), (v0, v1) = surf.domain  # holes in an untrimmed outer boundary
                         loops.insert(0, np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]))
                 surfaces.append(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights,
-                                        trims=tuple(loops), name=name, body=k))
+                                        trims=tuple(loops), name=name,
+                                        body=k if brep is not None and brep.IsSolid else -1))
             except Exception as exc:  # rhino3dm raises assorted errors on bad geometry
                 skipped.append(f"{name} ({exc})")
     notes = (f"{path}: skipped {len(skipped)} face(s): {', '.join(skipped[:10])}",) if skipped else ()

@@ -18,6 +18,7 @@ near each other is sliced as before.
 from __future__ import annotations
 
 import functools
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -98,11 +99,14 @@ def slice_bodies(points, z, index, grid, *, surface_ids=None, bodies=None, debug
         parts.append(slice_layer(points[rest], z, index, grid, surface_ids=ids[rest], **options)[0])
     from shapely.errors import GEOSException
 
+    t0 = time.perf_counter()
     try:
         layer = union_layer(parts, index, z, len(points), grid.eps, options["tolerance"],
                             options.get("degree", 3), options.get("corner_angle", 40.0))
     except GEOSException:
         return whole()  # an overlay GEOS cannot do: the layer as one body, as before
+    if options.get("times") is not None:
+        options["times"].boundary += time.perf_counter() - t0
     dbg = slice_layer(points, z, index, grid, surface_ids=surface_ids, debug=True, **options)[1] if debug else None
     return layer, dbg
 
@@ -164,7 +168,7 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     own = [(c, shapely.LinearRing(xy)) for c, xy in own if len(xy) >= 3]
     junction = None
     contours = []
-    for ring in _rings(union):
+    for ring in _rings(union, eps**2):
         match = [c for c, r in own if _same_ring(r, ring, SAME_RING * eps)]
         if match:
             contours.append(match[0])
@@ -190,13 +194,14 @@ def _polygonal(region):
     return shapely.union_all([g for g in parts if isinstance(g, (shapely.Polygon, shapely.MultiPolygon))])
 
 
-def _rings(region):
-    """The exterior and interior rings of a (Multi)Polygon or collection, largest first."""
+def _rings(region, min_area):
+    """The exterior and interior rings of a (Multi)Polygon or collection, largest first,
+    leaving out those enclosing less than ``min_area`` (below the cells' resolution)."""
     import shapely
 
     polys = [g for g in shapely.get_parts(region) if isinstance(g, shapely.Polygon) and not g.is_empty]
-    rings = [r for p in polys for r in (p.exterior, *p.interiors)]
-    return sorted(rings, key=lambda r: -shapely.Polygon(r).area)
+    rings = [(shapely.Polygon(r).area, r) for p in polys for r in (p.exterior, *p.interiors)]
+    return [r for a, r in sorted(rings, key=lambda t: -t[0]) if a >= min_area]
 
 
 def _same_ring(a, b, tol):

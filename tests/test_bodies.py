@@ -237,3 +237,28 @@ def _face_area(face):
     g = GProp_GProps()
     BRepGProp.SurfaceProperties_s(face, g)
     return g.Mass()
+
+
+def test_hollow_of_an_open_shell_is_not_filled(tmp_path):
+    """A thick tube as open shells, its inner wall missing a 0.2 mm strip (a lost face): the
+    inner wall's section is an open curve inside the outer contour. It is not dropped as a fin
+    inside the material (the bore is no material): it stays, with its gap reported where the
+    strip is, and ``close_gaps`` makes it the bore's hole."""
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopoDS import TopoDS_Shell
+
+    faces = _sub_shapes(_ring(), TopAbs_FACE)
+    inner = min(range(len(faces)), key=lambda i: _face_area(faces[i]))  # see above
+    slotted = _sub_shapes(BRepAlgoAPI_Cut(faces[inner], _box(-0.1, -R_OUT, 0.1, 0, HEIGHT + 1)).Shape(), TopAbs_FACE)
+    b, shell = BRep_Builder(), TopoDS_Shell()
+    b.MakeShell(shell)
+    for f in [f for i, f in enumerate(faces) if i != inner] + slotted:
+        b.Add(shell, f)
+    path = str(_write(shell, tmp_path / "neck.step"))
+    res = slice_model(path, layer_height=0.5, epsilon=EPS, jobs=1)
+    for layer in res.layers:
+        assert sorted(layer.roles) == ["open", "outer"], f"layer {layer.index}: {layer.roles}"
+        ((x, y, width),) = layer.gaps
+        assert np.hypot(x, y + R_IN) < EPS and abs(width - 0.2) < EPS
+    closed = slice_model(path, layer_height=0.5, epsilon=EPS, jobs=1, close_gaps=0.3)
+    _check_layers(closed, _circle(R_OUT), _circle(R_IN), np.array([[(R_OUT + R_IN) / 2, 0.0]]))

@@ -23,6 +23,9 @@ FOLD_RADIUS = 0.3
 SPIKE_WIDTH = 0.25
 #: |dz| below this (in cells) is on the plane
 ON_PLANE = 1e-7
+#: an open curve whose ends are closer than this share of its length is a loop with a gap
+#: (the teapot's tube ends inside the body: 0.69 and more; a wall with a face missing: 0.01)
+NEARLY_CLOSED = 0.1
 
 
 def _short_runs(mask, closed, longest):
@@ -382,14 +385,21 @@ def _gap(contour):
 
 
 def _outside_material(contours, eps):
-    """Mask of contours to keep: open ones lying wholly inside the material are dropped."""
+    """Mask of contours to keep: open ones lying wholly inside the material are dropped.
+
+    Not a nearly closed one (its ends closer than NEARLY_CLOSED of its length): that is the
+    wall of a hollow with a face missing (the inner wall of a neck), kept and reported with its
+    gap, where a fin or a tube's end inside the material is an arc whose ends lie far apart.
+    """
     import shapely
 
     region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
     keep = np.ones(len(contours), bool)
     for i, c in enumerate(contours):
         if not c.closed and not region.is_empty:
-            keep[i] = not region.contains(shapely.LineString(c.sample(spacing=eps)))
+            pts = c.sample(spacing=eps)
+            nearly_closed = np.linalg.norm(pts[-1] - pts[0]) < NEARLY_CLOSED * np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
+            keep[i] = nearly_closed or not region.contains(shapely.LineString(pts))
     return keep
 
 

@@ -11,7 +11,7 @@ sliced together, as a model of one body is.
 
 from __future__ import annotations
 
-#: body of the faces that belong to no solid and no shell
+#: body of the faces that belong to no solid and no closed shell
 LOOSE = -1
 
 
@@ -38,10 +38,11 @@ def face_bodies(shape):
     """The body of every face, in the order ``TopExp_Explorer(shape, TopAbs_FACE)`` visits them.
 
     Bodies are numbered 0, 1, ... over the solids, then the closed shells that lie in no solid
-    (``BRep_Tool.IsClosed``: every edge shared by two faces); the other faces share one more
-    number. A face shared by two solids (a split assembly whose
+    (``BRep_Tool.IsClosed``: every edge shared by two faces); the other faces are LOOSE (-1),
+    sliced together. Everything is body 0 where there are fewer than two bodies (one solid with
+    stray faces is sliced as before). A face shared by two solids (a split assembly whose
     pieces share their cut faces) is visited once per solid and given to each in turn, so each
-    body keeps all its walls. Everything is body 0 where there are fewer than two bodies.
+    body keeps all its walls.
 
     Returns
     -------
@@ -65,10 +66,9 @@ def face_bodies(shape):
         mine = owners[i]
         out.append(mine[seen[i] % len(mine)] if mine else LOOSE)
         seen[i] += 1
-    if len(set(out)) < 2:
-        return [0] * len(out)
-    loose = len(containers)
-    return [loose if b == LOOSE else b for b in out]
+    if len(containers) < 2:
+        return [0] * len(out)  # one body (stray faces with it, as before), or none
+    return out
 
 
 __all__ = ["face_bodies"]

@@ -51,9 +51,13 @@ MITRE_LIMIT = 10.0
 
 def body_index(model):
     """(n + 1,) int64: the body of each of the model's n surfaces, and -1 for the points of
-    mesh triangles and clouds (surface id n); None where there are fewer than two bodies."""
+    mesh triangles and clouds (surface id n); None where there are fewer than two bodies.
+
+    Surfaces of body -1 (open shells, loose faces) are no body of their own: they are sliced
+    together, with the bodies that come near no other.
+    """
     bodies = np.array([s.body for s in model.surfaces] + [-1], np.int64)
-    return bodies if len(np.unique(bodies[:-1])) > 1 else None
+    return bodies if len(np.unique(bodies[bodies >= 0])) > 1 else None
 
 
 def slice_bodies(points, z, index, grid, *, surface_ids=None, bodies=None, debug=False, **options):
@@ -113,7 +117,8 @@ def slice_bodies(points, z, index, grid, *, surface_ids=None, bodies=None, debug
 
 def _neighbours(points, body, reach):
     """The bodies in a slab, and which of them come within ``reach`` of another (their points'
-    bounding boxes in x and y, grown by ``reach``, overlap).
+    bounding boxes in x and y, grown by ``reach``, overlap). Loose faces (body -1) are no body:
+    never near, and nothing is near them.
 
     Returns
     -------
@@ -125,8 +130,10 @@ def _neighbours(points, body, reach):
     starts = np.r_[0, np.nonzero(np.diff(sorted_body))[0] + 1]
     xy = points[order, :2]
     lo, hi = np.minimum.reduceat(xy, starts), np.maximum.reduceat(xy, starts)
+    present = sorted_body[starts]
     overlap = np.all((lo[:, None] <= hi[None] + reach) & (lo[None] <= hi[:, None] + reach), axis=2)
-    return sorted_body[starts], overlap.sum(axis=1) > 1
+    overlap &= (present >= 0)[:, None] & (present >= 0)[None]
+    return present, overlap.sum(axis=1) > 1
 
 
 def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angle=40.0):

@@ -733,7 +733,8 @@ def read_3dm(path: Path) -> Model:
                     loops, notes = [], [f"trim loops could not be rebuilt ({exc}); sampled untrimmed"]
                 trim_notes += [f"{name}: {n}" for n in notes]
             surfaces.append(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights,
-                                    trims=tuple(loops), name=name))
+                                    trims=tuple(loops), name=name,
+                                    body=k if brep is not None and brep.IsSolid else -1))
     notes = []
     if skipped:
         notes.append(f"{path}: skipped {len(skipped)} face(s): {', '.join(skipped[:10])}")

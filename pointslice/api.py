@@ -6,6 +6,7 @@ import multiprocessing as mp
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,18 @@ from .slicing.layer import Grid, Layer, LayerDebug, StageTimes, slice_layer
 
 #: Working bytes per slab point while a layer is processed (points, cells, sort, moments).
 BYTES_PER_SLAB_POINT = 200
+#: Most layers in one run (the planes, the results and the files grow with the count).
+MAX_LAYERS = 1_000_000
+#: Most eps cells across the model: grid keys iy * width + ix must stay far inside int64.
+MAX_CELLS_PER_SIDE = 1e8
+#: Most slabs one point may fall in (2 eps / lambda): below this the work grows with no gain.
+MAX_OVERLAP = 20
+#: Most points sampled over a whole model.
+MAX_POINTS = 1e11
+#: Rough CPU cost per point visit and per layer, measured on the teapot (lambda 0.1, eps 0.05,
+#: 4.5e7 estimated points, 630 layers, 13 CPU s), for the estimate printed before a long run.
+SECONDS_PER_VISIT = 2.5e-7
+SECONDS_PER_LAYER = 2e-3
 
 
 class Cancelled(PointsliceError):
@@ -97,7 +110,13 @@ def _chunks(plan: SamplingPlan, z, eps, budget):
 _STATE: dict = {}
 
 
-def _init(model, plan, params, grid, z, single_thread=False):
+def _init(model, plan, params, grid, z, single_thread=False, parent_pid=None):
+    if parent_pid is not None:
+        # a worker dies with the run, even when the run is killed with SIGKILL
+        from .faults import worker_setup
+
+        worker_setup(parent_pid)
+        _STATE["parent"] = parent_pid
     if single_thread:
         # one BLAS thread per worker: the workers already fill the cores, and a forked copy of
         # the parent's BLAS thread pool made the fit's small solves 5x slower
@@ -161,6 +180,10 @@ def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None):
 
 def _run_chunk(span):
     st = _STATE
+    if "parent" in st:
+        from .faults import check_parent
+
+        check_parent(st["parent"])
     params: SliceParams = st["params"]
     z = st["z"]
     eps = params.epsilon
@@ -212,6 +235,106 @@ def cloud_epsilon(points):
     return 1.5 * cloud_spacing(points)[1]
 
 
+@dataclass(frozen=True)
+class WorkEstimate:
+    """What a slice will cost, from the bounding box and the sampling bounds alone.
+
+    Attributes
+    ----------
+    n_layers : int
+    n_points : float
+        Points sampled over the whole model (an upper bound).
+    slab_points : float
+        Most points in one layer's slab (what one worker holds at once).
+    visits : float
+        Point visits over all layers: a point lies in about 2 eps / lambda slabs.
+    memory : float
+        Peak working bytes of one layer.
+    seconds : float
+        Rough CPU seconds (summed over workers).
+    """
+
+    n_layers: int
+    n_points: float
+    slab_points: float
+    visits: float
+    memory: float
+    seconds: float
+
+    def describe(self):
+        return (f"{self.n_layers:,} layers, about {self.n_points:.3g} points "
+                f"({self.visits:.3g} point visits, {self.memory / 2**30:.3g} GiB per layer, "
+                f"~{self.seconds / 60:.3g} CPU minutes)")
+
+
+def _refuse_size(model, params, size):
+    """Refuse, from the box alone, sizes whose planes or grid keys could not even be allocated."""
+    lam, eps = params.layer_height, params.epsilon
+    name = model.source or "this model"
+    n_layers = size[2] / lam
+    if n_layers > MAX_LAYERS:
+        raise MemoryEstimateError(
+            f"layer-height {lam:g} mm gives {n_layers:.3g} layers over {name}'s height of {size[2]:.3g} mm "
+            f"(at most {MAX_LAYERS:,}; the planes alone {n_layers * 8 / 2**30:.3g} GiB): use a larger "
+            f"layer height, or check --scale and --units"
+        )
+    cells = max(size[0], size[1]) / eps
+    if cells > MAX_CELLS_PER_SIDE:
+        raise MemoryEstimateError(
+            f"{name} is {max(size[0], size[1]):.3g} mm across, {cells:.3g} cells of epsilon {eps:g} mm "
+            f"(at most {MAX_CELLS_PER_SIDE:.0e}): use a larger epsilon, or check --scale and --units"
+        )
+    overlap = 2 * eps / lam
+    if overlap > MAX_OVERLAP:
+        raise ParameterError(
+            f"layer-height {lam:g} mm is below epsilon/{MAX_OVERLAP // 2} ({eps:g} mm): every point would "
+            f"be processed in {overlap:.0f} overlapping slabs over {int(n_layers):,} layers; use "
+            f"--layer-height {2 * eps / MAX_OVERLAP:g} or more, or a smaller epsilon"
+        )
+    if model.triangles is not None:
+        # the mesh plan splits large triangles: refuse before the split when it could not be held
+        tri = model.triangles
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        n = 2 * area / params.spacing**2
+        avail = available_memory()
+        if n > MAX_POINTS or (avail is not None and n / 2048 * 96 * 2 > avail / 4):
+            raise MemoryEstimateError(
+                f"epsilon {eps:g} mm needs about {n:.3g} points for {name} ({area:.3g} mm^2 of triangles): "
+                f"use a larger epsilon"
+            )
+
+
+def estimate_work(model, params: SliceParams, bbox=None) -> WorkEstimate:
+    """Check that the slice fits in memory and will end, before anything large is allocated.
+
+    Raises
+    ------
+    MemoryEstimateError, ParameterError
+        With the estimate in the message.
+    """
+    bbox = model.bbox() if bbox is None else bbox
+    size = bbox[1] - bbox[0]
+    lam, eps = params.layer_height, params.epsilon
+    _refuse_size(model, params, size)
+    estimate = plan_sampling(model, params.spacing, estimate_only=True)
+    n_points = estimate.n_points
+    z = plane_heights(bbox[0, 2], bbox[1, 2], lam)
+    slab = float(estimate.points_in_z(np.r_[z - eps, z[-1] + eps]).max()) if len(z) else 0.0
+    visits = n_points * max(1.0, 2 * eps / lam)
+    est = WorkEstimate(len(z), n_points, slab, visits, slab * BYTES_PER_SLAB_POINT,
+                       visits * SECONDS_PER_VISIT + len(z) * SECONDS_PER_LAYER)
+    avail = available_memory()
+    if not np.isfinite(n_points) or n_points > MAX_POINTS or (avail is not None and est.memory > avail / 2):
+        shown = f"{avail / 2**30:.3g} GiB" if avail is not None else "unknown memory"
+        raise MemoryEstimateError(
+            f"epsilon {eps:g} mm needs about {n_points:.3g} points "
+            f"({n_points * 24 / 2**30:.3g} GiB as a cloud; up to {slab:.3g} points, "
+            f"{est.memory / 2**30:.3g} GiB, in one layer) for {model.source or 'this model'}, "
+            f"with {shown} available: use a larger epsilon"
+        )
+    return est
+
+
 def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=False, units=None):
     """Load and place the model, check the parameters against it, and plan the sampling.
 
@@ -238,22 +361,13 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
         raise ParameterError(
             f"epsilon {params.epsilon:g} mm is larger than the model ({size[0]:.3g} x {size[1]:.3g} mm)"
         )
+    # refused from the sizes alone, before the planes, the grid or any sample is allocated
+    estimate_work(model, params, bbox)
     z = plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height)
     if len(z) == 0:
         raise ParameterError(
             f"layer-height {params.layer_height:g} mm is larger than the model's height "
             f"{size[2]:.3g} mm: no layer to slice"
-        )
-    estimate = plan_sampling(model, params.spacing, estimate_only=True)
-    avail = available_memory()
-    slab = float(estimate.points_in_z(np.r_[z - params.epsilon, z[-1] + params.epsilon]).max())
-    need = slab * BYTES_PER_SLAB_POINT
-    if avail is not None and (need > avail / 2 or estimate.n_points > 1e11):
-        raise MemoryEstimateError(
-            f"epsilon {params.epsilon:g} mm needs about {estimate.n_points:.3g} points "
-            f"({estimate.n_points * 24 / 2**30:.3g} GiB as a cloud; up to {slab:.3g} points, "
-            f"{need / 2**30:.3g} GiB, in one layer) for {model.source or 'this model'}, "
-            f"with {avail / 2**30:.3g} GiB available: use a larger epsilon"
         )
     plan = plan_sampling(model, params.spacing)
     return model, params, plan, bbox, z, tuple(warnings)
@@ -325,17 +439,26 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
         finally:
             _STATE.clear()
     else:
+        from .faults import kill_pool
+
         ctx = mp.get_context("fork")
-        with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init,
-                                 initargs=(model, plan, params, grid, z, True)) as pool:
+        pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init,
+                                   initargs=(model, plan, params, grid, z, True, os.getpid()))
+        try:
             futures = [pool.submit(_run_chunk, s) for s in spans]
-            try:
-                for f in futures:
-                    collect(f.result())
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+            for f in futures:
+                collect(f.result())
+        except BrokenProcessPool:
+            kill_pool(pool)
+            raise PointsliceError(
+                "a worker process died (killed, or out of memory): try fewer --jobs or a larger epsilon"
+            ) from None
+        except BaseException:
+            # an error, a cancel, Ctrl-C or SIGTERM: the running chunks are not waited for
+            kill_pool(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
     layers = tuple(results[i] for i in range(len(z)))
     return SliceResult(params, model, bbox, layers, n_points, times.as_dict(), debug, warnings)
 

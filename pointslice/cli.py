@@ -10,24 +10,40 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import PointsliceError
+from .errors import ParameterError, PointsliceError
 from .model import UNITS
 
 EXIT_BAD_INPUT = 2
 UNIT_NAMES = list(UNITS)
 
 
-def _positive(name):
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad option is one line on stderr (the usage is one --help away)."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(name, low=0.0, high=None, low_open=True):
+    """An argparse type: a finite float in (low, high), or [low, high) with ``low_open=False``."""
+    from .params import real
+
     def parse(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
-        return v
+        try:
+            return real(name, v, low=low, high=high, low_open=low_open)
+        except PointsliceError as exc:
+            # argparse names the option already
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(name).lstrip()) from None
 
     return parse
+
+
+def _positive(name):
+    return _number(name)
 
 
 def _epsilon(text):
@@ -41,16 +57,89 @@ def _layers(text):
         raise argparse.ArgumentTypeError(f"--debug-layers: expected comma-separated integers, got {text!r}") from None
 
 
-def _check_writable(outdir: Path):
-    """Fail before the work, not after it, when the output folder cannot be written."""
+def _check_writable(outdir: Path, made: list):
+    """Fail before the work, not after it, when the output folder cannot be written.
+
+    Folders this creates are appended to ``made`` (so that a failed run can remove them).
+    """
     import tempfile
 
     try:
+        missing = [p for p in [outdir, *outdir.parents] if not p.exists()]
         outdir.mkdir(parents=True, exist_ok=True)
+        made.extend(missing)
         with tempfile.TemporaryFile(dir=outdir):
             pass
     except OSError as exc:
         raise PointsliceError(f"{outdir}: cannot write output here ({exc.strerror or exc})") from None
+
+
+def _remove_empty(folders):
+    """Remove the folders a failed run created, where they are still empty (deepest first)."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            pass
+
+
+#: Largest profile file read (a profile is a few dozen keys).
+MAX_PROFILE_BYTES = 1 << 20
+#: Most pixels in one PNG mask or SL1 layer image.
+MAX_IMAGE_PIXELS = 1 << 28
+#: Extrusion width, as a multiple of the nozzle diameter, that a G-code walls and infill can use.
+EXTRUSION_RANGE = (0.25, 4.0)
+#: Estimated CPU seconds beyond which the CLI says how long a run will take before it starts.
+LONG_RUN_S = 120
+
+
+def _formats(text):
+    """--format names, each checked (an unknown name is refused, with ``all`` too)."""
+    from .export.formats import EXPORTERS, parse_formats
+
+    names = [t.strip().lower() for t in str(text).split(",") if t.strip()]
+    bad = [n for n in names if n != "all" and n not in EXPORTERS]
+    if bad:
+        shown = ", ".join(repr(n) for n in bad)
+        raise ParameterError(f"--format: unknown {shown}; valid: {', '.join(EXPORTERS)}, all")
+    return parse_formats(text)
+
+
+def _profile(args):
+    """The printer profile, with the command line's overrides, checked before any work."""
+    from dataclasses import replace
+
+    from .export.profiles import BUILTIN, load_profile
+
+    spec = args.profile
+    if spec is not None and spec not in BUILTIN:
+        path = Path(spec)
+        if path.exists() and not path.is_file():
+            raise ParameterError(f"--profile: {spec!r} is not a regular file")
+        if path.is_file() and path.stat().st_size > MAX_PROFILE_BYTES:
+            raise ParameterError(f"--profile: {spec!r} is {path.stat().st_size:,} bytes; a profile is at most "
+                                 f"{MAX_PROFILE_BYTES:,}")
+    profile = load_profile(spec)
+    overrides = {k: v for k, v in (("pixel_size", args.pixel_size), ("extrusion_width", args.extrusion_width))
+                 if v is not None}
+    profile = replace(profile, **overrides) if overrides else profile
+    lo, hi = (f * profile.nozzle_diameter for f in EXTRUSION_RANGE)
+    if args.extrusion_width is not None and not lo <= args.extrusion_width <= hi:
+        raise ParameterError(f"--extrusion-width {args.extrusion_width:g} mm is outside {lo:g} to {hi:g} mm "
+                             f"({EXTRUSION_RANGE[0]:g} to {EXTRUSION_RANGE[1]:g} x the {profile.nozzle_diameter:g} mm "
+                             f"nozzle)")
+    return profile
+
+
+def _check_image_size(profile, formats, bbox):
+    """PNG masks cover the part at the pixel size: refuse one too large to hold in memory."""
+    if "png" not in formats:
+        return
+    size = bbox[1] - bbox[0]
+    pixels = float(np.prod(size[:2] / profile.pixel_size + 1))
+    if pixels > MAX_IMAGE_PIXELS:
+        raise ParameterError(f"--pixel-size {profile.pixel_size:g} mm gives {pixels:.3g} pixels per PNG layer "
+                             f"for a {size[0]:.3g} x {size[1]:.3g} mm part (at most {MAX_IMAGE_PIXELS:.3g})")
 
 
 def _progress_bar(total_hint=None):
@@ -70,37 +159,20 @@ def _progress_bar(total_hint=None):
 
 
 def cmd_slice(args):
-    from . import slice_model
-    from .export import write_layers_json
+    made: list[Path] = []
+    try:
+        return _slice(args, made)
+    except BaseException:
+        _remove_empty(made)
+        raise
+
+
+def _slice_params(args, epsilon, debug_layers):
     from .params import SliceParams
 
-    outdir = Path(args.output)
-    _check_writable(outdir)
-    from .export.formats import parse_formats
-    from .export.profiles import load_profile
-
-    formats = parse_formats(args.format) if args.format else []
-    profile = load_profile(args.profile)
-    if args.pixel_size is not None or args.extrusion_width is not None:
-        from dataclasses import replace
-
-        profile = replace(profile, **{k: v for k, v in (("pixel_size", args.pixel_size),
-                                                        ("extrusion_width", args.extrusion_width)) if v is not None})
-    if args.epsilon == "auto":
-        from .api import cloud_epsilon
-        from .model import load_model
-
-        m = load_model(args.model, scale=args.scale, units=args.units)
-        if m.points is None:
-            raise PointsliceError("--epsilon auto is for point clouds; give eps in mm for surfaces and meshes")
-        args.epsilon = float(f"{cloud_epsilon(m.points):.3g}")
-        print(f"epsilon auto: {args.epsilon:g} mm from the cloud's point spacing")
-    debug_dir = Path(args.debug) if args.debug else None
-    if debug_dir:
-        _check_writable(debug_dir)
-    params = SliceParams(
+    return SliceParams(
         layer_height=args.layer_height,
-        epsilon=args.epsilon,
+        epsilon=epsilon,
         density=args.density,
         refine=args.refine,
         fit_tolerance=args.fit_tolerance,
@@ -108,20 +180,53 @@ def cmd_slice(args):
         corner_angle=args.corner_angle,
         close_gaps=args.close_gaps,
         jobs=args.jobs,
-        debug_layers=args.debug_layers or (),
+        debug_layers=debug_layers,
     )
+
+
+def _slice(args, made):
+    from . import slice_model
+    from .api import estimate_work
+    from .export import write_layers_json
+    from .model import load_model
+
+    # every option is checked before a folder is made or the model read
+    formats = _formats(args.format) if args.format else []
+    profile = _profile(args)
+    params = _slice_params(args, 1.0 if args.epsilon == "auto" else args.epsilon, args.debug_layers or ())
+    outdir = Path(args.output)
+    _check_writable(outdir, made)
+    debug_dir = Path(args.debug) if args.debug else None
+    if debug_dir:
+        _check_writable(debug_dir, made)
+    # read once; slice_model is given the model as placed here
+    model = load_model(args.model, scale=args.scale, center=args.center, units=args.units)
+    if args.epsilon == "auto":
+        from .api import cloud_epsilon
+
+        if model.points is None:
+            raise PointsliceError("--epsilon auto is for point clouds; give eps in mm for surfaces and meshes")
+        args.epsilon = float(f"{cloud_epsilon(model.points):.3g}")
+        params = _slice_params(args, args.epsilon, params.debug_layers)
+        print(f"epsilon auto: {args.epsilon:g} mm from the cloud's point spacing")
+    bbox = model.bbox()
+    _check_image_size(profile, formats, bbox)
+    size = bbox[1] - bbox[0]
+    if params.epsilon <= max(size[0], size[1]) and size[2] >= params.layer_height:
+        work = estimate_work(model, params, bbox)
+        if work.seconds > LONG_RUN_S:
+            print(f"note: {model.source}: {work.describe()}", file=sys.stderr, flush=True)
     if debug_dir and not args.debug_layers:
         # a handful of layers spread over the height, chosen once the height is known
-        from .api import prepare
+        from .api import plane_heights
 
-        _, _, _, bbox, z, _ = prepare(args.model, params, args.scale, args.center, args.units)
-        picks = sorted({int(round(f * (len(z) - 1))) for f in (0.05, 0.25, 0.5, 0.75, 0.95)})
-        params = SliceParams(**{**params.__dict__, "debug_layers": tuple(picks)})
+        n = len(plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height))
+        picks = sorted({int(round(f * (n - 1))) for f in (0.05, 0.25, 0.5, 0.75, 0.95)}) if n else []
+        params = _slice_params(args, params.epsilon, tuple(picks))
     update, close = _progress_bar()
     t0 = time.perf_counter()
     try:
-        result = slice_model(args.model, params=params, scale=args.scale, center=args.center,
-                             units=args.units, progress=update)
+        result = slice_model(model, params=params, progress=update)
     finally:
         close()
     elapsed = time.perf_counter() - t0
@@ -293,7 +398,7 @@ def _slicing_options(p):
 
 
 def build_parser():
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="pointslice",
         description="Slice free-form CAD models into 3-D printing layers by way of a point cloud.",
     )
@@ -312,9 +417,9 @@ def build_parser():
     s.add_argument("--fit-tolerance", type=_positive("--fit-tolerance"), default=None,
                    help="max fit error, mm (default eps/5, or eps with --refine none)")
     s.add_argument("--degree", type=int, default=3, help="degree of the fitted curves (default 3)")
-    s.add_argument("--corner-angle", type=float, default=40.0,
+    s.add_argument("--corner-angle", type=_number("--corner-angle", 0.0, 180.0, low_open=False), default=40.0,
                    help="keep turns sharper than this many degrees as corners (default 40, 0: off)")
-    s.add_argument("--close-gaps", type=float, default=0.0, metavar="W",
+    s.add_argument("--close-gaps", type=_number("--close-gaps", 0.0, low_open=False), default=0.0, metavar="W",
                    help="close open curves whose ends are at most W mm apart, and say which layers")
     s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
@@ -325,8 +430,8 @@ def build_parser():
                    help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm (or all)")
     s.add_argument("--profile", help="printer profile: a built-in name (generic-fdm, prusa-mk3s, prusa-sl1, msla-192x120) or a TOML file")
     s.add_argument("--per-layer-svg", action="store_true", help="with --format svg, also one SVG per layer")
-    s.add_argument("--pixel-size", type=float, help="PNG mask pixel size, mm (default: the profile's)")
-    s.add_argument("--extrusion-width", type=float, help="G-code extrusion width, mm (default: the profile's)")
+    s.add_argument("--pixel-size", type=_positive("--pixel-size"), help="PNG mask pixel size, mm (default: the profile's)")
+    s.add_argument("--extrusion-width", type=_positive("--extrusion-width"), help="G-code extrusion width, mm (default: the profile's)")
     s.add_argument("--debug", metavar="DIR", help="write images of each stage for some layers to DIR")
     s.add_argument("--debug-layers", type=_layers, metavar="I,J,...", help="layers for --debug")
     s.set_defaults(func=cmd_slice)
@@ -350,17 +455,57 @@ def build_parser():
     return ap
 
 
+def _os_error(exc: OSError):
+    """One line for an OSError: the file, then what the system said."""
+    import errno
+
+    where = exc.filename if exc.filename is not None else "output"
+    what = exc.strerror or str(exc)
+    if exc.errno == errno.ENOSPC:
+        what += " (free some space, or write elsewhere with -o)"
+    return f"{where}: {what}"
+
+
 def main(argv=None):
+    """Run a command; every failure is one line on stderr (exit 2 for bad input or a fault of the
+    system, 130 for Ctrl-C, 143 for SIGTERM, 1 for a bug)."""
+    import os
+
+    from .faults import ExitCode, Terminated, install_handlers, restore_handlers, signal_received
+
     ap = build_parser()
     args = ap.parse_args(argv)
+    previous = install_handlers()
     try:
         return args.func(args)
     except PointsliceError as exc:
-        print(f"pointslice: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        message = f"error: {exc}"
+        code = EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("pointslice: interrupted", file=sys.stderr)
-        return 130
+        message, code = "interrupted", ExitCode.INTERRUPTED
+    except Terminated as exc:
+        message, code = f"{exc}; stopped", ExitCode.TERMINATED
+    except OSError as exc:
+        message, code = f"error: {_os_error(exc)}", EXIT_BAD_INPUT
+    except MemoryError:
+        message, code = "error: out of memory (try a larger epsilon or fewer --jobs)", EXIT_BAD_INPUT
+    except RecursionError:
+        message, code = "error: input nested too deeply to read", EXIT_BAD_INPUT
+    except Exception as exc:
+        if isinstance(exc, SystemError) and signal_received() is not None:
+            # a Ctrl-C that landed inside a compiled kernel comes out as a SystemError
+            message, code = "interrupted", ExitCode.INTERRUPTED
+        else:
+            if os.environ.get("POINTSLICE_TRACEBACK"):
+                raise
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            message = (f"internal error: {type(exc).__name__}: {first[:300]} "
+                       f"(a bug; POINTSLICE_TRACEBACK=1 shows where)")
+            code = ExitCode.INTERNAL
+    finally:
+        restore_handlers(previous)
+    print(f"pointslice: {message}".replace("\n", " "), file=sys.stderr)
+    return int(code)
 
 
 if __name__ == "__main__":

@@ -3,10 +3,55 @@
 from __future__ import annotations
 
 import enum
+import math
 import os
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import ParameterError, parse_enum
+
+#: Most worker processes one run may ask for.
+MAX_JOBS = 1024
+
+
+def _shown(name):
+    return name.replace("_", "-")
+
+
+def real(name, value, low=None, high=None, low_open=True):
+    """``value`` as a finite float in (low, high) (or [low, high) with ``low_open=False``).
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, for a value that is not a real number (a string, a bool, None),
+        NaN, infinite, or out of range.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{_shown(name)} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(f"{_shown(name)} must be a finite number, got {value!r}")
+    if low is not None and (v <= low if low_open else v < low):
+        word = "positive" if low == 0 and low_open else f"at least {low:g}"
+        raise ParameterError(f"{_shown(name)} must be {word}, got {value!r}")
+    if high is not None and v >= high:
+        raise ParameterError(f"{_shown(name)} must be below {high:g}, got {value!r}")
+    return v
+
+
+def integer(name, value, low, high):
+    """``value`` as an int in [low, high]; a float with a fraction, a string or a bool is refused."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"{_shown(name)} must be a whole number, got {value!r}")
+    if isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer():
+        value = int(value)
+    if not isinstance(value, (int, np.integer)):
+        raise ParameterError(f"{_shown(name)} must be a whole number, got {value!r}")
+    if not low <= int(value) <= high:
+        raise ParameterError(f"{_shown(name)} must be between {low} and {high}, got {value!r}")
+    return int(value)
 
 
 class Refine(enum.Enum):
@@ -62,23 +107,21 @@ class SliceParams:
     def __post_init__(self):
         object.__setattr__(self, "refine", parse_enum(Refine, self.refine, "refine"))
         for name in ("layer_height", "epsilon", "density"):
-            v = getattr(self, name)
-            try:
-                ok = float(v) > 0 and float(v) < float("inf")
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                raise ParameterError(f"{name.replace('_', '-')} must be a positive number, got {v!r}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, real(name, getattr(self, name), low=0.0))
         if self.density >= 1:
             raise ParameterError(f"density must be below 1 (delta < eps), got {self.density}")
-        if self.fit_tolerance is not None and not self.fit_tolerance > 0:
-            raise ParameterError(f"fit-tolerance must be positive, got {self.fit_tolerance}")
-        if not 1 <= int(self.degree) <= 5:
-            raise ParameterError(f"degree must be between 1 and 5, got {self.degree}")
-        if int(self.jobs) < 0:
-            raise ParameterError(f"jobs must be 0 (all cores) or more, got {self.jobs}")
-        object.__setattr__(self, "debug_layers", tuple(int(i) for i in self.debug_layers))
+        if self.fit_tolerance is not None:
+            object.__setattr__(self, "fit_tolerance", real("fit_tolerance", self.fit_tolerance, low=0.0))
+        object.__setattr__(self, "corner_angle",
+                           real("corner_angle", self.corner_angle, low=0.0, high=180.0, low_open=False))
+        object.__setattr__(self, "close_gaps", real("close_gaps", self.close_gaps, low=0.0, low_open=False))
+        object.__setattr__(self, "degree", integer("degree", self.degree, 1, 5))
+        object.__setattr__(self, "jobs", integer("jobs", self.jobs, 0, MAX_JOBS))
+        object.__setattr__(self, "chunk_points", integer("chunk_points", self.chunk_points, 1, 10**12))
+        if isinstance(self.debug_layers, (str, bytes)) or not hasattr(self.debug_layers, "__iter__"):
+            raise ParameterError(f"debug-layers must be a sequence of layer numbers, got {self.debug_layers!r}")
+        object.__setattr__(self, "debug_layers",
+                           tuple(integer("debug_layers", i, 0, 10**9) for i in self.debug_layers))
 
     @property
     def spacing(self) -> float:
@@ -88,7 +131,7 @@ class SliceParams:
     @property
     def tolerance(self) -> float:
         if self.fit_tolerance is not None:
-            return float(self.fit_tolerance)
+            return self.fit_tolerance
         return self.epsilon if self.refine is Refine.NONE else self.epsilon / 5
 
     @property

@@ -4,14 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import ModelError
-from .builtin import BUILTINS, cylinder, read_bpt, revolve, sphere, teapot, torus
+import numpy as np
+
+from ..errors import ModelError, ParameterError
+from .builtin import BUILTINS, cylinder, read_bpt, read_bpt_file, revolve, sphere, teapot, torus
 from .model import Model
 from .surface import Surface, basis_matrix
 
 
 def _read_bpt_file(path: Path) -> Model:
-    return Model(read_bpt(path.read_text(errors="replace"), str(path)), source=str(path))
+    from ..api import available_memory
+
+    return Model(read_bpt_file(path, available=available_memory()), source=str(path))
 
 
 def _read_occ_file(path: Path) -> Model:
@@ -44,6 +48,12 @@ READERS.update({ext: _read_occ_file for ext in (".step", ".stp", ".iges", ".igs"
 READERS.update({ext: _read_mesh_file for ext in (".stl", ".obj", ".ply", ".3mf", ".off", ".glb", ".gltf")})
 READERS.update({ext: _read_cloud_file for ext in (".xyz", ".csv", ".txt", ".pts", ".pcd", ".vtk", ".las", ".laz")})
 
+#: Largest model, mm (100 km): far beyond any printer; beyond it the grid keys would overflow.
+MAX_EXTENT = 1e8
+#: A surface whose control net's second singular value is below this share of its first is a
+#: curve (zero area).
+DEGENERATE_RTOL = 1e-12
+
 #: Millimetres per unit.
 UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4, "ft": 304.8, "um": 0.001}
 
@@ -65,41 +75,94 @@ def load_model(source=None, scale=1.0, center=False, units=None) -> Model:
         file's own for .3dm; millimetres for everything else, STEP and IGES having been
         converted to millimetres by OpenCascade already).
     """
-    if isinstance(source, Model):
-        model = source
-    else:
-        name = "teapot" if source is None else str(source)
-        if name.lower() in BUILTINS and not Path(name).exists():
-            model = BUILTINS[name.lower()]()
-        else:
-            path = Path(name)
-            ext = path.suffix.lower()
-            if ext not in READERS:
-                if not path.suffix and not path.exists():
-                    raise ModelError(
-                        f"{name}: not a built-in model (built-ins: {', '.join(BUILTINS)})"
-                    )
-                raise ModelError(
-                    f"{name}: unknown file type {ext or '(none)'!r}; "
-                    f"supported: {', '.join(sorted(READERS))}"
-                )
-            if not path.is_file():
-                raise ModelError(f"{name}: no such file")
-            model = READERS[ext](path)
-    if not scale > 0:
-        raise ModelError(f"--scale must be positive, got {scale}")
+    from ..params import real
+
+    scale = real("scale", scale, low=0.0)
+    if units is not None and units not in UNITS:
+        raise ParameterError(f"units: {units!r} is not one of {', '.join(UNITS)}")
+    model = source if isinstance(source, Model) else _read(source)
     if units is not None:
-        if units not in UNITS:
-            raise ModelError(f"--units: {units!r} is not one of {', '.join(UNITS)}")
         scale *= UNITS[units]
     elif model.units != "mm":
         scale *= UNITS[model.units]
+    model = _drop_degenerate(model)
     if scale != 1.0:
-        model = model.transformed(scale=scale)
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                model = model.transformed(scale=scale)
+        except ModelError:
+            raise ModelError(f"{model.source or 'model'}: coordinates overflow at scale {scale:g} "
+                             f"(not finite once scaled)") from None
     from dataclasses import replace
 
     model = replace(model, units="mm") if model.units != "mm" else model
+    _check_extent(model, scale)
     return model.on_build_plate(center=center)
+
+
+def _read(source) -> Model:
+    """A built-in by name (unless a file of that name exists), or a file by its extension."""
+    name = "teapot" if source is None else str(source)
+    path = Path(name)
+    if name.lower() in BUILTINS and not path.is_file():
+        return BUILTINS[name.lower()]()
+    ext = path.suffix.lower()
+    if path.exists() and not path.is_file():
+        kind = "a folder" if path.is_dir() else "not a regular file (a device, FIFO or socket)"
+        raise ModelError(f"{name}: is {kind}, not a model file")
+    if ext not in READERS:
+        if not path.suffix and not path.exists():
+            raise ModelError(f"{name}: not a built-in model (built-ins: {', '.join(BUILTINS)})")
+        raise ModelError(
+            f"{name}: unknown file type {ext or '(none)'!r}; supported: {', '.join(sorted(READERS))}"
+        )
+    if not path.exists():
+        raise ModelError(f"{name}: no such file")
+    if path.stat().st_size == 0:
+        raise ModelError(f"{name}: the file is empty")
+    return READERS[ext](path)
+
+
+def _degenerate(surface) -> bool:
+    """True for a surface of zero area: all its control points on one line (or one point)."""
+    cp = surface.control.reshape(-1, 3)
+    sv = np.linalg.svd(cp - cp.mean(axis=0), compute_uv=False)
+    return bool(sv[1] <= DEGENERATE_RTOL * max(sv[0], np.finfo(float).tiny))
+
+
+def _drop_degenerate(model: Model) -> Model:
+    """Surfaces of zero area carry nothing to slice (and would trace zero-size contours): drop
+    them with a note, and refuse a model that has nothing else."""
+    if not model.surfaces:
+        return model
+    bad = [_degenerate(s) for s in model.surfaces]
+    if not any(bad):
+        return model
+    name = model.source or "model"
+    if all(bad) and model.triangles is None and model.points is None:
+        raise ModelError(f"{name}: every surface has zero area (control points on a line or a point)")
+    from dataclasses import replace
+
+    keep = tuple(s for s, b in zip(model.surfaces, bad) if not b)
+    return replace(model, surfaces=keep,
+                   notes=(*model.notes, f"{name}: dropped {sum(bad)} surface(s) of zero area"))
+
+
+def _check_extent(model: Model, scale):
+    """Refuse coordinates that overflowed or a model no printer could hold, before any sampling."""
+    # the control hull holds every surface: cheap, and enough for a bound
+    parts = [s.control.reshape(-1, 3) for s in model.surfaces]
+    parts += [a.reshape(-1, 3) for a in (model.triangles, model.points) if a is not None]
+    every = np.concatenate(parts)
+    with np.errstate(over="ignore", invalid="ignore"):
+        box = np.stack([every.min(axis=0), every.max(axis=0)])
+        size = box[1] - box[0]
+    name = model.source or "model"
+    if not (np.all(np.isfinite(box)) and np.all(np.isfinite(size))):
+        raise ModelError(f"{name}: coordinates overflow at scale {scale:g} (not finite once scaled)")
+    if size.max() > MAX_EXTENT:
+        raise ModelError(f"{name}: {size.max():.3g} mm across at scale {scale:g}, larger than "
+                         f"{MAX_EXTENT:.0e} mm: check --scale and --units")
 
 
 __all__ = [
@@ -112,6 +175,7 @@ __all__ = [
     "cylinder",
     "load_model",
     "read_bpt",
+    "read_bpt_file",
     "revolve",
     "sphere",
     "teapot",

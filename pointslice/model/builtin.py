@@ -73,32 +73,101 @@ def cylinder(radius=10.0, height=20.0):
     return Model([side, bottom, top], source=f"cylinder(radius={radius:g}, height={height:g})")
 
 
-def read_bpt(path_or_text, name="bpt"):
+#: Highest Bezier degree a .bpt patch may have (the format's files are bicubic; 30 is generous).
+MAX_BPT_DEGREE = 30
+#: Fewest bytes one patch takes in a .bpt file ("1 1" and four points of "0 0 0").
+MIN_BPT_PATCH_BYTES = 28
+#: Bytes of memory per byte of .bpt text once read into surfaces (measured on the teapot: ~4).
+BPT_MEMORY_FACTOR = 8
+
+
+def _tokens(chunks):
+    """Whitespace-separated tokens from an iterable of text chunks (a token may span two)."""
+    tail = ""
+    for chunk in chunks:
+        parts = (tail + chunk).split()
+        if not parts:
+            tail = ""
+            continue
+        # the last token may continue in the next chunk, unless the chunk ended in whitespace
+        tail = "" if chunk[-1:].isspace() else parts.pop()
+        yield from parts
+    if tail:
+        yield tail
+
+
+def _bpt_patches(tokens, name, max_patches=None):
+    """Surfaces from a .bpt token stream; every count is checked before it is trusted."""
+    it = iter(tokens)
+
+    def take(n):
+        vals = np.array([t for _, t in zip(range(n), it)], dtype=float)
+        if len(vals) != n:
+            raise ValueError(f"truncated ({len(vals)} of {n} values)")
+        return vals
+
+    count = int(next(it, "missing"))
+    if count < 1:
+        raise ValueError(f"patch count {count} is not positive")
+    if max_patches is not None and count > max_patches:
+        raise ValueError(f"the header's {count} patches cannot fit in the file (at most {max_patches}): "
+                         f"truncated, or a wrong count")
+    surfaces = []
+    for i in range(count):
+        try:
+            p, q = (int(next(it)), int(next(it)))
+        except StopIteration:
+            raise ValueError(f"patch {i} is truncated (file ends after {i} of {count} patches)") from None
+        if not (1 <= p <= MAX_BPT_DEGREE and 1 <= q <= MAX_BPT_DEGREE):
+            raise ValueError(f"patch {i}: degrees {p} {q} are not between 1 and {MAX_BPT_DEGREE}")
+        try:
+            vals = take((p + 1) * (q + 1) * 3)
+        except ValueError as exc:
+            raise ValueError(f"patch {i} is {exc}") from None
+        if not np.all(np.isfinite(vals)):
+            raise ValueError(f"patch {i} has coordinates that are not finite")
+        surfaces.append(Surface.bezier(vals.reshape(p + 1, q + 1, 3), name=f"patch {i}"))
+    extra = sum(1 for _ in zip(range(1000), it))
+    if extra:
+        raise ValueError(f"{extra}{'+' if extra == 1000 else ''} unexpected values after {count} patches")
+    return surfaces
+
+
+def read_bpt(path_or_text, name="bpt", max_patches=None):
     """Read Bezier patches in the teapot.bpt format.
 
     The first line is the patch count; each patch is a line ``p q`` (degrees) followed by
     (p + 1)(q + 1) lines ``x y z``, row by row.
+
+    Parameters
+    ----------
+    path_or_text : str or iterable of str
+        The whole text, or chunks of it (a file is read chunk by chunk, never whole).
+    name : str
+        For messages.
+    max_patches : int, optional
+        Refuse a header claiming more patches (a file's size bounds its count).
     """
-    text = path_or_text
+    chunks = [path_or_text] if isinstance(path_or_text, str) else path_or_text
     try:
-        tokens = text.split()
-        count = int(tokens[0])
-        pos = 1
-        surfaces = []
-        for i in range(count):
-            p, q = int(tokens[pos]), int(tokens[pos + 1])
-            pos += 2
-            n = (p + 1) * (q + 1) * 3
-            vals = np.array(tokens[pos : pos + n], dtype=float)
-            if len(vals) != n:
-                raise ValueError(f"patch {i} is truncated")
-            pos += n
-            surfaces.append(Surface.bezier(vals.reshape(p + 1, q + 1, 3), name=f"patch {i}"))
-    except (ValueError, IndexError) as exc:
+        return _bpt_patches(_tokens(chunks), name, max_patches)
+    except (ValueError, IndexError, OverflowError, ModelError) as exc:
         raise ModelError(f"{name}: not a valid Bezier patch file ({exc})") from None
-    if pos != len(tokens):
-        raise ModelError(f"{name}: {len(tokens) - pos} unexpected values after {count} patches")
-    return surfaces
+
+
+def read_bpt_file(path, chunk=1 << 20, available=None):
+    """Read a .bpt file chunk by chunk, refusing one too large for memory from its size first.
+
+    ``available``: bytes of memory free (None: not checked).
+    """
+    size = path.stat().st_size
+    if available is not None and size * BPT_MEMORY_FACTOR > available / 2:
+        raise ModelError(f"{path}: {size / 2**30:.3g} GiB of patches would need about "
+                         f"{size * BPT_MEMORY_FACTOR / 2**30:.3g} GiB of memory "
+                         f"({available / 2**30:.3g} GiB available)")
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        return read_bpt(iter(lambda: fh.read(chunk), ""), str(path),
+                        max_patches=max(1, size // MIN_BPT_PATCH_BYTES))
 
 
 def teapot():

@@ -345,6 +345,12 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
     params = params or SliceParams()
     model = load_model(model, scale=scale, center=center, units=units)
     warnings = list(model.notes)
+    bbox = model.bbox()
+    size = bbox[1] - bbox[0]
+    if params.epsilon > max(size[0], size[1]):
+        raise ParameterError(
+            f"epsilon {params.epsilon:g} mm is larger than the model ({size[0]:.3g} x {size[1]:.3g} mm)"
+        )
     if model.points is not None:
         from .model.mesh import cloud_spacing
 
@@ -355,12 +361,6 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
                 f"{p95:.3g} mm of a neighbour), too sparse for epsilon {params.epsilon:g} mm: layers "
                 f"may break up; use --epsilon {1.5 * p95:.3g} or more (or --epsilon auto)"
             )
-    bbox = model.bbox()
-    size = bbox[1] - bbox[0]
-    if params.epsilon > max(size[0], size[1]):
-        raise ParameterError(
-            f"epsilon {params.epsilon:g} mm is larger than the model ({size[0]:.3g} x {size[1]:.3g} mm)"
-        )
     # refused from the sizes alone, before the planes, the grid or any sample is allocated
     estimate_work(model, params, bbox)
     z = plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height)

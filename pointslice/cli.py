@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -234,6 +235,9 @@ def _slice(args, made):
         print(f"warning: {w}", file=sys.stderr)
     from .export.formats import ExportOptions, check, export
 
+    if not any(layer.contours for layer in result.layers):
+        raise PointsliceError(f"{result.model.source}: no contour on any of the {len(result.layers)} layers "
+                              f"(is the model a closed surface, a mesh with triangles, or a dense enough cloud?)")
     options = ExportOptions(profile, args.per_layer_svg)
     check(result, formats, options)  # a part too big for the printer writes no file at all
     path = write_layers_json(result, outdir / "layers.json")
@@ -477,7 +481,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     previous = install_handlers()
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            # numpy's RuntimeWarnings on a degenerate input are not for the user: the checks say it
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return args.func(args)
     except PointsliceError as exc:
         message = f"error: {exc}"
         code = EXIT_BAD_INPUT

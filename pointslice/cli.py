@@ -240,9 +240,12 @@ def _slice(args, made):
                               f"(is the model a closed surface, a mesh with triangles, or a dense enough cloud?)")
     options = ExportOptions(profile, args.per_layer_svg)
     check(result, formats, options)  # a part too big for the printer writes no file at all
-    path = write_layers_json(result, outdir / "layers.json")
+    try:
+        path = write_layers_json(result, outdir / "layers.json")
+        written = export(result, outdir, formats, options) if formats else {}
+    except OSError as exc:  # a full disk, a quota, a folder made read-only under the run
+        raise PointsliceError(f"{outdir}: cannot write the output ({_os_error(exc)})") from None
     if formats:
-        written = export(result, outdir, formats, options)
         for name, paths in written.items():
             shown = paths[0] if len(paths) == 1 else f"{len(paths)} files in {paths[0].parent}"
             print(f"{name}: {shown}")
@@ -463,11 +466,10 @@ def _os_error(exc: OSError):
     """One line for an OSError: the file, then what the system said."""
     import errno
 
-    where = exc.filename if exc.filename is not None else "output"
     what = exc.strerror or str(exc)
     if exc.errno == errno.ENOSPC:
         what += " (free some space, or write elsewhere with -o)"
-    return f"{where}: {what}"
+    return f"{exc.filename}: {what}" if exc.filename is not None else what
 
 
 def main(argv=None):

@@ -58,7 +58,7 @@ def _layers(text):
         raise argparse.ArgumentTypeError(f"--debug-layers: expected comma-separated integers, got {text!r}") from None
 
 
-def _check_writable(outdir: Path, made: list):
+def _check_writable(outdir: Path, made: list | None = None):
     """Fail before the work, not after it, when the output folder cannot be written.
 
     Folders this creates are appended to ``made`` (so that a failed run can remove them).
@@ -68,7 +68,8 @@ def _check_writable(outdir: Path, made: list):
     try:
         missing = [p for p in [outdir, *outdir.parents] if not p.exists()]
         outdir.mkdir(parents=True, exist_ok=True)
-        made.extend(missing)
+        if made is not None:
+            made.extend(missing)
         with tempfile.TemporaryFile(dir=outdir):
             pass
     except OSError as exc:

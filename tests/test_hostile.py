@@ -259,3 +259,19 @@ def test_full_disk_is_one_line(tmp_path):
         assert not list(mnt.iterdir()), "temporary files left on the full disk"
     finally:
         subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+@needs_proc
+def test_cancel_kills_the_pool_at_once():
+    from pointslice.api import Cancelled
+
+    calls = []
+
+    def cancel():
+        calls.append(time.perf_counter())
+        return True
+
+    with pytest.raises(Cancelled):
+        slice_model("sphere", layer_height=0.5, epsilon=0.1, jobs=2, chunk_points=20_000, cancel=cancel)
+    assert len(calls) == 1  # stopped at the first chunk, not after the rest ran
+    assert not [k for k in _children(os.getpid()) if _alive(k)]

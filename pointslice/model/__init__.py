@@ -48,10 +48,10 @@ READERS.update({ext: _read_occ_file for ext in (".step", ".stp", ".iges", ".igs"
 READERS.update({ext: _read_mesh_file for ext in (".stl", ".obj", ".ply", ".3mf", ".off", ".glb", ".gltf")})
 READERS.update({ext: _read_cloud_file for ext in (".xyz", ".csv", ".txt", ".pts", ".pcd", ".vtk", ".las", ".laz")})
 
-#: Largest model, mm (100 km): far beyond any printer; beyond it the grid keys would overflow.
-MAX_EXTENT = 1e8
-#: A surface whose control net's second singular value is below this share of its first is a
-#: curve (zero area).
+#: Largest model, mm (1000 km): far beyond any printer (a larger one is refused by the work
+#: estimate, with the figures, unless it is larger than this).
+MAX_EXTENT = 1e12
+#: A surface whose control net's area is below this share of its extent squared is a curve.
 DEGENERATE_RTOL = 1e-12
 
 #: Millimetres per unit.
@@ -124,10 +124,24 @@ def _read(source) -> Model:
 
 
 def _degenerate(surface) -> bool:
-    """True for a surface of zero area: all its control points on one line (or one point)."""
-    cp = surface.control.reshape(-1, 3)
-    sv = np.linalg.svd(cp - cp.mean(axis=0), compute_uv=False)
-    return bool(sv[1] <= DEGENERATE_RTOL * max(sv[0], np.finfo(float).tiny))
+    """True for a surface of zero area: its control points on one line, or (non-rational) every
+    quad of its control net with parallel diagonals (every row the same curve, say).
+
+    Weights that vary along a collapsed direction can still sweep an area, so a rational
+    surface must be collinear to count.
+    """
+    cp = surface.control
+    tiny = np.finfo(float).tiny
+    flat = cp.reshape(-1, 3)
+    sv = np.linalg.svd(flat - flat.mean(axis=0), compute_uv=False)
+    if sv[1] <= DEGENERATE_RTOL * max(sv[0], tiny):
+        return True
+    if surface.is_rational:
+        return False
+    d1 = cp[1:, 1:] - cp[:-1, :-1]
+    d2 = cp[:-1, 1:] - cp[1:, :-1]
+    area = np.linalg.norm(np.cross(d1, d2), axis=-1).sum()
+    return bool(area <= DEGENERATE_RTOL * max(sv[0] ** 2, tiny))
 
 
 def _drop_degenerate(model: Model) -> Model:
@@ -140,7 +154,7 @@ def _drop_degenerate(model: Model) -> Model:
         return model
     name = model.source or "model"
     if all(bad) and model.triangles is None and model.points is None:
-        raise ModelError(f"{name}: every surface has zero area (control points on a line or a point)")
+        raise ModelError(f"{name}: every surface has zero area (control nets collapsed to curves or points)")
     from dataclasses import replace
 
     keep = tuple(s for s, b in zip(model.surfaces, bad) if not b)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ModelError, require
+from ..errors import MissingExtraError, ModelError, require
 from .model import Model
 
 MESH_EXTS = (".stl", ".obj", ".ply", ".3mf", ".off", ".glb", ".gltf")
@@ -53,7 +53,10 @@ def _check_memory(path: Path, need: float, what: str):
 def read_mesh(path: Path) -> Model:
     trimesh = require("trimesh", "mesh")
     if path.suffix.lower() == ".3mf":
-        require("lxml", "mesh")  # trimesh reads 3MF's XML with lxml
+        try:
+            require("lxml", "mesh")  # trimesh reads 3MF's XML with lxml
+        except MissingExtraError:
+            raise MissingExtraError(f"{path}: reading .3mf needs lxml: pip install 'pointslice[mesh]'") from None
     size = path.stat().st_size
     _check_memory(path, size * MESH_MEMORY_FACTOR, f"a {size / 2**30:.3g} GiB mesh")
     ext = path.suffix.lower()

@@ -171,6 +171,8 @@ def _valid_files():
 
 #: Reader types every file class is tried on.
 TYPES = ("bpt", "xyz", "pcd", "vtk", "stl", "obj", "ply", "3mf", "las")
+#: OpenCascade's types (their truncation is the occ reader's own test).
+OCC_TYPES = ("step", "igs", "brep")
 #: Types whose truncation may still leave a valid (smaller) model.
 TRUNCATION_MAY_READ = ("xyz", "obj", "ply")
 
@@ -205,6 +207,11 @@ def file_cases():
         cases.append(Case(f".{other} named .{t}", "misnamed", _write(f"misnamed.{t}", valid[other]),
                           EITHER if (t, other) in (("obj", "stl"), ("ply", "stl")) else REFUSED))
         cases.append(Case(f"text named .{t}", "misnamed", _write(f"words.{t}", "hello world\n" * 20)))
+    for t in OCC_TYPES:
+        rnd = bytes(_rng(len(t)).integers(0, 256, 4096, dtype=np.uint8))
+        cases += [Case(f"empty .{t}", "empty", _write(f"empty.{t}", b""), needs="OCP"),
+                  Case(f"random .{t}", "random", _write(f"random.{t}", rnd), needs="OCP"),
+                  Case(f".bpt named .{t}", "misnamed", _write(f"misnamed.{t}", valid["bpt"]), needs="OCP")]
     pts = sphere_points()
     big = 10**12
     cases += [
@@ -225,6 +232,8 @@ def file_cases():
         Case("stl with NaN", "nan", _write("nan.stl", stl_bytes(np.full((4, 3, 3), np.nan)))),
         Case("collinear patches", "degenerate", _write("line.bpt", bpt_text(
             [np.linspace([0, 0, 0], [10, 10, 10], 16).reshape(4, 4, 3), np.zeros((4, 4, 3)) + 1]))),
+        Case("patch of identical rows", "degenerate", _write("rows.bpt", bpt_text(
+            [np.repeat(np.array([[0, 0, 0], [3, 1, 2], [5, 4, 1], [9, 2, 6]], float)[None], 4, axis=0)]))),
         Case("flat patch", "degenerate", _write("flat.bpt", bpt_text([np.stack([*np.meshgrid(
             np.linspace(0, 10, 4), np.linspace(0, 10, 4), indexing="ij"), np.zeros((4, 4))], -1)]))),
         Case("one point cloud", "degenerate", _write("one.xyz", "1 2 3\n")),
@@ -372,6 +381,11 @@ def missing(case: Case) -> str:
     """Why ``case`` cannot run here ("" when it can)."""
     if case.needs == "not-root" and hasattr(os, "geteuid") and os.geteuid() == 0:
         return "root reads any file"
+    if case.needs == "OCP":
+        import importlib.util
+
+        if importlib.util.find_spec("OCP") is None:
+            return "needs the cad extra (OCP)"
     return ""
 
 

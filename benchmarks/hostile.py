@@ -5,7 +5,7 @@ quick pass), plus kill -9, SIGTERM and Ctrl-C during slicing, and prints per cla
 cases tried, clean outcomes (a refusal: exit 2, one line, nothing left; or a success where one
 is expected), tracebacks (or exit 1), hangs (past the timeout), refusals whose peak memory
 exceeded 1 GiB (memory spent before the estimate refused), runs that left files in OUT, and
-runs that wrote outside it.
+runs that wrote outside it, and the largest peak memory of a refusal.
 
     python benchmarks/hostile.py [--in-process] [--timeout 60] [--only WORD]
 """
@@ -27,7 +27,8 @@ sys.path.insert(0, str(REPO))
 
 from pointslice.testing import hostile  # noqa: E402
 
-COLUMNS = ("tried", "clean", "tracebacks", "hangs", "memory over", "files left", "outside OUT")
+COLUMNS = ("tried", "clean", "tracebacks", "hangs", "memory over", "files left", "outside OUT",
+           "peak MiB of a refusal")
 
 
 def _children(pid):
@@ -64,7 +65,10 @@ def fault_run(sig, folder: Path, timeout=60):
         time.sleep(0.05)
     time.sleep(0.5)
     kids |= _children(proc.pid)
-    proc.send_signal(sig)
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)  # Ctrl-C reaches the whole process group, workers too
+    else:
+        proc.send_signal(sig)
     try:
         _, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -106,6 +110,8 @@ def main():
             r["memory over"] += o.over_memory
             r["files left"] += bool(o.left)
             r["outside OUT"] += bool(o.outside)
+            if o.rc != 0 and o.peak_rss:
+                r["peak MiB of a refusal"] = max(r["peak MiB of a refusal"], round(o.peak_rss / 2**20))
             if not o.clean or o.over_memory:
                 bad.append((case.name, o.rc, (o.lines or [""])[-1][:160], o.peak_rss))
             print(f"[{i + 1}/{len(cases)}] {'ok ' if o.clean else 'BAD'} {o.seconds:5.1f} s "
@@ -127,7 +133,7 @@ def main():
     for group, r in rows.items():
         print(f"| {group} | " + " | ".join(str(r[c]) for c in COLUMNS) + " |")
         for c in COLUMNS:
-            total[c] += r[c]
+            total[c] = max(total[c], r[c]) if c.startswith("peak") else total[c] + r[c]
     print("| **all** | " + " | ".join(f"**{total[c]}**" for c in COLUMNS) + " |")
     for name, rc, line, rss in bad:
         print(f"not clean: {name!r} rc={rc} {line} {'' if rss is None else f'{rss / 2**20:.0f} MiB'}")

@@ -22,6 +22,10 @@ class _Parser(argparse.ArgumentParser):
     """argparse, but a bad option is one line on stderr (the usage is one --help away)."""
 
     def error(self, message):
+        # "argument --x: --x must be ..." says the name twice
+        head, sep, rest = message.partition(": ")
+        if sep and head.startswith("argument ") and rest.startswith(head.split()[-1].split("/")[-1] + " "):
+            message = rest
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
@@ -37,8 +41,7 @@ def _number(name, low=0.0, high=None, low_open=True):
         try:
             return real(name, v, low=low, high=high, low_open=low_open)
         except PointsliceError as exc:
-            # argparse names the option already
-            raise argparse.ArgumentTypeError(str(exc).removeprefix(name).lstrip()) from None
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     return parse
 
@@ -232,13 +235,15 @@ def _slice(args, made):
     finally:
         close()
     elapsed = time.perf_counter() - t0
+    if not any(layer.contours for layer in result.layers):
+        # one line: the first warning is the likely reason
+        why = result.warnings[0] if result.warnings else \
+            "is the model a closed surface, a mesh with triangles, or a dense enough cloud?"
+        raise PointsliceError(f"{result.model.source}: no contour on any of the {len(result.layers)} layers ({why})")
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     from .export.formats import ExportOptions, check, export
 
-    if not any(layer.contours for layer in result.layers):
-        raise PointsliceError(f"{result.model.source}: no contour on any of the {len(result.layers)} layers "
-                              f"(is the model a closed surface, a mesh with triangles, or a dense enough cloud?)")
     options = ExportOptions(profile, args.per_layer_svg)
     check(result, formats, options)  # a part too big for the printer writes no file at all
     try:
@@ -481,7 +486,10 @@ def main(argv=None):
     from .faults import ExitCode, Terminated, install_handlers, restore_handlers, signal_received
 
     ap = build_parser()
-    args = ap.parse_args(argv)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # a bad option (one line already printed), or --help
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     previous = install_handlers()
     try:
         with warnings.catch_warnings():

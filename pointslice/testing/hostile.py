@@ -234,6 +234,11 @@ def file_cases():
             [np.linspace([0, 0, 0], [10, 10, 10], 16).reshape(4, 4, 3), np.zeros((4, 4, 3)) + 1]))),
         Case("patch of identical rows", "degenerate", _write("rows.bpt", bpt_text(
             [np.repeat(np.array([[0, 0, 0], [3, 1, 2], [5, 4, 1], [9, 2, 6]], float)[None], 4, axis=0)]))),
+        Case("sparse random cloud", "random", _write("sparse.xyz", xyz_text(_rng(1).uniform(0, 20, (300, 3)))),
+             EITHER),
+        Case("random patches", "random", _write("patches.bpt", bpt_text(
+            [_rng(2).uniform(-10, 10, (4, 4, 3)) for _ in range(6)])), EITHER),
+        Case("--pixel-size 1e-6 --format png", "values", _slice_args("--pixel-size", "1e-6", "--format", "png")),
         Case("flat patch", "degenerate", _write("flat.bpt", bpt_text([np.stack([*np.meshgrid(
             np.linspace(0, 10, 4), np.linspace(0, 10, 4), indexing="ij"), np.zeros((4, 4))], -1)]))),
         Case("one point cloud", "degenerate", _write("one.xyz", "1 2 3\n")),

@@ -220,7 +220,7 @@ def _slice(args, made):
     if params.epsilon <= max(size[0], size[1]) and size[2] >= params.layer_height:
         work = estimate_work(model, params, bbox)
         if work.seconds > LONG_RUN_S:
-            print(f"note: {model.source}: {work.describe()}", file=sys.stderr, flush=True)
+            print(f"note: {_one_line(model.source)}: {work.describe()}", file=sys.stderr, flush=True)
     if debug_dir and not args.debug_layers:
         # a handful of layers spread over the height, chosen once the height is known
         from .api import plane_heights
@@ -241,7 +241,7 @@ def _slice(args, made):
             "is the model a closed surface, a mesh with triangles, or a dense enough cloud?"
         raise PointsliceError(f"{result.model.source}: no contour on any of the {len(result.layers)} layers ({why})")
     for w in result.warnings:
-        print(f"warning: {w}", file=sys.stderr)
+        print(f"warning: {_one_line(w)}", file=sys.stderr)
     from .export.formats import ExportOptions, check, export
 
     options = ExportOptions(profile, args.per_layer_svg)
@@ -259,7 +259,7 @@ def _slice(args, made):
     n_open = sum(not c.closed for layer in result.layers for c in layer.contours)
     empty = [layer.index for layer in result.layers if not layer.contours]
     print(
-        f"{result.model.source}: {len(result.layers)} layers, {n_contours} contours "
+        f"{_one_line(result.model.source)}: {len(result.layers)} layers, {n_contours} contours "
         f"({n_open} open), {result.n_points:,} points, {elapsed:.2f} s -> {path}"
     )
     if empty:
@@ -522,8 +522,13 @@ def main(argv=None):
             code = ExitCode.INTERNAL
     finally:
         restore_handlers(previous)
-    print(f"pointslice: {message}".replace("\n", " "), file=sys.stderr)
+    print(f"pointslice: {_one_line(message)}", file=sys.stderr)
     return int(code)
+
+
+def _one_line(text):
+    """Control characters (a newline in a file name, say) escaped: the message stays one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
 if __name__ == "__main__":

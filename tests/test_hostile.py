@@ -275,3 +275,48 @@ def test_cancel_kills_the_pool_at_once():
         slice_model("sphere", layer_height=0.5, epsilon=0.1, jobs=2, chunk_points=20_000, cancel=cancel)
     assert len(calls) == 1  # stopped at the first chunk, not after the rest ran
     assert not [k for k in _children(os.getpid()) if _alive(k)]
+
+
+@pytest.mark.parametrize("error", [
+    PermissionError(13, "Permission denied", "secret.xyz"),
+    OSError(28, "No space left on device"),
+    MemoryError(),
+])
+def test_system_errors_anywhere_are_one_line(tmp_path, capsys, monkeypatch, error):
+    """An OSError or MemoryError from deep inside (a reader, a writer) is one line, exit 2.
+
+    (Root reads any file, so the permission case is raised by hand, where a reader would.)
+    """
+    import pointslice.model.mesh as mesh
+    from pointslice.cli import main
+
+    def fail(path):
+        raise error
+
+    monkeypatch.setattr(mesh, "read_text_points", fail)
+    f = tmp_path / "secret.xyz"
+    f.write_text("1 2 3\n")
+    rc = main(["slice", str(f), "-o", str(tmp_path / "out"), *hostile.FAST])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    if isinstance(error, OSError):
+        assert error.strerror in err and (error.filename is None or error.filename in err)
+    assert not (tmp_path / "out").exists()
+
+
+def test_interrupt_inside_a_kernel_is_an_interrupt(tmp_path, capsys, monkeypatch):
+    """Ctrl-C inside compiled code surfaces as SystemError: still 'interrupted', exit 130."""
+    import pointslice.api as api
+    from pointslice import faults
+    from pointslice.cli import main
+
+    def interrupted(*args, **kwargs):
+        faults._received.append(signal.SIGINT)
+        raise SystemError("<built-in function> returned a result with an exception set")
+
+    monkeypatch.setattr(api, "slice_model", interrupted)
+    monkeypatch.setattr("pointslice.slice_model", interrupted)
+    rc = main(["slice", "sphere", "-o", str(tmp_path / "out"), *hostile.FAST])
+    err = capsys.readouterr().err
+    assert rc == 130 and err.strip() == "pointslice: interrupted"
+    assert not (tmp_path / "out").exists()

@@ -347,9 +347,10 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
     warnings = list(model.notes)
     bbox = model.bbox()
     size = bbox[1] - bbox[0]
+    name = model.source or "the model"
     if params.epsilon > max(size[0], size[1]):
         raise ParameterError(
-            f"epsilon {params.epsilon:g} mm is larger than the model ({size[0]:.3g} x {size[1]:.3g} mm)"
+            f"epsilon {params.epsilon:g} mm is larger than {name} ({size[0]:.3g} x {size[1]:.3g} mm)"
         )
     if model.points is not None:
         from .model.mesh import cloud_spacing
@@ -366,7 +367,7 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
     z = plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height)
     if len(z) == 0:
         raise ParameterError(
-            f"layer-height {params.layer_height:g} mm is larger than the model's height "
+            f"layer-height {params.layer_height:g} mm is larger than the height of {name}, "
             f"{size[2]:.3g} mm: no layer to slice"
         )
     plan = plan_sampling(model, params.spacing)

@@ -39,6 +39,11 @@ def test_hostile_case(case, tmp_path):
         assert len(o.lines) == 1, o.stderr
         assert o.lines[0].startswith("pointslice"), o.stderr
         assert not o.left, f"left in OUT: {o.left}"
+        if case.group in hostile.FILE_GROUPS and o.inputs:
+            from pointslice.cli import _one_line
+
+            # the line names the file (escaped where its name holds control characters)
+            assert any(_one_line(n) in o.lines[0] for n in o.inputs), (o.inputs, o.lines[0])
 
 
 def test_refusals_name_what_is_wrong(tmp_path):

@@ -66,8 +66,13 @@ def read_mesh(path: Path) -> Model:
         _check_ply(path, size)
     try:
         loaded = trimesh.load(str(path), force="mesh" if path.suffix.lower() != ".ply" else None)
-    except (OSError, MemoryError):
+    except MemoryError:
         raise
+    except OSError as exc:
+        if exc.errno is not None and exc.filename is not None:
+            raise  # the system's own (permission denied, an I/O error): the CLI names the file
+        # trimesh's own "file not found" for a reference inside the file (a .gltf buffer, say)
+        raise ModelError(f"{path}: not a readable mesh ({type(exc).__name__}: {_first_line(exc)})") from None
     except ImportError:
         # trimesh guesses the encoding of text that is not UTF-8 with an optional package
         raise ModelError(f"{path}: not a readable mesh (binary data where text was expected)") from None

@@ -21,6 +21,9 @@ import numpy as np
 #: Slicing options that keep every case fast (a small model, few layers, one process).
 FAST = ["--layer-height", "1", "--epsilon", "0.2", "--jobs", "1"]
 
+#: Classes of broken files: a refusal names the file.
+FILE_GROUPS = ("empty", "random", "truncated", "misnamed", "header", "nan", "degenerate", "names")
+
 #: Accepted outcome of a case.
 REFUSED = (2,)
 EITHER = (0, 2)  # e.g. a truncated text cloud is still a (smaller) valid cloud
@@ -171,6 +174,8 @@ def _valid_files():
 
 #: Reader types every file class is tried on.
 TYPES = ("bpt", "xyz", "pcd", "vtk", "stl", "obj", "ply", "3mf", "las")
+#: The other extensions read (tried empty, random and as plain words).
+EXTRA_TYPES = ("off", "glb", "gltf", "csv", "txt", "pts", "laz", "3dm")
 #: OpenCascade's types (their truncation is the occ reader's own test).
 OCC_TYPES = ("step", "igs", "brep")
 #: Types whose truncation may still leave a valid (smaller) model.
@@ -207,6 +212,11 @@ def file_cases():
         cases.append(Case(f".{other} named .{t}", "misnamed", _write(f"misnamed.{t}", valid[other]),
                           EITHER if (t, other) in (("obj", "stl"), ("ply", "stl")) else REFUSED))
         cases.append(Case(f"text named .{t}", "misnamed", _write(f"words.{t}", "hello world\n" * 20)))
+    for t in EXTRA_TYPES:
+        rnd = bytes(_rng(len(t) + 7).integers(0, 256, 4096, dtype=np.uint8))
+        cases += [Case(f"empty .{t}", "empty", _write(f"empty.{t}", b"")),
+                  Case(f"random .{t}", "random", _write(f"random.{t}", rnd)),
+                  Case(f"text named .{t}", "misnamed", _write(f"words.{t}", "hello world\n" * 20))]
     for t in OCC_TYPES:
         rnd = bytes(_rng(len(t)).integers(0, 256, 4096, dtype=np.uint8))
         cases += [Case(f"empty .{t}", "empty", _write(f"empty.{t}", b""), needs="OCP"),
@@ -442,6 +452,7 @@ class Outcome:
     left: tuple = ()  # files in OUT after a refusal
     outside: tuple = ()  # paths written outside OUT
     hang: bool = False
+    inputs: tuple = ()  # names of the files the case wrote
 
     @property
     def traceback(self):
@@ -480,6 +491,7 @@ def run_case(case: Case, folder: Path, in_process=True, timeout=60):
     for p in (inputs, cwd):
         p.mkdir(parents=True, exist_ok=True)
     args = argv(case.make(inputs), out)
+    written = tuple(p.name for p in inputs.iterdir())
     before = snapshot(folder)
     t0 = time.perf_counter()
     rc, err, hang, rss = None, "", False, None
@@ -538,4 +550,4 @@ def run_case(case: Case, folder: Path, in_process=True, timeout=60):
     new = sorted(after - before)
     outside = tuple(p for p in new if not (p == "out" or p.startswith("out" + os.sep)))
     left = tuple(str(p.relative_to(out)) for p in out.rglob("*")) if (out.exists() and rc != 0) else ()
-    return Outcome(case, rc, err, seconds, rss, left, outside, hang)
+    return Outcome(case, rc, err, seconds, rss, left, outside, hang, written)

@@ -350,7 +350,7 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
     name = model.source or "the model"
     if params.epsilon > max(size[0], size[1]):
         raise ParameterError(
-            f"epsilon {params.epsilon:g} mm is larger than {name} ({size[0]:.3g} x {size[1]:.3g} mm)"
+            f"epsilon {params.epsilon:g} mm is larger than the model, {name} ({size[0]:.3g} x {size[1]:.3g} mm)"
         )
     if model.points is not None:
         from .model.mesh import cloud_spacing

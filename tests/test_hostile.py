@@ -325,3 +325,20 @@ def test_interrupt_inside_a_kernel_is_an_interrupt(tmp_path, capsys, monkeypatch
     err = capsys.readouterr().err
     assert rc == 130 and err.strip() == "pointslice: interrupted"
     assert not (tmp_path / "out").exists()
+
+
+def test_compressed_pcd_read_and_corrupt_stream_refused(tmp_path):
+    from pointslice.model.mesh import read_pcd
+
+    pts = hostile.sphere_points(200)
+    good = tmp_path / "good.pcd"
+    good.write_bytes(hostile.pcd_bytes(pts, "binary_compressed"))
+    assert np.array_equal(read_pcd(good), pts.astype(np.float32).astype(np.float64))
+    # a back reference (control byte 0x20) to before the start of the output
+    data = bytearray(good.read_bytes())
+    start = data.index(b"binary_compressed\n") + len(b"binary_compressed\n") + 8
+    data[start:start + 2] = b"\x20\x05"
+    bad = tmp_path / "bad.pcd"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(ModelError, match="bad.pcd.*corrupt"):
+        read_pcd(bad)

@@ -14,6 +14,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from ..errors import MissingExtraError, ModelError, require
 from .model import Model
@@ -161,37 +162,53 @@ def _first_line(exc, limit=200):
     return text[0][:limit] if text else ""
 
 
-def _lzf_decompress(data: bytes, size: int) -> bytes:
-    """LZF (liblzf) decompression, as PCD's binary_compressed uses it."""
-    out = bytearray(size)
+@njit(cache=True)
+def _lzf_kernel(src, out):
+    """LZF decoding into ``out``; returns the bytes written, or -1 where the stream is corrupt
+    (a reference before the start, a run past either end)."""
     i = o = 0
-    n = len(data)
+    n, size = len(src), len(out)
     while i < n:
-        ctrl = data[i]
+        ctrl = src[i]
         i += 1
         if ctrl < 32:  # literal run of ctrl + 1 bytes
             length = ctrl + 1
-            out[o : o + length] = data[i : i + length]
+            if i + length > n or o + length > size:
+                return -1
+            out[o : o + length] = src[i : i + length]
             i += length
             o += length
         else:  # back reference
             length = ctrl >> 5
             ref = o - ((ctrl & 0x1F) << 8) - 1
             if length == 7:
-                length += data[i]
+                if i >= n:
+                    return -1
+                length += src[i]
                 i += 1
-            ref -= data[i]
+            if i >= n:
+                return -1
+            ref -= src[i]
             i += 1
             length += 2
-            if ref < 0:
-                raise ValueError("corrupt LZF data")
+            if ref < 0 or o + length > size:
+                return -1
             for _ in range(length):  # may overlap itself: byte by byte
                 out[o] = out[ref]
                 o += 1
                 ref += 1
-    if o != size:
-        raise ValueError(f"LZF data decompressed to {o} bytes, header says {size}")
-    return bytes(out)
+    return o
+
+
+def _lzf_decompress(data: bytes, size: int) -> bytes:
+    """LZF (liblzf) decompression, as PCD's binary_compressed uses it."""
+    out = np.empty(size, np.uint8)
+    got = _lzf_kernel(np.frombuffer(data, np.uint8), out)
+    if got < 0:
+        raise ValueError("corrupt LZF data")
+    if got != size:
+        raise ValueError(f"LZF data decompressed to {got} bytes, header says {size}")
+    return out.tobytes()
 
 
 _PCD_TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "<i1", ("I", 2): "<i2", ("I", 4): "<i4",

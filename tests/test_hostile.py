@@ -145,16 +145,31 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-SETTINGS = settings(max_examples=12, deadline=None, derandomize=True, database=None,
+SETTINGS = settings(max_examples=16, deadline=None, derandomize=True, database=None,
                     suppress_health_check=list(HealthCheck))
 
 
+def _net(rng, degree, kind):
+    """A random (degree + 1)^2 control net, possibly degenerate."""
+    n = degree + 1
+    if kind == "collinear":
+        t = rng.uniform(0, 1, (n, n, 1))
+        return rng.uniform(-10, 10, 3) + t * rng.uniform(-10, 10, 3)
+    if kind == "rows":  # every row the same curve: zero area
+        return np.repeat(rng.uniform(-10, 10, (1, n, 3)), n, axis=0)
+    if kind == "flat":  # in one horizontal plane
+        net = rng.uniform(-10, 10, (n, n, 3))
+        net[..., 2] = 1.0
+        return net
+    return rng.uniform(-10, 10, (n, n, 3))
+
+
 @SETTINGS
-@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.sampled_from([1, 2, 3]))
-def test_random_patches_never_crash(seed, n_patches, degree):
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.sampled_from([1, 2, 3]),
+       st.lists(st.sampled_from(["random", "collinear", "rows", "flat"]), min_size=4, max_size=4))
+def test_random_patches_never_crash(seed, n_patches, degree, kinds):
     rng = np.random.default_rng(seed)
-    surfaces = [Surface.bezier(rng.uniform(-10, 10, (degree + 1, degree + 1, 3)), name=f"r{i}")
-                for i in range(n_patches)]
+    surfaces = [Surface.bezier(_net(rng, degree, kinds[i]), name=f"r{i}") for i in range(n_patches)]
     try:
         res = slice_model(Model(surfaces, source="random"), layer_height=1.0, epsilon=0.25, jobs=1)
     except PointsliceError:
@@ -162,6 +177,8 @@ def test_random_patches_never_crash(seed, n_patches, degree):
     for layer in res.layers:
         for c in layer.contours:
             assert np.all(np.isfinite(c.control_points))
+            if c.closed:  # no zero-size closed contour (all-collinear patches made them)
+                assert np.ptp(c.sample(64), axis=0).max() > 0
 
 
 @SETTINGS

@@ -25,7 +25,8 @@ import numpy as np
 
 from ..export.regions import layer_polygons, polyline, roles
 from ..fitting import fit_chain
-from .layer import Layer, _gap, _short_runs, slice_layer
+from .gaps import contour_ends, true_gaps
+from .layer import Layer, _short_runs, slice_layer
 
 #: bodies whose points come this close (eps) share cells or their neighbours: sliced apart
 NEAR = 3.0
@@ -187,7 +188,7 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
                  and (inner.is_empty or not inner.contains(shapely.LineString(c.sample(spacing=eps))))]
     dropped = sum(p.dropped for p in parts) + sum(not c.closed for p in parts for c in p.contours) - len(kept_open)
     contours += kept_open
-    layer = Layer(index, float(z), tuple(contours), n_points, tuple(_gap(c) for c in kept_open),
+    layer = Layer(index, float(z), tuple(contours), n_points, true_gaps([contour_ends(c) for c in kept_open]),
                   sum(p.closed_gaps for p in parts), dropped, sum(p.spikes for p in parts))
     return replace(layer, roles=tuple(roles(layer, tol)))
 

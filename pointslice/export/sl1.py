@@ -1,0 +1,86 @@
+"""Prusa SL1 archives: config.ini, prusaslicer.ini, one PNG mask per layer, a thumbnail."""
+
+from __future__ import annotations
+
+import io
+import re
+import zipfile
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError
+from .atomic import atomic_write
+from .raster import png_bytes, rasterise
+
+
+def display_fit(result, profile, pixel):
+    b = result.bbox
+    w, h = b[1, 0] - b[0, 0], b[1, 1] - b[0, 1]
+    dw, dh = profile.display_size
+    if w > dw or h > dh:
+        raise ParameterError(
+            f"the part ({w:.2f} x {h:.2f} mm) does not fit the {profile.name} display ({dw:.2f} x {dh:.2f} mm): "
+            f"{max(w - dw, 0):.2f} mm too wide, {max(h - dh, 0):.2f} mm too deep"
+        )
+    npx = profile.display_pixels
+    # centre the part on the display
+    origin = ((b[0, 0] + b[1, 0]) / 2 - npx[0] * pixel / 2, (b[0, 1] + b[1, 1]) / 2 - npx[1] * pixel / 2)
+    return origin, (npx[1], npx[0])
+
+
+def write_sl1(result, outdir, options):
+    prof = options.profile
+    pixel = prof.display_size[0] / prof.display_pixels[0]
+    origin, shape = display_fit(result, prof, pixel)
+    job = re.sub(r"[^A-Za-z0-9_-]+", "_", Path(result.model.source).stem).strip("_") or "part"
+    n = len(result.layers)
+    lam = result.params.layer_height
+    area = 0.0
+    path = Path(outdir) / f"{job}.sl1"
+    with atomic_write(path, "wb") as fh:
+        with zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as z:
+            for k, layer in enumerate(result.layers):
+                mask = rasterise(result, layer, pixel, origin, shape)
+                area += (mask > 127).sum() * pixel * pixel
+                z.writestr(f"{job}{k:05d}.png", png_bytes(mask))
+            used_ml = area * lam / 1000.0
+            print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n
+            z.writestr("config.ini", "\n".join([
+                "action = print", f"jobDir = {job}", f"expTime = {prof.exposure_time:g}",
+                f"expTimeFirst = {prof.exposure_time_first:g}", "fileCreationTimestamp = " + date.today().isoformat(),
+                f"layerHeight = {lam:g}", "materialName = generic", f"numFade = {prof.fade_layers}",
+                f"numFast = {n}", "numSlow = 0", f"printProfile = {prof.name}", "printerModel = SL1",
+                "printerProfile = pointslice", "printerVariant = default", "prusaSlicerVersion = pointslice",
+                f"printTime = {print_time:.1f}", f"usedMaterial = {used_ml:.4f}", "",
+            ]))
+            z.writestr("prusaslicer.ini", "\n".join([
+                f"display_pixels_x = {prof.display_pixels[0]}", f"display_pixels_y = {prof.display_pixels[1]}",
+                f"display_width = {prof.display_size[0]:g}", f"display_height = {prof.display_size[1]:g}",
+                f"layer_height = {lam:g}", f"exposure_time = {prof.exposure_time:g}",
+                f"initial_exposure_time = {prof.exposure_time_first:g}", "printer_technology = SLA", "",
+            ]))
+            thumb = _thumbnail(result, 400, 400)
+            z.writestr("thumbnail/thumbnail400x400.png", thumb)
+    return [path]
+
+
+def _thumbnail(result, w, h):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
+    ax = fig.add_subplot(projection="3d")
+    step = max(1, len(result.layers) // 40)
+    for layer in result.layers[::step]:
+        for c in layer.contours:
+            p = c.sample(spacing=result.params.epsilon * 20)
+            ax.plot(p[:, 0], p[:, 1], np.full(len(p), layer.z), lw=0.6, color="tab:orange")
+    ax.set_axis_off()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()

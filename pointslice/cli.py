@@ -71,7 +71,6 @@ def _progress_bar(total_hint=None):
 
 def cmd_slice(args):
     from . import slice_model
-    from .export import write_layers_json
     from .params import SliceParams
 
     outdir = Path(args.output)
@@ -80,21 +79,27 @@ def cmd_slice(args):
     from .export.profiles import load_profile
 
     formats = parse_formats(args.format) if args.format else []
-    profile = load_profile(args.profile)
-    if args.pixel_size is not None or args.extrusion_width is not None:
-        from dataclasses import replace
+    from .export.profiles import with_overrides
+    from .model import load_model
 
-        profile = replace(profile, **{k: v for k, v in (("pixel_size", args.pixel_size),
-                                                        ("extrusion_width", args.extrusion_width)) if v is not None})
+    profile = with_overrides(load_profile(args.profile), pixel_size=args.pixel_size,
+                             extrusion_width=args.extrusion_width)
+    # the profile's layer height and eps unless the command line gives them
+    args.layer_height = profile.layer_height if args.layer_height is None else args.layer_height
+    args.epsilon = profile.epsilon if args.epsilon is None else args.epsilon
+    model = load_model(args.model, scale=args.scale, center=args.center, units=args.units)
     if args.epsilon == "auto":
         from .api import cloud_epsilon
-        from .model import load_model
 
-        m = load_model(args.model, scale=args.scale, units=args.units)
-        if m.points is None:
+        if model.points is None:
             raise PointsliceError("--epsilon auto is for point clouds; give eps in mm for surfaces and meshes")
-        args.epsilon = float(f"{cloud_epsilon(m.points):.3g}")
+        args.epsilon = float(f"{cloud_epsilon(model.points):.3g}")
         print(f"epsilon auto: {args.epsilon:g} mm from the cloud's point spacing")
+    from .export.formats import ExportOptions, check, write_outputs
+
+    options = ExportOptions(profile, args.per_layer_svg, center_on_bed=not args.no_center)
+    # every output check needs only the model's box: refuse before the slicing, not after it
+    check(model.bbox(), formats, options, args.layer_height)
     debug_dir = Path(args.debug) if args.debug else None
     if debug_dir:
         _check_writable(debug_dir)
@@ -114,29 +119,27 @@ def cmd_slice(args):
         # a handful of layers spread over the height, chosen once the height is known
         from .api import prepare
 
-        _, _, _, bbox, z, _ = prepare(args.model, params, args.scale, args.center, args.units)
+        _, _, _, bbox, z, _ = prepare(model, params)
         picks = sorted({int(round(f * (len(z) - 1))) for f in (0.05, 0.25, 0.5, 0.75, 0.95)})
         params = SliceParams(**{**params.__dict__, "debug_layers": tuple(picks)})
     update, close = _progress_bar()
     t0 = time.perf_counter()
     try:
-        result = slice_model(args.model, params=params, scale=args.scale, center=args.center,
-                             units=args.units, progress=update)
+        result = slice_model(model, params=params, progress=update)
     finally:
         close()
     elapsed = time.perf_counter() - t0
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    from .export.formats import ExportOptions, check, export
-
-    options = ExportOptions(profile, args.per_layer_svg)
-    check(result, formats, options)  # a part too big for the printer writes no file at all
-    path = write_layers_json(result, outdir / "layers.json")
-    if formats:
-        written = export(result, outdir, formats, options)
-        for name, paths in written.items():
-            shown = paths[0] if len(paths) == 1 else f"{len(paths)} files in {paths[0].parent}"
-            print(f"{name}: {shown}")
+    written, removed = write_outputs(result, outdir, formats, options)
+    path = written["json"][0]
+    for name in formats:
+        paths = written[name]
+        shown = paths[0] if len(paths) == 1 else f"{len(paths)} files in {paths[0].parent}"
+        print(f"{name}: {shown}")
+    if removed:
+        print(f"removed {len(removed)} file(s) an earlier run left in {outdir} ({', '.join(removed[:3])}"
+              f"{' ...' if len(removed) > 3 else ''})")
     n_contours = sum(len(layer.contours) for layer in result.layers)
     n_open = sum(not c.closed for layer in result.layers for c in layer.contours)
     empty = [layer.index for layer in result.layers if not layer.contours]
@@ -302,9 +305,10 @@ def build_parser():
     s.add_argument("model", nargs="?", default="teapot",
                    help="built-in name (teapot, sphere, torus, cylinder) or file (.bpt, .step, .iges, .brep); default teapot")
     s.add_argument("-o", "--output", default="out", help="output folder (default: out)")
-    s.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1, help="lambda, mm (default 0.1)")
-    s.add_argument("--epsilon", type=_epsilon, default=0.05,
-                   help="eps, the printer's addressability, mm (default 0.05); 'auto' for a point cloud")
+    s.add_argument("--layer-height", type=_positive("--layer-height"), default=None,
+                   help="lambda, mm (default: the profile's, 0.1 for generic-fdm)")
+    s.add_argument("--epsilon", type=_epsilon, default=None,
+                   help="eps, the printer's addressability, mm (default: the profile's, 0.05); 'auto' for a point cloud")
     s.add_argument("--density", type=_positive("--density"), default=0.7,
                    help="sample spacing as a fraction of eps, below 1 (default 0.7)")
     s.add_argument("--refine", default="plane", choices=["plane", "none"],
@@ -319,6 +323,8 @@ def build_parser():
     s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")
+    s.add_argument("--no-center", action="store_true",
+                   help="G-code: keep the model's x, y instead of moving the part to the bed centre")
     s.add_argument("--units", choices=UNIT_NAMES,
                    help="unit of the file's coordinates, overriding the file's own")
     s.add_argument("--format", metavar="A,B,...",

@@ -178,19 +178,24 @@ def parse_gcode(text):
 
 
 def test_gcode_perimeters_and_infill(island, tmp_path):
-    prof = Profile(extrusion_width=0.45, perimeters=2, infill_density=0.3)
+    # 1 mm slices: a 1.2 mm bead from a 0.8 mm nozzle, and a first layer as thick as the others
+    prof = Profile(nozzle_diameter=0.8, extrusion_width=1.2, first_layer_height=1.0, perimeters=2,
+                   infill_density=0.3, bottom_solid_layers=0, top_solid_layers=0)
     (path,) = export(island, tmp_path, ["gcode"], ExportOptions(prof))["gcode"]
     text = path.read_text()
     assert ";LAYER_CHANGE" in text and ";TYPE:External perimeter" in text
     layers = parse_gcode(text)
     assert len(layers) == len(island.layers)
+    # the part's box centre moves to the bed centre
+    b = island.bbox
+    shift = np.array(prof.bed_centre) - (b[0, :2] + b[1, :2]) / 2
     for (z, moves), layer in zip(layers.items(), island.layers):
-        assert abs(z - layer.z) < 1e-4
-        region = layer_polygons(layer, EPS / 20)
-        inset = region.buffer(-0.45 / 2)
+        assert abs(z - (layer.z + 0.5)) < 1e-4  # the nozzle at the top of the slice's slab
+        region = shapely.affinity.translate(layer_polygons(layer, EPS / 20), *shift)
+        inset = region.buffer(-1.2 / 2)
         ext = np.array([(m[3], m[4]) for m in moves if m[0] == "External perimeter"])
         d = shapely.distance(inset.boundary, shapely.points(ext))
-        assert d.max() < EPS  # the outer wall runs along the contour inset by half a width
+        assert d.max() < 3 * EPS / 10  # the outer wall runs along the contour inset by half a width
         ends = shapely.points(np.array([(m[3], m[4]) for m in moves]))
         assert shapely.contains(region.buffer(1e-6), ends).all()  # no extrusion outside the layer
         assert any(m[0] == "Internal infill" for m in moves)

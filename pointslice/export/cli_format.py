@@ -10,6 +10,7 @@ import numpy as np
 
 from .atomic import atomic_write
 from .common import rings
+from .text import safe_text
 
 CLI_DIR = {"hole": 0, "outer": 1, "open": 2}  # 0 clockwise, 1 counter-clockwise, 2 open
 
@@ -21,7 +22,7 @@ def _cli_header(result, binary):
         f"$${'BINARY' if binary else 'ASCII'}\n"
         "$$UNITS/1.000000\n"
         "$$VERSION/200\n"
-        f"$$LABEL/1,{Path(result.model.source).stem or 'part'}\n"
+        f"$$LABEL/1,{safe_text(Path(result.model.source).stem, ascii_only=True) or 'part'}\n"
         f"$$DATE/{date.today().strftime('%d%m%y')}\n"
         f"$$DIMENSION/{b[0, 0]:.6f},{b[0, 1]:.6f},{b[0, 2]:.6f},{b[1, 0]:.6f},{b[1, 1]:.6f},{b[1, 2]:.6f}\n"
         f"$$LAYERS/{len(result.layers)}\n"

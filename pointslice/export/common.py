@@ -11,8 +11,20 @@ from .regions import layer_rings
 
 @dataclass(frozen=True)
 class ExportOptions:
+    """What the exporters need besides the slices.
+
+    Attributes
+    ----------
+    profile : Profile
+    per_layer_svg : bool
+        Also one SVG per layer.
+    center_on_bed : bool
+        G-code: move the part to the profile's bed centre (False keeps the model's x, y).
+    """
+
     profile: Profile
     per_layer_svg: bool = False
+    center_on_bed: bool = True
 
 
 def rings(result, layer):

@@ -3,21 +3,27 @@
 One module per format (``cli_format``, ``svg``, ``dxf``, ``raster``, ``sl1``, ``gcode`` with
 ``toolpath``, ``rhino``). Every exporter writes atomically (a temporary file, then a rename) and
 samples B-splines to polylines within ``eps / 20`` where the format has no splines.
+:func:`write_outputs` writes a whole consistent set (``layers.json``, the formats, then
+``manifest.json``).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..errors import ParameterError
+from . import outputs
 from .cli_format import write_cli, write_cli_binary
 from .common import ExportOptions, check_positive
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
+from .layers_json import write_layers_json
 from .raster import rasterise, write_png
 from .rhino import write_3dm
 from .sl1 import display_fit, write_sl1
 from .svg import write_svg
 
-__all__ = ["EXPORTERS", "ExportOptions", "check", "export", "parse_formats", "rasterise"]
+__all__ = ["EXPORTERS", "ExportOptions", "check", "export", "parse_formats", "rasterise", "write_outputs"]
 
 EXPORTERS = {
     "json": None,  # layers.json, always written
@@ -33,30 +39,64 @@ EXPORTERS = {
 
 
 def parse_formats(text):
+    """Format names from ``a,b,...`` (``all`` for every one); an unknown name is refused,
+    next to ``all`` too."""
     names = [t.strip().lower() for t in str(text).split(",") if t.strip()]
+    bad = [n for n in names if n not in EXPORTERS and n != "all"]
+    if bad:
+        shown = ", ".join(repr(n[:40]) if not n.isprintable() or len(n) > 40 else n for n in bad)
+        raise ParameterError(f"--format: unknown {shown}; valid: {', '.join(EXPORTERS)}, all")
     if "all" in names:
         return [n for n in EXPORTERS if n != "json"]
-    bad = [n for n in names if n not in EXPORTERS]
-    if bad:
-        raise ParameterError(f"--format: unknown {', '.join(bad)}; valid: {', '.join(EXPORTERS)}, all")
-    return [n for n in names if n != "json"]
+    return list(dict.fromkeys(n for n in names if n != "json"))
 
 
-def check(result, formats, options):
-    """Refuse, before anything is written, what an exporter would refuse half-way."""
+def check(bbox, formats, options, layer_height=None):
+    """Refuse, before anything is written (and before slicing: only the model's box is
+    needed), what an exporter would refuse half-way.
+
+    Parameters
+    ----------
+    bbox : (2, 3) array or SliceResult
+    """
+    bbox = getattr(bbox, "bbox", bbox)
     prof = options.profile
     if "sl1" in formats:
-        display_fit(result, prof, prof.display_size[0] / prof.display_pixels[0])
+        display_fit(bbox, prof, prof.display_size[0] / prof.display_pixels[0])
     if "png" in formats:
         check_positive("pixel-size", prof.pixel_size)
     if "gcode" in formats:
-        check_build_volume(result, prof)
+        check_build_volume(bbox, prof, options.center_on_bed, layer_height)
 
 
 def export(result, outdir, formats, options):
     """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing."""
-    check(result, formats, options)
+    check(result.bbox, formats, options, result.params.layer_height)
     out = {}
     for name in formats:
         out[name] = EXPORTERS[name](result, outdir, options)
     return out
+
+
+def write_outputs(result, outdir, formats, options, parameters=None):
+    """The whole output set of a run into ``outdir``: ``layers.json``, every format, the
+    removal of what an earlier run wrote and this one did not, and ``manifest.json`` last.
+
+    Returns
+    -------
+    written : dict
+        {"json": [path], format: [paths], ..., "manifest": [path]}
+    removed : list of str
+        Stale files removed (relative to ``outdir``).
+    """
+    outdir = Path(outdir)
+    check(result.bbox, formats, options, result.params.layer_height)
+    previous = outputs.begin(outdir)
+    written = {"json": [write_layers_json(result, outdir / "layers.json")]}
+    written.update(export(result, outdir, formats, options))
+    params = outputs.run_parameters(result, formats, options)
+    if parameters:
+        params.update(parameters)
+    manifest, removed = outputs.finish(outdir, [p for paths in written.values() for p in paths], params, previous)
+    written["manifest"] = [manifest]
+    return written, removed

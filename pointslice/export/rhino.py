@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import ParameterError, require
+from ..errors import PointsliceError, require
+from .atomic import atomic_path
 
 
 def write_3dm(result, outdir, options):
@@ -26,8 +27,7 @@ def write_3dm(result, outdir, options):
             attr.LayerIndex = index
             f.Objects.AddCurve(curve, attr)
     path = Path(outdir) / "layers.3dm"
-    tmp = path.with_name(f".{path.name}.tmp")
-    if not f.Write(str(tmp), 7):
-        raise ParameterError(f"{path}: rhino3dm could not write the file")
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        if not f.Write(str(tmp), 7):
+            raise PointsliceError(f"{path}: rhino3dm could not write the file")
     return [path]

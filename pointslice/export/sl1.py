@@ -13,15 +13,18 @@ import numpy as np
 from ..errors import ParameterError
 from .atomic import atomic_write
 from .raster import png_bytes, rasterise
+from .text import safe_text
 
 
-def display_fit(result, profile, pixel):
-    b = result.bbox
+def display_fit(bbox, profile, pixel):
+    """Refuse a part wider than the display; returns the origin (mm) of the image's corner
+    pixel, the part centred, and the image's (rows, columns)."""
+    b = np.asarray(getattr(bbox, "bbox", bbox), float)
     w, h = b[1, 0] - b[0, 0], b[1, 1] - b[0, 1]
     dw, dh = profile.display_size
     if w > dw or h > dh:
         raise ParameterError(
-            f"the part ({w:.2f} x {h:.2f} mm) does not fit the {profile.name} display ({dw:.2f} x {dh:.2f} mm): "
+            f"the part ({w:.2f} x {h:.2f} mm) does not fit the {safe_text(profile.name)} display ({dw:.2f} x {dh:.2f} mm): "
             f"{max(w - dw, 0):.2f} mm too wide, {max(h - dh, 0):.2f} mm too deep"
         )
     npx = profile.display_pixels
@@ -30,11 +33,16 @@ def display_fit(result, profile, pixel):
     return origin, (npx[1], npx[0])
 
 
+def job_name(result):
+    """The archive's and the masks' base name: the model's, in [A-Za-z0-9_-], at most 64."""
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", Path(result.model.source).stem).strip("_")[:64] or "part"
+
+
 def write_sl1(result, outdir, options):
     prof = options.profile
     pixel = prof.display_size[0] / prof.display_pixels[0]
-    origin, shape = display_fit(result, prof, pixel)
-    job = re.sub(r"[^A-Za-z0-9_-]+", "_", Path(result.model.source).stem).strip("_") or "part"
+    origin, shape = display_fit(result.bbox, prof, pixel)
+    job = job_name(result)
     n = len(result.layers)
     lam = result.params.layer_height
     area = 0.0
@@ -51,7 +59,8 @@ def write_sl1(result, outdir, options):
                 "action = print", f"jobDir = {job}", f"expTime = {prof.exposure_time:g}",
                 f"expTimeFirst = {prof.exposure_time_first:g}", "fileCreationTimestamp = " + date.today().isoformat(),
                 f"layerHeight = {lam:g}", "materialName = generic", f"numFade = {prof.fade_layers}",
-                f"numFast = {n}", "numSlow = 0", f"printProfile = {prof.name}", "printerModel = SL1",
+                f"numFast = {n}", "numSlow = 0", f"printProfile = {safe_text(prof.name)}",
+                f"printerModel = {safe_text(prof.printer_model)}",
                 "printerProfile = pointslice", "printerVariant = default", "prusaSlicerVersion = pointslice",
                 f"printTime = {print_time:.1f}", f"usedMaterial = {used_ml:.4f}", "",
             ]))

@@ -1,8 +1,39 @@
-"""FDM tool paths of a layer's region: perimeters (polygon offsets) and rectilinear infill."""
+"""FDM tool paths of a layer's region: perimeters (polygon offsets), solid skins, rectilinear
+infill, and the order the nozzle visits them in."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+
+class Kind:
+    """The ``;TYPE:`` names PrusaSlicer's G-code viewer knows."""
+
+    EXTERNAL = "External perimeter"
+    PERIMETER = "Perimeter"
+    SOLID = "Solid infill"
+    TOP = "Top solid infill"
+    SPARSE = "Internal infill"
+
+
+@dataclass(frozen=True, eq=False)
+class ToolPath:
+    """One extruded path.
+
+    Attributes
+    ----------
+    points : (k, 2) float64
+        Open paths as drawn; closed loops without the repeated first point.
+    kind : str
+        One of :class:`Kind`.
+    closed : bool
+    """
+
+    points: np.ndarray
+    kind: str
+    closed: bool
 
 
 def rings_of(geom):
@@ -11,11 +42,24 @@ def rings_of(geom):
 
     out = []
     for poly in getattr(geom, "geoms", [geom]):
-        if poly.is_empty or not isinstance(poly, shapely.Polygon):
+        if poly.is_empty:
+            continue
+        if not isinstance(poly, shapely.Polygon):
+            out.extend(rings_of(poly) if hasattr(poly, "geoms") else [])
             continue
         out.append(np.asarray(poly.exterior.coords))
         out.extend(np.asarray(r.coords) for r in poly.interiors)
     return out
+
+
+def polygons_only(geom):
+    """The polygonal part of a shapely result (a difference can leave lines and points)."""
+    import shapely
+
+    parts = [g for g in shapely.get_parts(geom) if isinstance(g, shapely.Polygon) and not g.is_empty]
+    if not parts:
+        return shapely.MultiPolygon()
+    return parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
 
 
 def infill_lines(region, spacing, angle):
@@ -30,8 +74,90 @@ def infill_lines(region, spacing, angle):
     lines = shapely.MultiLineString([[(x0 - 1, y), (x1 + 1, y)] for y in ys])
     clipped = shapely.affinity.rotate(rot.intersection(lines), angle, origin=(0, 0))
     segs = []
-    for g in getattr(clipped, "geoms", [clipped]):
+    for g in shapely.get_parts(clipped):
         if isinstance(g, shapely.LineString) and not g.is_empty:
             segs.append(np.asarray(g.coords))
     # serpentine order: every other line reversed, so the head does not fly back each time
     return [s if k % 2 == 0 else s[::-1] for k, s in enumerate(segs)]
+
+
+def perimeters(region, width, count):
+    """Wall loops, outermost first: the region inset by width/2, then by one width more each.
+
+    Returns
+    -------
+    loops : list of ToolPath
+    core : shapely geometry
+        What the walls leave for the infill (the region inset by ``count`` widths; by half a
+        width when there are no walls, so the beads stay inside the region).
+    """
+    loops = []
+    for p in range(count):
+        inset = region.buffer(-(width / 2 + p * width), join_style="mitre", mitre_limit=2.0)
+        kind = Kind.EXTERNAL if p == 0 else Kind.PERIMETER
+        loops += [ToolPath(r[:-1], kind, True) for r in rings_of(inset) if len(r) > 3]
+    core = region.buffer(-(count * width if count else width / 2), join_style="mitre", mitre_limit=2.0)
+    return loops, core
+
+
+def solid_part(core, covers, width):
+    """The part of ``core`` that needs solid infill: where some of the layers within the skin
+    count below or above does not cover it (``covers`` holds those layers' regions, or None
+    where the part ends within the count, so that everything is solid).
+
+    The solid part is grown by one width into the sparse part, so the skin is anchored, and
+    slivers thinner than a bead are dropped.
+    """
+    import shapely
+
+    if core.is_empty:
+        return core
+    if any(c is None for c in covers):
+        return core
+    cover = shapely.intersection_all(covers) if covers else core
+    bare = polygons_only(core.difference(cover))
+    # an opening by half a width removes the slivers a bead could not fill
+    bare = bare.buffer(-width / 2, join_style="mitre").buffer(width / 2 + width, join_style="mitre")
+    return polygons_only(bare.intersection(core))
+
+
+def order_paths(paths, start):
+    """Nearest-neighbour order: from ``start``, always the path whose entry is closest; a
+    loop may be entered at any vertex, an open path from either end.
+
+    Returns
+    -------
+    ordered : list of ToolPath
+        Loops rotated to their entry vertex, open paths reversed where entered at the end.
+    end : (2,) float64
+        Where the last path ends.
+    """
+    if not paths:
+        return [], np.asarray(start, float)
+    entries, owner, which = [], [], []
+    for i, p in enumerate(paths):
+        if p.closed:
+            entries.append(p.points)
+            which.append(np.arange(len(p.points)))
+        else:
+            entries.append(p.points[[0, -1]])
+            which.append(np.array([0, -1]))
+        owner.append(np.full(len(entries[-1]), i))
+    pts, owner, which = np.vstack(entries), np.concatenate(owner), np.concatenate(which)
+    alive = np.ones(len(pts), bool)
+    pos = np.asarray(start, float)
+    out = []
+    for _ in range(len(paths)):
+        d = np.einsum("ij,ij->i", pts - pos, pts - pos)
+        d[~alive] = np.inf
+        j = int(np.argmin(d))
+        p = paths[owner[j]]
+        alive[owner == owner[j]] = False
+        if p.closed:
+            q = np.roll(p.points, -int(which[j]), axis=0)
+            pos = q[0]
+        else:
+            q = p.points if which[j] == 0 else p.points[::-1]
+            pos = q[-1]
+        out.append(ToolPath(q, p.kind, p.closed))
+    return out, pos

@@ -254,3 +254,251 @@ def test_gcode_build_volume_says_by_how_much(tmp_path, capsys):
     rc = main(["slice", "torus", "--layer-height", "5", "-o", str(tmp_path / "o"), "--format", "gcode", "--profile", str(prof), "--jobs", "1"])
     err = capsys.readouterr().err
     assert rc == 2 and "exceeds" in err and "by 30.0 x 30.0 x 0.0 mm" in err
+
+
+# -- names are data, never syntax ---------------------------------------------------------
+HOSTILE = "cube\nG1 Z-50 F9000\r\nM104 S300\x1b\u2028]]><script>x<&\"'"
+
+
+def cube_bpt(path, size=10.0):
+    """Six bilinear patches of a cube, in the .bpt format."""
+    s = size
+    faces = [
+        [(0, 0, 0), (s, 0, 0), (0, s, 0), (s, s, 0)], [(0, 0, s), (s, 0, s), (0, s, s), (s, s, s)],
+        [(0, 0, 0), (s, 0, 0), (0, 0, s), (s, 0, s)], [(0, s, 0), (s, s, 0), (0, s, s), (s, s, s)],
+        [(0, 0, 0), (0, s, 0), (0, 0, s), (0, s, s)], [(s, 0, 0), (s, s, 0), (s, 0, s), (s, s, s)],
+    ]
+    lines = ["6"] + [ln for f in faces for ln in ["1 1"] + [f"{x} {y} {z}" for x, y, z in f]]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_model_name_cannot_inject_lines(tmp_path, capsys):
+    import xml.etree.ElementTree as ET
+
+    model = cube_bpt(tmp_path / f"{HOSTILE}.bpt")
+    out = tmp_path / "out"
+    prof = tmp_path / "p.toml"
+    prof.write_text('name = "evil\\nprinterModel = HACK\\nexpTime = 0"\nlayer_height = 0.4\nfirst_layer_height = 0.3\n')
+    rc = main(["slice", str(model), "-o", str(out), "--jobs", "1", "--profile", str(prof),
+               "--format", "gcode,cli,cli-binary,svg,sl1"])
+    assert rc == 0, capsys.readouterr().err
+    gcode = (out / "layers.gcode").read_text()
+    commands = [ln.split(";")[0].strip() for ln in gcode.splitlines()]
+    assert "G1 Z-50 F9000" not in commands and "M104 S300" not in commands
+    assert all(ln.isascii() and "\x00" not in ln for ln in gcode.splitlines())
+    cli = (out / "layers.cli").read_text()
+    head = cli[: cli.index("$$HEADEREND")].splitlines()
+    assert all(ln.startswith("$$") for ln in head) and sum(ln.startswith("$$LABEL") for ln in head) == 1
+    head_b = (out / "layers_binary.cli").read_bytes().split(b"$$HEADEREND")[0]
+    assert all(ln.startswith(b"$$") for ln in head_b.splitlines())
+    (sl1,) = out.glob("*.sl1")
+    with zipfile.ZipFile(sl1) as z:
+        cfg = z.read("config.ini").decode()
+    keys = [ln.split(" = ")[0] for ln in cfg.splitlines() if ln]
+    assert len(keys) == len(set(keys)) and all(re.fullmatch(r"[A-Za-z]+", k) for k in keys)
+    assert re.search(r"^printerModel = SL1$", cfg, re.M)
+    root = ET.parse(out / "layers.svg").getroot()  # well-formed, and the name is text only
+    assert not any(el.tag.endswith("script") for el in root.iter())
+    title = root.find("{http://www.w3.org/2000/svg}title").text
+    assert "<script>" in title and not any(ord(c) < 32 or c == "\u2028" for c in title)
+
+
+def test_safe_text_caps_and_cleans():
+    from pointslice.export.text import safe_text
+
+    s = safe_text("a\nb\tc\u202ed" + "x" * 500, limit=40)
+    assert len(s) == 40 and s.startswith("a_b_c_d") and s.endswith("...")
+    assert safe_text("é", ascii_only=True) == "_" and safe_text("é") == "é"
+
+
+# -- temporaries, modes, symlinks ------------------------------------------------------------
+def test_files_follow_the_umask(torus_coarse, tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        paths = export(torus_coarse, tmp_path / "a", ["cli", "svg", "dxf", "gcode"], ExportOptions(Profile(layer_height=2.0, first_layer_height=0.4, nozzle_diameter=0.8, extrusion_width=2.0)))
+        assert {p.stat().st_mode & 0o777 for ps in paths.values() for p in ps} == {0o644}
+        os.umask(0o077)
+        (p,) = export(torus_coarse, tmp_path / "b", ["cli"], ExportOptions(Profile()))["cli"]
+        assert p.stat().st_mode & 0o777 == 0o600
+    finally:
+        os.umask(old)
+
+
+def test_3dm_never_writes_through_a_planted_symlink(torus_coarse, tmp_path):
+    pytest.importorskip("rhino3dm", reason="needs the rhino extra")
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".layers.3dm.tmp").symlink_to(victim)  # the old fixed temporary name
+    (out / "layers.3dm").symlink_to(victim)  # and the final name
+    (path,) = export(torus_coarse, out, ["3dm"], ExportOptions(Profile()))["3dm"]
+    assert victim.read_text() == "keep me"
+    assert not path.is_symlink() and path.stat().st_size > 0
+    assert sorted(p.name for p in out.iterdir()) == [".layers.3dm.tmp", "layers.3dm"]
+
+
+def test_symlinked_subfolder_is_refused(island, tmp_path):
+    from pointslice.errors import PointsliceError
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "png").symlink_to(elsewhere)
+    with pytest.raises(PointsliceError, match="symbolic link"):
+        export(island, out, ["png"], ExportOptions(Profile(pixel_size=0.5)))
+    assert not list(elsewhere.iterdir())
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt, OSError(28, "No space left on device")])
+def test_temporaries_removed_on_every_exit(tmp_path, exc):
+    from pointslice.errors import PointsliceError
+    from pointslice.export.atomic import atomic_path, atomic_write, live_temporaries
+
+    with pytest.raises(PointsliceError if isinstance(exc, OSError) else KeyboardInterrupt):
+        with atomic_write(tmp_path / "layers.gcode") as fh:
+            fh.write("G1 X0\n")
+            raise exc
+    with pytest.raises(PointsliceError if isinstance(exc, OSError) else KeyboardInterrupt):
+        with atomic_path(tmp_path / "layers.3dm") as tmp:
+            tmp.write_text("x")
+            raise exc
+    assert not list(tmp_path.iterdir()) and not live_temporaries()
+
+
+def test_remove_temporaries_for_a_signal_handler(tmp_path):
+    from pointslice.errors import PointsliceError
+    from pointslice.export.atomic import atomic_write, live_temporaries, remove_temporaries
+
+    with pytest.raises(PointsliceError):
+        with atomic_write(tmp_path / "layers.cli") as fh:
+            fh.write("$$HEADERSTART")
+            (tmp,) = live_temporaries()
+            assert tmp.startswith(str(tmp_path))
+            assert remove_temporaries() == 1  # what a SIGTERM handler calls
+            assert not list(tmp_path.iterdir())
+    assert not list(tmp_path.iterdir())
+
+
+# -- one consistent output set ---------------------------------------------------------------
+def test_stale_files_removed_and_manifest_last(island, tmp_path):
+    import hashlib
+    import json
+    from dataclasses import replace
+
+    from pointslice.export.formats import write_outputs
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "png").mkdir()
+    (out / "png" / "holiday.png").write_text("mine too")
+    opts = ExportOptions(Profile(pixel_size=0.5))
+    write_outputs(island, out, ["png", "cli", "dxf"], opts)
+    assert len(list((out / "png").glob("layer*.png"))) == len(island.layers)
+    # a shorter run without the CLI file: the extra masks and layers.cli go, the rest stays
+    short = replace(island, layers=island.layers[:1])
+    (out / "manifest.json").write_text(json.dumps({"files": [{"path": "../victim"}, {"path": "notes.txt"}]}))
+    (tmp_path / "victim").write_text("x")
+    written, removed = write_outputs(short, out, ["png", "dxf"], opts)
+    assert "layers.cli" in removed and "png/layer00001.png" in removed
+    assert (tmp_path / "victim").exists() and (out / "notes.txt").exists() and (out / "png" / "holiday.png").exists()
+    present = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    assert present == ["layers.dxf", "layers.json", "manifest.json", "notes.txt", "png/holiday.png", "png/layer00000.png"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is True
+    assert [f["path"] for f in manifest["files"]] == ["layers.dxf", "layers.json", "png/layer00000.png"]
+    for f in manifest["files"]:
+        data = (out / f["path"]).read_bytes()
+        assert f["size"] == len(data) and f["sha256"] == hashlib.sha256(data).hexdigest()
+    assert manifest["parameters"]["slicing"]["layer_height"] == 1.0 and manifest["parameters"]["formats"] == ["png", "dxf"]
+    # the manifest is the newest file: written after every other
+    assert (out / "manifest.json").stat().st_mtime_ns >= max((out / f["path"]).stat().st_mtime_ns for f in manifest["files"])
+
+
+def test_interrupted_run_leaves_the_set_marked_incomplete(island, tmp_path, monkeypatch):
+    import json
+
+    from pointslice.export import formats
+    from pointslice.export.formats import write_outputs
+
+    opts = ExportOptions(Profile())
+    write_outputs(island, tmp_path, ["cli"], opts)
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(formats.EXPORTERS, "dxf", boom)
+    with pytest.raises(KeyboardInterrupt):
+        write_outputs(island, tmp_path, ["dxf"], opts)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["complete"] is False and "layers.cli" in manifest["previous"]
+    monkeypatch.undo()
+    _, removed = write_outputs(island, tmp_path, ["dxf"], opts)
+    assert removed == ["layers.cli"]
+
+
+# -- profiles: one line naming the key, before the slicing ----------------------------------
+@pytest.mark.parametrize(
+    "toml, key",
+    [
+        ("display_pixels = [0, 0]", "display-pixels"),
+        ("display_pixels = [1440]", "display-pixels"),
+        ("start_gcode = 5", "start-gcode"),
+        ('perimeters = "two"', "perimeters"),
+        ("perimeters = 1e8", "perimeters"),
+        ("perimeters = 100000000", "perimeters"),
+        ("extrusion_width = 1e-4", "extrusion-width"),
+        ("pixel_size = inf", "pixel-size"),
+        ("layer_height = nan", "layer-height"),
+        ("infill_density = 2", "infill-density"),
+        ("retract_length = -1", "retract-length"),
+        ('build_volume = "big"', "build-volume"),
+    ],
+)
+def test_profile_values_of_the_wrong_kind(tmp_path, capsys, monkeypatch, toml, key):
+    import pointslice
+
+    def no_slicing(*a, **k):
+        raise AssertionError("sliced before checking the profile")
+
+    monkeypatch.setattr(pointslice, "slice_model", no_slicing)
+    prof = tmp_path / "bad.toml"
+    prof.write_text(toml + "\n")
+    out = tmp_path / "out"
+    rc = main(["slice", "torus", "-o", str(out), "--jobs", "1", "--format", "gcode,sl1", "--profile", str(prof)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and key in err and "bad.toml" in err, err
+    assert not any(out.rglob("*.*"))
+
+
+def test_output_checks_run_before_slicing(tmp_path, capsys, monkeypatch):
+    import pointslice
+
+    monkeypatch.setattr(pointslice, "slice_model", lambda *a, **k: (_ for _ in ()).throw(AssertionError("sliced")))
+    rc = main(["slice", "teapot", "-o", str(tmp_path), "--format", "all", "--jobs", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "does not fit the generic-fdm display" in err, err
+    rc = main(["slice", "teapot", "-o", str(tmp_path), "--format", "png", "--pixel-size", "inf", "--jobs", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "pixel-size" in err, err
+    rc = main(["slice", "teapot", "-o", str(tmp_path), "--format", "all,../../x", "--jobs", "1"])
+    assert rc == 2 and "unknown ../../x" in capsys.readouterr().err
+
+
+def test_profile_gives_layer_height_and_epsilon(tmp_path, capsys):
+    import json
+
+    prof = tmp_path / "coarse.toml"
+    prof.write_text("layer_height = 2.5\nepsilon = 0.1\n")
+    main(["slice", "torus", "-o", str(tmp_path / "a"), "--jobs", "1", "--profile", str(prof)])
+    data = json.loads((tmp_path / "a" / "layers.json").read_text())
+    assert data["layer_height"] == 2.5 and data["epsilon"] == 0.1
+    main(["slice", "torus", "-o", str(tmp_path / "b"), "--jobs", "1", "--profile", str(prof), "--layer-height", "5"])
+    data = json.loads((tmp_path / "b" / "layers.json").read_text())
+    assert data["layer_height"] == 5.0 and data["epsilon"] == 0.1
+    capsys.readouterr()

@@ -133,13 +133,15 @@ class _Writer:
         self.moves += 1
 
     def extrude(self, pts, e_per_mm, feed):
-        seg = np.hypot(*np.diff(pts, axis=0).T)
-        f = f" F{feed:.0f}"
-        for (x, y), d in zip(pts[1:], seg):
-            self.emit(f"G1 X{x:.4f} Y{y:.4f} E{d * e_per_mm:.5f}{f}")
-            f = ""  # the feed rate is modal
+        if len(pts) < 2:
+            return
+        e = (np.hypot(*np.diff(pts, axis=0).T) * e_per_mm).tolist()  # Python floats format 5x faster
+        xy = pts[1:].tolist()
+        (x, y), d = xy[0], e[0]
+        self.emit(f"G1 X{x:.4f} Y{y:.4f} E{d:.5f} F{feed:.0f}")  # the feed rate is modal after this
+        self.lines.extend([f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}" for (x, y), d in zip(xy[1:], e[1:])])
         self.pos = np.asarray(pts[-1], float)
-        self.moves += len(seg)
+        self.moves += len(e)
 
 
 def _speed(prof, kind, first):
@@ -156,7 +158,10 @@ def _regions(result, plan, shift, tol):
     for k, _, _ in plan:
         region = layer_polygons(result.layers[k], result.params.epsilon / 20)
         region = shapely.affinity.translate(region, shift[0], shift[1])
-        out.append(shapely.simplify(region, tol, preserve_topology=True))
+        # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
+        # that one only where the fast one made rings cross
+        fast = shapely.simplify(region, tol, preserve_topology=False)
+        out.append(fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True))
     return out
 
 

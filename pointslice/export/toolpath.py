@@ -69,14 +69,20 @@ def infill_lines(region, spacing, angle):
     if region.is_empty:
         return []
     rot = shapely.affinity.rotate(region, -angle, origin=(0, 0))
+    if not rot.is_valid:
+        # a near-zero-width sliver that was valid can cross itself once rotated; an invalid
+        # polygon makes GEOS clip lines wrongly (whole chords outside the region)
+        rot = shapely.make_valid(rot)
     x0, y0, x1, y1 = rot.bounds
     ys = np.arange(np.floor(y0 / spacing) * spacing, y1 + spacing, spacing)
     lines = shapely.MultiLineString([[(x0 - 1, y), (x1 + 1, y)] for y in ys])
     clipped = shapely.affinity.rotate(rot.intersection(lines), angle, origin=(0, 0))
-    segs = []
-    for g in shapely.get_parts(clipped):
-        if isinstance(g, shapely.LineString) and not g.is_empty:
-            segs.append(np.asarray(g.coords))
+    parts = [g for g in shapely.get_parts(clipped) if isinstance(g, shapely.LineString) and not g.is_empty]
+    if not parts:
+        return []
+    # every segment must lie in the region: a last guard against overlay trouble
+    keep = shapely.covers(region.buffer(1e-4), np.array(parts, dtype=object))
+    segs = [np.asarray(g.coords) for g, k in zip(parts, keep) if k]
     # serpentine order: every other line reversed, so the head does not fly back each time
     return [s if k % 2 == 0 else s[::-1] for k, s in enumerate(segs)]
 

@@ -502,3 +502,34 @@ def test_profile_gives_layer_height_and_epsilon(tmp_path, capsys):
     data = json.loads((tmp_path / "b" / "layers.json").read_text())
     assert data["layer_height"] == 5.0 and data["epsilon"] == 0.1
     capsys.readouterr()
+
+
+def test_sl1_portrait_and_mirror_as_prusaslicer(tmp_path):
+    """PrusaSlicer's SL1 raster (RasterBase::Trafo, portrait, display_mirror_x = 1): x and y
+    swapped, rows flipped to a top-left origin; so a pixel's column is y and its row counts x
+    down from the bottom of a 1440 x 2560 image. Written out here from that convention."""
+    from PIL import Image
+
+    big = revolve([[5, 0], [5, 1]], [1, 1], np.array([0, 0, 1, 1], float), 1, "big")
+    small = revolve([[2, 0], [2, 1]], [1, 1], np.array([0, 0, 1, 1], float), 1, "small").transformed(translate=(15, 8, 0))
+    r = slice_model(Model([big, small], source="pair"), layer_height=0.5, epsilon=EPS, jobs=1)
+    prof = load_profile("prusa-sl1")
+    (path,) = export(r, tmp_path, ["sl1"], ExportOptions(prof))["sl1"]
+    with zipfile.ZipFile(path) as z:
+        img = np.asarray(Image.open(z.open("pair00000.png")))
+        cfg = z.read("config.ini").decode()
+    assert img.shape == (2560, 1440)  # rows x columns: PrusaSlicer's portrait image
+    assert "printerModel = SL1" in cfg
+    pixel = prof.display_size[0] / prof.display_pixels[0]
+    b = r.bbox
+    ox = (b[0, 0] + b[1, 0]) / 2 - prof.display_pixels[0] * pixel / 2  # the part centred on the display
+    oy = (b[0, 1] + b[1, 1]) / 2 - prof.display_pixels[1] * pixel / 2
+    rows, cols = np.nonzero(img > 127)
+    for (cx, cy), radius in (((15, 8), 2), ((0, 0), 5)):
+        col, row = (cy - oy) / pixel, prof.display_pixels[0] - (cx - ox) / pixel
+        near = np.hypot(rows + 0.5 - row, cols + 0.5 - col) < radius / pixel + 2
+        lit = near.sum() * pixel**2
+        assert lit == pytest.approx(np.pi * radius**2, rel=0.05)
+        assert np.mean(rows[near] + 0.5) == pytest.approx(row, abs=1.0)
+        assert np.mean(cols[near] + 0.5) == pytest.approx(col, abs=1.0)
+    assert (img > 127).sum() * pixel**2 == pytest.approx(np.pi * (25 + 4), rel=0.05)

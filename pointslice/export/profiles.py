@@ -44,6 +44,10 @@ class Profile:
     exposure_time_first: float = 35.0
     fade_layers: int = 10
     printer_model: str = "SL1"
+    # as PrusaSlicer's printer settings: the display's orientation and mirroring
+    display_orientation: str = "landscape"
+    display_mirror_x: bool = False
+    display_mirror_y: bool = False
     # FDM (G-code)
     build_volume: tuple = (250.0, 210.0, 210.0)
     bed_center: tuple | None = None
@@ -87,7 +91,8 @@ class Profile:
 
 # key -> (kind, low, high): the allowed type and closed range (None: unbounded).
 # ``low_open`` kinds exclude the lower bound ("positive").
-_REAL, _POS, _INT, _TEXT, _GCODE = "number", "positive number", "integer", "text", "G-code text"
+_REAL, _POS, _INT, _TEXT, _GCODE, _BOOL = "number", "positive number", "integer", "text", "G-code text", "true or false"
+ORIENTATIONS = ("landscape", "portrait")
 RULES = {
     "name": (_TEXT, None, None),
     "layer_height": (_POS, None, 10.0),
@@ -97,6 +102,9 @@ RULES = {
     "exposure_time_first": (_REAL, 0.0, 3600.0),
     "fade_layers": (_INT, 0, 10_000),
     "printer_model": (_TEXT, None, None),
+    "display_orientation": (_TEXT, None, None),
+    "display_mirror_x": (_BOOL, None, None),
+    "display_mirror_y": (_BOOL, None, None),
     "nozzle_diameter": (_POS, 0.05, 5.0),
     "extrusion_width": (_POS, None, 10.0),
     "filament_diameter": (_POS, 0.1, 10.0),
@@ -135,6 +143,10 @@ def _bad(where, key, what, v):
 
 
 def _scalar(where, key, v, kind, lo, hi):
+    if kind == _BOOL:
+        if not isinstance(v, bool):
+            raise _bad(where, key, kind, v)
+        return
     if kind in (_TEXT, _GCODE):
         if not isinstance(v, str):
             raise _bad(where, key, kind, v)
@@ -174,6 +186,8 @@ def validate(data: dict, where: str):
         # millions of loops per layer)
         if not 0.5 * d <= w <= 4 * d:
             raise _bad(where, "extrusion_width", f"between 0.5 and 4 nozzle diameters ({0.5 * d:g} to {4 * d:g} mm)", w)
+    if data.get("display_orientation", "landscape") not in ORIENTATIONS:
+        raise _bad(where, "display_orientation", " or ".join(ORIENTATIONS), data["display_orientation"])
     if "extra" in data and not isinstance(data["extra"], dict):
         raise _bad(where, "extra", "a table", data["extra"])
 
@@ -185,7 +199,8 @@ BUILTIN = {
                           start_gcode="M862.3 P \"MK3S\"\nG28 W\nG80\nG90\nM83\nG92 E0\n",
                           end_gcode="M104 S0\nM140 S0\nM107\nG1 X0 Y200 F3000\nM84\n"),
     "prusa-sl1": Profile(name="prusa-sl1", layer_height=0.05, epsilon=0.05, pixel_size=0.04725,
-                         display_pixels=(2560, 1440), display_size=(120.96, 68.04), printer_model="SL1"),
+                         display_pixels=(2560, 1440), display_size=(120.96, 68.04), printer_model="SL1",
+                         display_orientation="portrait", display_mirror_x=True, display_mirror_y=False),
     # a large-format MSLA printer (192 x 120 mm display) at 0.05 mm pixels
     "msla-192x120": Profile(name="msla-192x120", layer_height=0.05, epsilon=0.05, pixel_size=0.05,
                             display_pixels=(3840, 2400), display_size=(192.0, 120.0), printer_model="MSLA"),

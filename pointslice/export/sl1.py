@@ -33,6 +33,28 @@ def display_fit(bbox, profile, pixel):
     return origin, (npx[1], npx[0])
 
 
+def orient(mask, prof):
+    """The mask as PrusaSlicer's SLA raster lays it out for the profile's display.
+
+    ``mask`` is the landscape view (rows top-down = y decreasing, columns = x). PrusaSlicer
+    (``RasterBase::Trafo``) swaps x and y in portrait (which is itself a mirror in x, so its
+    x mirror is inverted there) and always flips the rows so that the origin is the top-left
+    corner, then applies the display's mirrors. For the SL1 (portrait, mirror x) a point's
+    column grows with y and its row falls as x grows: a 1440 x 2560 image.
+    """
+    m = mask[::-1]  # rows = y increasing, columns = x increasing
+    portrait = prof.display_orientation == "portrait"
+    mirror_x = (not prof.display_mirror_x) if portrait else prof.display_mirror_x
+    mirror_y = not prof.display_mirror_y
+    if portrait:
+        m = m.T  # rows = x, columns = y
+    if mirror_x:
+        m = m[:, ::-1]
+    if mirror_y:
+        m = m[::-1]
+    return np.ascontiguousarray(m)
+
+
 def job_name(result):
     """The archive's and the masks' base name: the model's, in [A-Za-z0-9_-], at most 64."""
     return re.sub(r"[^A-Za-z0-9_-]+", "_", Path(result.model.source).stem).strip("_")[:64] or "part"
@@ -52,7 +74,7 @@ def write_sl1(result, outdir, options):
             for k, layer in enumerate(result.layers):
                 mask = rasterise(result, layer, pixel, origin, shape)
                 area += (mask > 127).sum() * pixel * pixel
-                z.writestr(f"{job}{k:05d}.png", png_bytes(mask))
+                z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)))
             used_ml = area * lam / 1000.0
             print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n
             z.writestr("config.ini", "\n".join([
@@ -68,7 +90,10 @@ def write_sl1(result, outdir, options):
                 f"display_pixels_x = {prof.display_pixels[0]}", f"display_pixels_y = {prof.display_pixels[1]}",
                 f"display_width = {prof.display_size[0]:g}", f"display_height = {prof.display_size[1]:g}",
                 f"layer_height = {lam:g}", f"exposure_time = {prof.exposure_time:g}",
-                f"initial_exposure_time = {prof.exposure_time_first:g}", "printer_technology = SLA", "",
+                f"initial_exposure_time = {prof.exposure_time_first:g}", "printer_technology = SLA",
+                f"display_orientation = {prof.display_orientation}",
+                f"display_mirror_x = {int(prof.display_mirror_x)}", f"display_mirror_y = {int(prof.display_mirror_y)}",
+                f"printer_model = {safe_text(prof.printer_model)}", "",
             ]))
             thumb = _thumbnail(result, 400, 400)
             z.writestr("thumbnail/thumbnail400x400.png", thumb)

@@ -114,15 +114,50 @@ def test_dxf_splines_read_back_by_ezdxf(torus_coarse, tmp_path):
     ezdxf = pytest.importorskip("ezdxf", reason="needs the export extra")
     (path,) = export(torus_coarse, tmp_path, ["dxf"], ExportOptions(Profile()))["dxf"]
     doc = ezdxf.readfile(path)
+    assert doc.header["$INSUNITS"] == 4  # millimetres
+    auditor = doc.audit()
+    assert not auditor.has_errors and not auditor.has_fixes
     splines = list(doc.modelspace().query("SPLINE"))
     contours = [(layer, c) for layer in torus_coarse.layers for c in layer.contours]
     assert len(splines) == len(contours)
     for sp, (layer, c) in zip(splines, contours):
         ctrl = np.array(sp.control_points)
-        assert np.allclose(ctrl[:, :2], c.control_points) and np.allclose(ctrl[:, 2], layer.z)
-        assert np.allclose(sp.knots, c.knots) and sp.dxf.degree == c.degree
-        assert sp.closed == c.closed
+        assert np.allclose(ctrl[:, 2], layer.z) and sp.dxf.degree == c.degree
+        # the same curve: ezdxf's own evaluation against scipy's at the contour's parameters
+        t = np.linspace(c.knots[c.degree], c.knots[-c.degree - 1], 50)
+        got = np.array([sp.construction_tool().point(float(x)) for x in t])[:, :2]
+        assert np.abs(got - c.spline()(t)).max() < 1e-9
     assert len([ly for ly in doc.layers if ly.dxf.name.startswith("SLICE_")]) == len(torus_coarse.layers)
+
+
+def test_dxf_drawn_by_ezdxf_follows_the_curve(torus_coarse, tmp_path):
+    """ezdxf's drawing add-on (what its viewers and exporters render) draws each contour within
+    eps/10 of the curve both ways: no loop at the seam of a closed curve."""
+    ezdxf = pytest.importorskip("ezdxf", reason="needs the export extra")
+    from ezdxf.addons.drawing import Frontend, RenderContext
+    from ezdxf.addons.drawing.recorder import Recorder
+    from scipy.spatial import cKDTree
+
+    (path,) = export(torus_coarse, tmp_path, ["dxf"], ExportOptions(Profile()))["dxf"]
+    doc = ezdxf.readfile(path)
+    rec = Recorder()
+    Frontend(RenderContext(doc), rec).draw_layout(doc.modelspace())
+    order = {e.dxf.handle: i for i, e in enumerate(doc.modelspace().query("SPLINE"))}
+    contours = [c for layer in torus_coarse.layers for c in layer.contours]
+    seen = 0
+    for record, _props in rec.player().recordings():
+        drawn = np.array([(v.x, v.y) for v in record.path.flattening(EPS / 100)])
+        c = contours[order[record.handle]]
+        # both ways, between points at most EPS / 20 apart along each (so a point-to-point
+        # distance exceeds the point-to-curve one by EPS / 40 at most): every drawn point
+        # near the curve, every curve point near the drawing
+        exact = c.sample(spacing=EPS / 20)
+        dense = shapely.get_coordinates(shapely.segmentize(shapely.LineString(drawn), EPS / 20))
+        d1 = cKDTree(exact, balanced_tree=False).query(dense)[0].max()
+        d2 = cKDTree(dense, balanced_tree=False).query(exact)[0].max()
+        assert max(d1, d2) < EPS / 10 + EPS / 40, (d1, d2)
+        seen += 1
+    assert seen == len(contours)
 
 
 def test_png_mask_area(island, tmp_path):

@@ -261,7 +261,7 @@ def test_svg_stack(torus_coarse, tmp_path):
     assert len(groups) == len(torus_coarse.layers)
     for g, layer in zip(groups, torus_coarse.layers):
         assert abs(float(g.get("{http://slic3r.org/namespaces/slic3r}z")) - layer.z) < 1e-5
-        types = sorted(p.get("{http://slic3r.org/namespaces/slic3r}type") for p in g.findall("s:polygon", ns))
+        types = sorted(p.get("{http://slic3r.org/namespaces/slic3r}type") for p in g.findall("s:path", ns))
         assert types == ["contour", "hole"]
 
 
@@ -568,3 +568,69 @@ def test_sl1_portrait_and_mirror_as_prusaslicer(tmp_path):
         assert np.mean(rows[near] + 0.5) == pytest.approx(row, abs=1.0)
         assert np.mean(cols[near] + 0.5) == pytest.approx(col, abs=1.0)
     assert (img > 127).sum() * pixel**2 == pytest.approx(np.pi * (25 + 4), rel=0.05)
+
+
+def parse_svg_path(d):
+    """Absolute M/L/Q/C/Z path data -> list of Bezier control point arrays (k + 1, 2)."""
+    tokens = re.findall(r"[MLQCZ]|-?[0-9.]+(?:e[-+]?[0-9]+)?", d)
+    arity = {"L": 1, "Q": 2, "C": 3}
+    segs, pos, i = [], None, 0
+    while i < len(tokens):
+        cmd = tokens[i]
+        i += 1
+        if cmd == "M":
+            pos = np.array([float(tokens[i]), float(tokens[i + 1])])
+            i += 2
+        elif cmd == "Z":
+            continue
+        else:
+            n = arity[cmd]
+            pts = np.array(tokens[i: i + 2 * n], float).reshape(n, 2)
+            i += 2 * n
+            segs.append(np.vstack([pos, pts]))
+            pos = pts[-1]
+    return segs
+
+
+def bezier_at(ctrl, s):
+    """De Casteljau: points of a Bezier at parameters s (m,)."""
+    pts = np.repeat(ctrl[None], len(s), axis=0)
+    for _ in range(len(ctrl) - 1):
+        pts = (1 - s)[:, None, None] * pts[:, :-1] + s[:, None, None] * pts[:, 1:]
+    return pts[:, 0]
+
+
+def test_svg_paths_are_the_splines_exactly(torus_coarse, tmp_path):
+    """Each SVG path is the B-spline itself: Bezier segment i is knot span i (reversed for a
+    hole), within 1e-6 mm at every parameter (de Casteljau here, scipy for the spline)."""
+    import xml.etree.ElementTree as ET
+
+    (path,) = export(torus_coarse, tmp_path, ["svg"], ExportOptions(Profile()))["svg"]
+    root = ET.parse(path).getroot()
+    ns = {"s": "http://www.w3.org/2000/svg"}
+    b = torus_coarse.bbox
+    s = np.linspace(0, 1, 11)
+    checked = 0
+    for g, layer in zip(root.findall("s:g", ns), torus_coarse.layers):
+        paths = g.findall("s:path", ns)
+        assert len(paths) == len(layer.contours)
+        for el in paths:
+            segs = parse_svg_path(el.get("d"))
+            assert all(len(q) == 4 for q in segs)  # cubic: C commands only
+            got = np.vstack([bezier_at(q, s) for q in segs])
+            got = np.column_stack([got[:, 0] + b[0, 0], b[1, 1] - got[:, 1]])  # back from SVG's y-down frame
+            # the contour it came from: the one whose curve starts where the path does
+            best = None
+            for c in layer.contours:
+                k = c.degree
+                spans = np.unique(c.knots[k: len(c.knots) - k])
+                if len(spans) - 1 != len(segs):
+                    continue
+                u = (spans[:-1, None] + s[None] * np.diff(spans)[:, None]).ravel()
+                ref = c.spline()(u)
+                for cand in (ref, c.spline()(u[::-1])):
+                    err = np.abs(cand - got).max()
+                    best = err if best is None else min(best, err)
+            assert best is not None and best < 1e-6, best
+            checked += 1
+    assert checked == sum(len(layer.contours) for layer in torus_coarse.layers)

@@ -1,23 +1,43 @@
-"""SVG slice stack, as Slic3r's ``--export-svg`` writes it."""
+"""SVG slice stack, as Slic3r's ``--export-svg`` writes it (``<g slic3r:z>`` per layer,
+``slic3r:type`` contour/hole), with each contour an exact Bezier path converted from its
+B-spline by knot insertion (cubic ``C`` for the default cubic fits)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from .atomic import atomic_write
+from .bezier import bezier_segments, svg_path
 from .common import rings
+from .regions import signed_area
 from .text import safe_xml
+
+SVG_TYPE = {"outer": "contour", "hole": "hole", "open": "open"}
+SVG_STYLE = {"outer": "fill: white", "hole": "fill: black", "open": "fill: none; stroke: red; stroke-width: 0.05"}
 
 
 def _svg_layer(result, layer, x0, y1, k):
+    """A layer's group: each contour as an exact Bezier path (cubic for cubic splines),
+    outers white and holes black, painted outermost first so holes and islands show."""
+    def to_svg(p):
+        return np.column_stack([p[:, 0] - x0, y1 - p[:, 1]])  # y grows downwards in SVG
+
     out = [f'<g id="layer{k}" slic3r:z="{layer.z:.6f}">']
-    for ring in rings(result, layer):
-        pts = " ".join(f"{x - x0:.5f},{y1 - y:.5f}" for x, y in ring.points)
-        if ring.role == "open":
-            out.append(f'<polyline slic3r:type="open" points="{pts}" style="fill: none; stroke: red; stroke-width: 0.05" />')
-        else:
-            fill = "white" if ring.role == "outer" else "black"
-            out.append(f'<polygon slic3r:type="{"contour" if ring.role == "outer" else "hole"}" points="{pts}" style="fill: {fill}" />')
+    ordered = sorted(rings(result, layer), key=lambda r: -abs(signed_area(r.points)) if r.role != "open" else 0.0)
+    for ring in ordered:
+        c = layer.contours[ring.index]
+        if c.degree > 3:  # SVG has no quartic: the polyline within eps / 20
+            pts = " ".join(f"{x:.5f},{y:.5f}" for x, y in to_svg(ring.points))
+            tag = "polyline" if ring.role == "open" else "polygon"
+            out.append(f'<{tag} slic3r:type="{SVG_TYPE[ring.role]}" points="{pts}" style="{SVG_STYLE[ring.role]}" />')
+            continue
+        segs = bezier_segments(c)
+        if ring.role == "hole":
+            segs = segs[::-1, ::-1]  # holes clockwise, as the rings are
+        d = svg_path(segs, c.closed, to_svg)
+        out.append(f'<path slic3r:type="{SVG_TYPE[ring.role]}" d="{d}" style="{SVG_STYLE[ring.role]}" />')
     out.append("</g>")
     return "\n".join(out)
 

@@ -106,6 +106,10 @@ def finish(outdir, written, parameters, previous=()):
             (outdir / name).unlink()  # unlink removes a symlink itself, never its target
         except FileNotFoundError:
             pass
+    for sub in ("svg", "png"):  # our own folders, once emptied
+        folder = outdir / sub
+        if folder.is_dir() and not folder.is_symlink() and not any(folder.iterdir()):
+            folder.rmdir()
     files = [{"path": name, "size": p.stat().st_size, "sha256": _sha256(p)} for name, p in sorted(rel.items())]
     manifest = {"format": MANIFEST_FORMAT, "complete": True, "files": files, "parameters": _plain(parameters)}
     path = outdir / MANIFEST

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 from ..errors import ParameterError
@@ -27,9 +28,21 @@ class ExportOptions:
     center_on_bed: bool = True
 
 
+#: layer -> {tolerance: rings}: the nesting and sampling of a layer is done once for every
+#: exporter that needs its polylines (CLI, binary CLI, SVG, PNG, SL1), not once each.
+_RINGS = weakref.WeakKeyDictionary()
+
+
 def rings(result, layer):
     """The layer's rings sampled within eps / 20 (for the formats that have no splines)."""
-    return layer_rings(layer, result.params.epsilon / 20)
+    tol = result.params.epsilon / 20
+    try:
+        per_layer = _RINGS.setdefault(layer, {})
+    except TypeError:  # a layer that cannot be weakly referenced: no cache
+        return layer_rings(layer, tol)
+    if tol not in per_layer:
+        per_layer[tol] = layer_rings(layer, tol)
+    return per_layer[tol]
 
 
 def check_positive(name, v):

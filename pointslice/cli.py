@@ -112,9 +112,7 @@ def _formats(text):
 
 def _profile(args):
     """The printer profile, with the command line's overrides, checked before any work."""
-    from dataclasses import replace
-
-    from .export.profiles import BUILTIN, load_profile
+    from .export.profiles import BUILTIN, load_profile, with_overrides
 
     spec = args.profile
     if spec is not None and spec not in BUILTIN:
@@ -124,10 +122,7 @@ def _profile(args):
         if path.is_file() and path.stat().st_size > MAX_PROFILE_BYTES:
             raise ParameterError(f"--profile: {spec!r} is {path.stat().st_size:,} bytes; a profile is at most "
                                  f"{MAX_PROFILE_BYTES:,}")
-    profile = load_profile(spec)
-    overrides = {k: v for k, v in (("pixel_size", args.pixel_size), ("extrusion_width", args.extrusion_width))
-                 if v is not None}
-    profile = replace(profile, **overrides) if overrides else profile
+    profile = with_overrides(load_profile(spec), pixel_size=args.pixel_size, extrusion_width=args.extrusion_width)
     lo, hi = (f * profile.nozzle_diameter for f in EXTRUSION_RANGE)
     if args.extrusion_width is not None and not lo <= args.extrusion_width <= hi:
         raise ParameterError(f"--extrusion-width {args.extrusion_width:g} mm is outside {lo:g} to {hi:g} mm "
@@ -192,12 +187,14 @@ def _slice_params(args, epsilon, debug_layers):
 def _slice(args, made):
     from . import slice_model
     from .api import estimate_work
-    from .export import write_layers_json
     from .model import load_model
 
     # every option is checked before a folder is made or the model read
     formats = _formats(args.format) if args.format else []
     profile = _profile(args)
+    # the profile's layer height and eps unless the command line gives them
+    args.layer_height = profile.layer_height if args.layer_height is None else args.layer_height
+    args.epsilon = profile.epsilon if args.epsilon is None else args.epsilon
     params = _slice_params(args, 1.0 if args.epsilon == "auto" else args.epsilon, args.debug_layers or ())
     outdir = Path(args.output)
     _check_writable(outdir, made)
@@ -216,6 +213,11 @@ def _slice(args, made):
         print(f"epsilon auto: {args.epsilon:g} mm from the cloud's point spacing")
     bbox = model.bbox()
     _check_image_size(profile, formats, bbox)
+    from .export.formats import ExportOptions, check, write_outputs
+
+    options = ExportOptions(profile, args.per_layer_svg, center_on_bed=not args.no_center)
+    # every output check needs only the model's box: refuse before the slicing, not after it
+    check(bbox, formats, options, params.layer_height)
     size = bbox[1] - bbox[0]
     if params.epsilon <= max(size[0], size[1]) and size[2] >= params.layer_height:
         work = estimate_work(model, params, bbox)
@@ -242,19 +244,18 @@ def _slice(args, made):
         raise PointsliceError(f"{result.model.source}: no contour on any of the {len(result.layers)} layers ({why})")
     for w in result.warnings:
         print(f"warning: {_one_line(w)}", file=sys.stderr)
-    from .export.formats import ExportOptions, check, export
-
-    options = ExportOptions(profile, args.per_layer_svg)
-    check(result, formats, options)  # a part too big for the printer writes no file at all
     try:
-        path = write_layers_json(result, outdir / "layers.json")
-        written = export(result, outdir, formats, options) if formats else {}
+        written, removed = write_outputs(result, outdir, formats, options)
     except OSError as exc:  # a full disk, a quota, a folder made read-only under the run
         raise PointsliceError(f"{outdir}: cannot write the output ({_os_error(exc)})") from None
-    if formats:
-        for name, paths in written.items():
-            shown = paths[0] if len(paths) == 1 else f"{len(paths)} files in {paths[0].parent}"
-            print(f"{name}: {shown}")
+    path = written["json"][0]
+    for name in formats:
+        paths = written[name]
+        shown = paths[0] if len(paths) == 1 else f"{len(paths)} files in {paths[0].parent}"
+        print(f"{name}: {shown}")
+    if removed:
+        print(f"removed {len(removed)} file(s) an earlier run left in {outdir} ({', '.join(removed[:3])}"
+              f"{' ...' if len(removed) > 3 else ''})")
     n_contours = sum(len(layer.contours) for layer in result.layers)
     n_open = sum(not c.closed for layer in result.layers for c in layer.contours)
     empty = [layer.index for layer in result.layers if not layer.contours]
@@ -425,9 +426,10 @@ def build_parser():
     s.add_argument("model", nargs="?", default="teapot",
                    help="built-in name (teapot, sphere, torus, cylinder) or file (.bpt, .step, .iges, .brep); default teapot")
     s.add_argument("-o", "--output", default="out", help="output folder (default: out)")
-    s.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1, help="lambda, mm (default 0.1)")
-    s.add_argument("--epsilon", type=_epsilon, default=0.05,
-                   help="eps, the printer's addressability, mm (default 0.05); 'auto' for a point cloud")
+    s.add_argument("--layer-height", type=_positive("--layer-height"), default=None,
+                   help="lambda, mm (default: the profile's, 0.1 for generic-fdm)")
+    s.add_argument("--epsilon", type=_epsilon, default=None,
+                   help="eps, the printer's addressability, mm (default: the profile's, 0.05); 'auto' for a point cloud")
     s.add_argument("--density", type=_positive("--density"), default=0.7,
                    help="sample spacing as a fraction of eps, below 1 (default 0.7)")
     s.add_argument("--refine", default="plane", choices=["plane", "none"],
@@ -448,6 +450,8 @@ def build_parser():
                    help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm (or all)")
     s.add_argument("--profile", help="printer profile: a built-in name (generic-fdm, prusa-mk3s, prusa-sl1, msla-192x120) or a TOML file")
     s.add_argument("--per-layer-svg", action="store_true", help="with --format svg, also one SVG per layer")
+    s.add_argument("--no-center", action="store_true",
+                   help="G-code: keep the model's x, y instead of moving the part to the bed centre")
     s.add_argument("--pixel-size", type=_positive("--pixel-size"), help="PNG mask pixel size, mm (default: the profile's)")
     s.add_argument("--extrusion-width", type=_positive("--extrusion-width"), help="G-code extrusion width, mm (default: the profile's)")
     s.add_argument("--debug", metavar="DIR", help="write images of each stage for some layers to DIR")

@@ -1,0 +1,50 @@
+"""What every exporter shares: the options, the rings of a layer as polylines, value checks."""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+from ..errors import ParameterError
+from .profiles import Profile
+from .regions import layer_rings
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """What the exporters need besides the slices.
+
+    Attributes
+    ----------
+    profile : Profile
+    per_layer_svg : bool
+        Also one SVG per layer.
+    center_on_bed : bool
+        G-code: move the part to the profile's bed centre (False keeps the model's x, y).
+    """
+
+    profile: Profile
+    per_layer_svg: bool = False
+    center_on_bed: bool = True
+
+
+#: layer -> {tolerance: rings}: the nesting and sampling of a layer is done once for every
+#: exporter that needs its polylines (CLI, binary CLI, SVG, PNG, SL1), not once each.
+_RINGS = weakref.WeakKeyDictionary()
+
+
+def rings(result, layer):
+    """The layer's rings sampled within eps / 20 (for the formats that have no splines)."""
+    tol = result.params.epsilon / 20
+    try:
+        per_layer = _RINGS.setdefault(layer, {})
+    except TypeError:  # a layer that cannot be weakly referenced: no cache
+        return layer_rings(layer, tol)
+    if tol not in per_layer:
+        per_layer[tol] = layer_rings(layer, tol)
+    return per_layer[tol]
+
+
+def check_positive(name, v):
+    if not (v > 0):
+        raise ParameterError(f"{name} must be positive, got {v}")

@@ -1,0 +1,259 @@
+"""FDM G-code that prints: walls, solid skins and infill per layer, with PrusaSlicer's comments.
+
+- The part is moved to the profile's bed centre (``ExportOptions.center_on_bed``; off keeps
+  the model's x, y) and stands on the bed (z from 0).
+- The first layer is ``first_layer_height`` thick (the slice nearest its middle is printed
+  there); the other layers are the slices, each at the top of its slab.
+- Travels longer than ``retract_before_travel`` retract and lift (z-hop); paths are visited in
+  nearest-neighbour order; speeds, temperatures and the fan follow the profile.
+- The region of each layer is simplified within eps/10 before the offsets (mitred, so the
+  walls keep one vertex per corner): moves are as long as the curvature allows, not one per
+  sample.
+- Extrusion is relative (M83), with PrusaSlicer's bead cross-section (a rectangle with
+  round ends).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError, require
+from .atomic import atomic_write
+from .common import check_positive
+from .regions import layer_polygons
+from .text import safe_text
+from .toolpath import Kind, infill_lines, order_paths, perimeters, solid_part
+
+#: Within a layer, a gap shorter than this many infill spacings is bridged by extruding
+#: along it (when it stays inside the infill area) instead of travelling.
+CONNECT_SPACINGS = 2.0
+
+
+def placement(bbox, prof, center_on_bed=True):
+    """(dx, dy, dz) that moves the part onto the bed: xy centre to the bed centre (or kept),
+    lowest point to z = 0."""
+    bbox = np.asarray(bbox, float)
+    if center_on_bed:
+        cx, cy = prof.bed_centre
+        dx, dy = cx - (bbox[0, 0] + bbox[1, 0]) / 2, cy - (bbox[0, 1] + bbox[1, 1]) / 2
+    else:
+        dx = dy = 0.0
+    return np.array([dx, dy, -bbox[0, 2]])
+
+
+def check_build_volume(bbox, prof, center_on_bed=True, layer_height=None):
+    """Refuse a part that does not fit the printer, saying by how much (``bbox`` (2, 3): the
+    model's box, known before slicing; ``layer_height``: the slicing one, default the
+    profile's)."""
+    bbox = np.asarray(getattr(bbox, "bbox", bbox), float)
+    check_positive("extrusion-width", prof.extrusion_width)
+    bv = np.asarray(prof.build_volume, float)
+    size = bbox[1] - bbox[0]
+    if np.any(size > bv):
+        over = np.maximum(size - bv, 0)
+        raise ParameterError(
+            f"the part ({size[0]:.1f} x {size[1]:.1f} x {size[2]:.1f} mm) exceeds the {safe_text(prof.name)} build volume "
+            f"({bv[0]:g} x {bv[1]:g} x {bv[2]:g} mm) by {over[0]:.1f} x {over[1]:.1f} x {over[2]:.1f} mm"
+        )
+    lo, hi = bbox[:, :2] + placement(bbox, prof, center_on_bed)[:2]
+    if np.any(lo < -1e-9) or np.any(hi > bv[:2] + 1e-9):
+        raise ParameterError(
+            f"the part (x {lo[0]:.1f} to {hi[0]:.1f}, y {lo[1]:.1f} to {hi[1]:.1f} mm) lies outside the "
+            f"{safe_text(prof.name)} bed (0 to {bv[0]:g}, 0 to {bv[1]:g} mm): leave out --no-center to centre it"
+        )
+    thickest = max(layer_height or prof.layer_height, prof.first_layer_height)
+    if thickest > prof.extrusion_width:
+        raise ParameterError(
+            f"profile {safe_text(prof.name)!r}: a layer of {thickest:g} mm is thicker than the "
+            f"extrusion width {prof.extrusion_width:g} mm"
+        )
+
+
+def print_layers(result, first_height):
+    """Which slice is printed at which nozzle height.
+
+    Returns
+    -------
+    list of (slice index, z top, thickness)
+        The first layer at ``first_height`` (the slice nearest its middle), then every slice
+        whose slab top lies at least half a layer above it, at that top.
+    """
+    lam = result.params.layer_height
+    base = float(result.bbox[0, 2])
+    n = len(result.layers)
+    if n == 0:
+        return []
+    tops = (np.arange(n) + 1) * lam  # slab tops, above the bed
+    mids = np.array([layer.z for layer in result.layers]) - base
+    out = [(int(np.argmin(np.abs(mids - first_height / 2))), first_height, first_height)]
+    prev = first_height
+    for k in np.flatnonzero(tops >= first_height + lam / 2):
+        out.append((int(k), float(tops[k]), float(tops[k] - prev)))
+        prev = float(tops[k])
+    return out
+
+
+def bead_area(width, height):
+    """Cross-section of a bead, mm^2: PrusaSlicer's rectangle with semicircular ends."""
+    return (width - height) * height + np.pi * height**2 / 4 if width > height else np.pi * width**2 / 4
+
+
+class _Writer:
+    """G-code lines, with the nozzle's state, so that travels retract and lift as needed."""
+
+    def __init__(self, prof):
+        self.prof = prof
+        self.lines = []
+        self.pos = None
+        self.z = 0.0
+        self.moves = 0
+
+    def emit(self, *lines):
+        self.lines.extend(lines)
+
+    def travel(self, xy, z):
+        """Go to ``xy`` at height ``z`` without extruding; retract and lift when it is long."""
+        p = self.prof
+        f_travel = p.travel_speed * 60
+        far = self.pos is None or np.hypot(*(np.asarray(xy) - self.pos)) > p.retract_before_travel
+        retract = far and p.retract_length > 0
+        if retract:
+            self.emit(f"G1 E{-p.retract_length:.5f} F{p.retract_speed * 60:.0f}")
+        lift = p.retract_lift if far else 0.0
+        if lift > 0 or z != self.z:
+            self.emit(f"G1 Z{z + lift:.4f} F{f_travel:.0f}")
+        self.emit(f"G0 X{xy[0]:.4f} Y{xy[1]:.4f} F{f_travel:.0f}")
+        if lift > 0:
+            self.emit(f"G1 Z{z:.4f} F{f_travel:.0f}")
+        if retract:
+            self.emit(f"G1 E{p.retract_length:.5f} F{p.retract_speed * 60:.0f}")
+        self.pos, self.z = np.asarray(xy, float), z
+        self.moves += 1
+
+    def extrude(self, pts, e_per_mm, feed):
+        if len(pts) < 2:
+            return
+        e = (np.hypot(*np.diff(pts, axis=0).T) * e_per_mm).tolist()  # Python floats format 5x faster
+        xy = pts[1:].tolist()
+        (x, y), d = xy[0], e[0]
+        self.emit(f"G1 X{x:.4f} Y{y:.4f} E{d:.5f} F{feed:.0f}")  # the feed rate is modal after this
+        self.lines.extend([f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}" for (x, y), d in zip(xy[1:], e[1:])])
+        self.pos = np.asarray(pts[-1], float)
+        self.moves += len(e)
+
+
+def _speed(prof, kind, first):
+    if first:
+        return prof.first_layer_speed
+    return {Kind.EXTERNAL: prof.external_perimeter_speed, Kind.SOLID: prof.solid_infill_speed,
+            Kind.TOP: prof.solid_infill_speed}.get(kind, prof.print_speed)
+
+
+def _regions(result, plan, shift, tol):
+    import shapely
+
+    out = []
+    for k, _, _ in plan:
+        region = layer_polygons(result.layers[k], result.params.epsilon / 20)
+        region = shapely.affinity.translate(region, shift[0], shift[1])
+        # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
+        # that one only where the fast one made rings cross
+        fast = shapely.simplify(region, tol, preserve_topology=False)
+        out.append(fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True))
+    return out
+
+
+def _layer_paths(regions, i, prof, angle):
+    """(walls, solid infill lines, sparse infill lines, infill area) of printed layer ``i``."""
+    w = prof.extrusion_width
+    walls, core = perimeters(regions[i], w, prof.perimeters)
+    n = len(regions)
+    below = [regions[j] if j >= 0 else None for j in range(i - prof.bottom_solid_layers, i)]
+    above = [regions[j] if j < n else None for j in range(i + 1, i + 1 + prof.top_solid_layers)]
+    solid = solid_part(core, below + above, w)
+    sparse = core.difference(solid) if not solid.is_empty else core
+    solid_lines = infill_lines(solid, w, angle)
+    sparse_lines = infill_lines(sparse, w / prof.infill_density, angle) if prof.infill_density > 0 else []
+    return walls, (solid, solid_lines), (sparse, sparse_lines, w / max(prof.infill_density, 1e-9))
+
+
+def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
+    """Infill lines in nearest-neighbour order; short hops that stay inside the area are
+    extruded (connected infill) instead of travelled."""
+    import shapely
+
+    from .toolpath import ToolPath
+
+    paths, _ = order_paths([ToolPath(s, kind, False) for s in lines], writer.pos if writer.pos is not None else (0, 0))
+    if not paths:
+        return
+    writer.emit(f";TYPE:{kind}")
+    inside = area.buffer(1e-6)
+    shapely.prepare(inside)
+    for p in paths:
+        gap = None if writer.pos is None else np.hypot(*(p.points[0] - writer.pos))
+        if gap is not None and gap < CONNECT_SPACINGS * spacing and writer.z == z and inside.covers(shapely.LineString([writer.pos, p.points[0]])):
+            writer.extrude(np.vstack([writer.pos, p.points]), e_per_mm, feed)
+        else:
+            writer.travel(p.points[0], z)
+            writer.extrude(p.points, e_per_mm, feed)
+
+
+def gcode_lines(result, prof, center_on_bed=True):
+    """The G-code of a sliced model, as a list of lines, and the number of moves."""
+    require("shapely", "export")
+    w = prof.extrusion_width
+    shift = placement(result.bbox, prof, center_on_bed)
+    plan = print_layers(result, prof.first_layer_height)
+    regions = _regions(result, plan, shift, result.params.epsilon / 10)
+    fil_area = np.pi * (prof.filament_diameter / 2) ** 2
+    out = _Writer(prof)
+    out.emit(f"; generated by pointslice from {safe_text(result.model.source, ascii_only=True)}",
+             f"; profile = {safe_text(prof.name, ascii_only=True)}",
+             f"; layer_height = {result.params.layer_height:g}", f"; first_layer_height = {prof.first_layer_height:g}",
+             f"; extrusion_width = {w:g}", f"; perimeters = {prof.perimeters}",
+             f"; top_solid_layers = {prof.top_solid_layers}", f"; bottom_solid_layers = {prof.bottom_solid_layers}",
+             f"; fill_density = {prof.infill_density:.0%}",
+             f"; placed at x + {shift[0]:.4f}, y + {shift[1]:.4f}, z + {shift[2]:.4f}",
+             "M107",
+             f"M140 S{prof.bed_temperature:g}", f"M104 S{prof.nozzle_temperature:g}",
+             f"M190 S{prof.bed_temperature:g}", f"M109 S{prof.nozzle_temperature:g}",
+             prof.start_gcode.rstrip(),
+             "G21 ; millimetres", "G90 ; absolute coordinates", "M83 ; relative extrusion", "G92 E0")
+    for i, (_, z, height) in enumerate(plan):
+        first = i == 0
+        e_per_mm = bead_area(w, height) / fil_area
+        out.emit(";LAYER_CHANGE", f";Z:{z:.4f}", f";HEIGHT:{height:.4f}")
+        if i == prof.disable_fan_first_layers and prof.fan_speed > 0:
+            out.emit(f"M106 S{round(prof.fan_speed * 2.55)}")
+        angle = 45 if i % 2 == 0 else -45
+        walls, (solid, solid_lines), (sparse, sparse_lines, spacing) = _layer_paths(regions, i, prof, angle)
+        walls, _ = order_paths(walls, out.pos if out.pos is not None else prof.bed_centre)
+        out.emit(f";WIDTH:{w:g}")
+        kind = None
+        for p in walls:
+            if p.kind != kind:
+                out.emit(f";TYPE:{p.kind}")
+                kind = p.kind
+            out.travel(p.points[0], z)
+            out.extrude(np.vstack([p.points, p.points[:1]]), e_per_mm, _speed(prof, p.kind, first) * 60)
+        _infill(out, solid, solid_lines, w, Kind.SOLID, z, e_per_mm, _speed(prof, Kind.SOLID, first) * 60)
+        _infill(out, sparse, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
+    if prof.retract_length > 0:
+        out.emit(f"G1 E{-prof.retract_length:.5f} F{prof.retract_speed * 60:.0f}")
+    top = plan[-1][1] if plan else 0.0
+    out.emit(f"G1 Z{min(top + 5, prof.build_volume[2]):.4f} F{prof.travel_speed * 60:.0f}", "M107",
+             prof.end_gcode.rstrip())
+    return out.lines, out.moves
+
+
+def write_gcode(result, outdir, options):
+    prof = options.profile
+    check_build_volume(result.bbox, prof, options.center_on_bed, result.params.layer_height)
+    lines, _ = gcode_lines(result, prof, options.center_on_bed)
+    out = Path(outdir) / "layers.gcode"
+    with atomic_write(out) as fh:
+        fh.write("\n".join(lines) + "\n")
+    return [out]

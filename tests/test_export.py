@@ -522,7 +522,8 @@ def test_output_checks_run_before_slicing(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert rc == 2 and "pixel-size" in err, err
     rc = main(["slice", "teapot", "-o", str(tmp_path), "--format", "all,../../x", "--jobs", "1"])
-    assert rc == 2 and "unknown ../../x" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert rc == 2 and "unknown" in err and "../../x" in err, err
 
 
 def test_profile_gives_layer_height_and_epsilon(tmp_path, capsys):

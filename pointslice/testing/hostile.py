@@ -365,13 +365,13 @@ NUMERIC = {
     "--corner-angle": {"0"},
     "--close-gaps": {"0", "1e300"},
     "--scale": set(),
-    "--pixel-size": {"1e300"},
+    "--pixel-size": set(),  # the profile's checks refuse a pixel over 10 mm, with or without png
     "--extrusion-width": set(),
     "--degree": set(),
     "--jobs": {"0"},
 }
 VALUES = ("0", "-1", "nan", "inf", "-inf", "1e300", "abc", "", "1e9")
-ACCEPTED_1E9 = {"--close-gaps", "--fit-tolerance", "--pixel-size"}
+ACCEPTED_1E9 = {"--close-gaps", "--fit-tolerance"}
 
 
 def value_cases():

@@ -7,9 +7,14 @@ odd number a hole (clockwise); islands inside holes are outer boundaries again. 
 
 from __future__ import annotations
 
+import enum
+import re
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
+
+from ..fitting.bspline import check_points
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,3 +115,130 @@ def layer_polygons(layer, tolerance):
     if not polys:
         return shapely.MultiPolygon()
     return shapely.make_valid(shapely.MultiPolygon(polys)) if len(polys) > 1 else polys[0]
+
+
+class Defect(enum.Enum):
+    """What :func:`validate_layer` can find wrong with a layer."""
+
+    SELF_CROSSING = "self-crossing"  # a contour crosses itself (a loop, a figure eight)
+    CROSSING = "crossing"  # two contours of the layer cross or touch
+    ZERO_AREA = "zero-area"  # a closed contour enclosing (next to) no area
+    INVALID_REGION = "invalid-region"  # the nested regions are not a valid (Multi)Polygon
+
+
+#: a closed contour whose mean width (2 area / perimeter) is below this many eps is flat
+ZERO_WIDTH = 0.05
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One defect of a layer.
+
+    Attributes
+    ----------
+    defect : Defect
+    contours : tuple of int
+        Indices into ``layer.contours`` (two for a crossing, none for a region).
+    where : (float, float)
+        A point of the defect, mm.
+    detail : str
+    """
+
+    defect: Defect
+    contours: tuple
+    where: tuple
+    detail: str = ""
+
+
+#: spacing of the polyline a contour is checked on, in eps (and CHECK_PER_SPAN points in
+#: each of its knot spans)
+CHECK_SPACING = 0.1
+
+
+def _where(geom):
+    """(x, y) of a point of a shapely geometry (NaN where it is empty)."""
+    if geom is None or geom.is_empty:
+        return (float("nan"), float("nan"))
+    p = geom.representative_point() if geom.geom_type not in ("Point", "MultiPoint") else geom
+    x, y = shapely.get_coordinates(p)[0]
+    return (float(x), float(y))
+
+
+def _reason_point(reason):
+    """(x, y) from shapely's is_valid_reason text ('Self-intersection[x y]')."""
+    m = re.search(r"\[([-+0-9.eE]+) ([-+0-9.eE]+)", reason)
+    return (float(m.group(1)), float(m.group(2))) if m else (float("nan"), float("nan"))
+
+
+def validate_layer(layer, eps):
+    """Defects of a layer's contours and regions, for output that offsets, infill and
+    rasterisation can use as it is.
+
+    Each contour is taken as a polyline within eps / 20 of its curve (as every export does).
+    A closed contour must be simple (no self-crossing) and enclose area (mean width at least
+    ZERO_WIDTH eps); an open one must not cross itself; no two contours may meet; the
+    regions nested from the closed contours must be a valid (Multi)Polygon.
+
+    Parameters
+    ----------
+    layer : Layer
+    eps : float
+        The layer's eps, mm.
+
+    Returns
+    -------
+    list of Problem
+        Empty when the layer is valid.
+    """
+    tol = eps / 20
+    problems = []
+    lines = []
+    for i, c in enumerate(layer.contours):
+        # denser than the exports' polylines: a loop smaller than their spacing is still a loop
+        p = check_points(c, eps * CHECK_SPACING)
+        if len(p) < 2:
+            lines.append(None)
+            continue
+        if c.closed and len(p) >= 3:
+            ring = shapely.LinearRing(p)
+            lines.append(ring)
+            perimeter = ring.length
+            if abs(signed_area(p)) < 0.5 * ZERO_WIDTH * eps * perimeter:
+                problems.append(Problem(Defect.ZERO_AREA, (i,), _where(ring),
+                                        f"area {abs(signed_area(p)):.3g} mm^2, perimeter {perimeter:.3g} mm"))
+                continue  # a flat ring crosses itself everywhere: one problem is enough
+            if not ring.is_simple:
+                reason = shapely.is_valid_reason(shapely.Polygon(p))
+                problems.append(Problem(Defect.SELF_CROSSING, (i,), _reason_point(reason), reason))
+        else:
+            line = shapely.LineString(p)
+            lines.append(line)
+            if not line.is_simple:
+                problems.append(Problem(Defect.SELF_CROSSING, (i,), _where(line), "open contour"))
+    geoms = [g for g in lines if g is not None]
+    index = [i for i, g in enumerate(lines) if g is not None]
+    if len(geoms) > 1:
+        tree = shapely.STRtree(geoms)
+        a, b = tree.query(geoms, predicate="intersects")
+        for u, v in zip(a, b):
+            if u < v:
+                hit = shapely.intersection(geoms[u], geoms[v])
+                problems.append(Problem(Defect.CROSSING, (index[u], index[v]), _where(hit)))
+    reason = region_reason(layer, tol)
+    if reason is not None:
+        problems.append(Problem(Defect.INVALID_REGION, (), _reason_point(reason), reason))
+    return problems
+
+
+def region_reason(layer, tolerance):
+    """Why the layer's nested regions are not a valid (Multi)Polygon, or None when they are."""
+    rings = layer_rings(layer, tolerance)
+    polys = []
+    for r in rings:
+        if r.role == "outer":
+            holes = [h.points for h in rings if h.role == "hole" and h.parent == r.index]
+            polys.append(shapely.Polygon(r.points, holes))
+    if not polys:
+        return None
+    geom = shapely.MultiPolygon(polys)
+    return None if shapely.is_valid(geom) else shapely.is_valid_reason(geom)

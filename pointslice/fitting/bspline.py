@@ -89,6 +89,18 @@ class Contour:
         return _apply(vals, first[:, None] + np.arange(self.degree + 1), np.asarray(self.control_points, np.float64))
 
 
+def _spread_knots(base, fixed, min_span):
+    """Base knots without those closer than ``min_span`` to a kept one (the ``fixed`` ones,
+    corners and ends, are always kept)."""
+    fixed = np.unique(fixed)
+    keep = []
+    for b in base:
+        near_fixed = np.abs(fixed - b).min() < min_span
+        if b in fixed or not (near_fixed or (keep and b - keep[-1] < min_span)):
+            keep.append(b)
+    return np.unique(np.r_[keep, fixed[(fixed >= base[0]) & (fixed <= base[-1])]])
+
+
 def _chord_params(q, closed):
     seg = np.linalg.norm(np.diff(np.vstack([q, q[:1]]) if closed else q, axis=0), axis=1)
     u = np.r_[0.0, np.cumsum(seg)]
@@ -469,6 +481,145 @@ def _polyline(q, closed, n):
 
 
 def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, marks=None):
+    """Approximate an ordered chain by a B-spline within ``tolerance``, as a simple curve.
+
+    Parameters and result as for :func:`fit_chain_unchecked`. Where that fit crosses itself
+    (a knot span halved again and again at a corner holds no sample, and its control point
+    swings the curve back in a small loop; or the samples themselves cross where a sharp tip
+    was traced), the chain is fitted again with knot spans no shorter than half the sample
+    spacing, then with the samples' own small loops cut (:func:`cut_loops`, loops of less
+    than LOOP_AREA hard_tolerance^2), and last as the polyline through those samples. A fit
+    that is simple the first time is returned as it is.
+    """
+    first = fit_chain_unchecked(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
+    check = CHECK_SPACING * (hard_tolerance or 5 * tolerance)
+    if first.degree == 1 or is_simple(first, check):
+        return first
+    q = np.asarray(points, np.float64)
+    spacing = float(np.median(np.linalg.norm(np.diff(q, axis=0), axis=1))) if len(q) > 1 else 0.0
+    args = (closed, tolerance, degree, hard_tolerance, corner_angle)
+    second = fit_chain_unchecked(q, *args, marks, min_span=0.5 * spacing)
+    if is_simple(second, check):
+        return second
+    area = LOOP_AREA * (hard_tolerance or 5 * tolerance) ** 2
+    cut, keep = cut_loops(q, closed, area)
+    cut_marks = None if marks is None else np.asarray(marks, np.int8)[keep]
+    third = fit_chain_unchecked(cut, *args, cut_marks, min_span=0.5 * spacing)
+    if is_simple(third, check):
+        return third
+    plain = _polyline(_distinct(cut, closed), closed, len(q))
+    return plain if is_simple(plain, check) else first
+
+
+#: loops of a chain's samples enclosing less than this (in hard_tolerance^2) are defects
+LOOP_AREA = 1.0
+#: a curve is checked for self-crossings on points this far apart (in hard_tolerance), and
+#: on CHECK_PER_SPAN points in every knot span however short (a loop smaller than the
+#: spacing lies in a short span)
+CHECK_SPACING = 0.25
+CHECK_PER_SPAN = 16
+
+
+def check_points(contour, spacing):
+    """(k, 2) points of a contour for a crossing test: every ``spacing`` (parameters are chord
+    lengths, mm) and CHECK_PER_SPAN in each knot span, where a short span's loop would slip
+    between evenly spaced points; a closed curve's closing point left out."""
+
+    k = contour.degree
+    t = np.asarray(contour.knots, np.float64)
+    t0, t1 = t[k], t[-k - 1]
+    inner = np.unique(t[(t >= t0) & (t <= t1)])
+    frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
+    per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
+    count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
+    u = np.unique(np.r_[per_span, np.linspace(t0, t1, count), t1])
+    vals, first = basis_rows(u, t, k)
+    pts = _apply(vals, first[:, None] + np.arange(k + 1), np.asarray(contour.control_points, np.float64))
+    return _distinct(pts, contour.closed)
+
+
+#: points closer than this (mm) are one: a clamped closed curve ends within rounding of its start
+SAME_POINT = 1e-9
+
+
+def _distinct(pts, closed):
+    """Points without consecutive repeats (nor a closing repeat of the first when closed)."""
+    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > SAME_POINT]
+    pts = pts[keep]
+    if closed and len(pts) > 1 and np.linalg.norm(pts[0] - pts[-1]) <= SAME_POINT:
+        pts = pts[:-1]
+    return pts
+
+
+def is_simple(contour, spacing):
+    """Whether a contour does not cross or touch itself, tested on :func:`check_points`."""
+    import shapely
+
+    pts = check_points(contour, spacing)
+    if contour.closed:
+        return len(pts) >= 3 and bool(shapely.LinearRing(pts).is_simple)
+    return len(pts) < 2 or bool(shapely.LineString(pts).is_simple)
+
+
+def cut_loops(q, closed, max_area, rounds=64):
+    """The chain with its small self-crossing loops cut out.
+
+    Where two chords of the chain cross, the samples between them on the side enclosing less
+    than ``max_area`` (a tip traced past itself, a junction's zigzag) are replaced by the
+    crossing point. Larger loops (two lobes of a figure eight) are left.
+
+    Returns
+    -------
+    q : (m', 2) float64
+    keep : (m',) int64
+        For each output sample, the input sample it stands for (the one before a crossing).
+    """
+    import shapely
+
+    q = np.asarray(q, np.float64)
+    keep = np.arange(len(q))
+    for _ in range(rounds):
+        n = len(q)
+        if n < 4:
+            break
+        ends = np.arange(n) if closed else np.arange(n - 1)
+        segs = shapely.linestrings(np.stack([q[ends], q[(ends + 1) % n]], axis=1))
+        a, b = shapely.STRtree(segs).query(segs, predicate="intersects")
+        # chords next to each other share an end (the last and the first too, when closed)
+        pairs = (a < b) & (b - a > 1) & ((b - a < n - 1) | (not closed))
+        if not pairs.any():
+            break
+        cut = None
+        for i, j in zip(a[pairs], b[pairs]):
+            x = shapely.get_coordinates(shapely.intersection(segs[i], segs[j]))
+            if not len(x):
+                continue
+            inner = np.arange(i + 1, j + 1)  # the samples between the two chords
+            outer = np.arange(j + 1, i + n + 1) % n
+            for side in (inner, outer) if closed else (inner,):
+                loop = np.vstack([x[:1], q[side]])
+                if len(side) < n - 2 and abs(_shoelace(loop)) < max_area:
+                    if cut is None or len(side) < len(cut[0]):
+                        cut = (side, x[0])
+        if cut is None:
+            break
+        side, x = cut
+        mask = np.ones(n, bool)
+        mask[side] = False
+        at = int(side[0])
+        q = np.insert(q, at, x, axis=0)
+        keep = np.insert(keep, at, keep[(at - 1) % n])
+        mask = np.insert(mask, at, True)
+        q, keep = q[mask], keep[mask]
+    return q, keep
+
+
+def _shoelace(p):
+    return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]))
+
+
+def fit_chain_unchecked(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, marks=None,
+                        min_span=0.0):
     """Approximate an ordered chain by a B-spline within ``tolerance``.
 
     Parameters
@@ -493,6 +644,9 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         fillet's arc, where no corner is made; 2 at its ends (the tangent points) and at the
         feet of a step, corners left where they are; 3 where two faces meet at an angle too
         small for ``corner_angle``, a corner all the same.
+    min_span : float, optional
+        Knot spans are not halved below this length (mm): a span holding no sample only
+        lets the curve swing.
 
     Returns
     -------
@@ -501,18 +655,18 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     if marks is not None and np.any(np.asarray(marks) == 3):
         # a crease's corner can leave a neighbouring corner's spans unable to settle (they
         # swing out further as knots are added): then the fit without the creases' corners
-        first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
+        first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks, min_span)
         if first.degree > 1 and first.max_error <= tolerance:
             return first
         plain = np.where(np.asarray(marks) == 3, 0, marks).astype(np.int8)
-        second = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, plain)
+        second = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, plain, min_span)
         if first.degree > 1 and (second.degree == 1 or first.max_error <= second.max_error):
             return first
         return second
-    return _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
+    return _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks, min_span)
 
 
-def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks):
+def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks, min_span=0.0):
     q = np.asarray(points, dtype=np.float64)
     n_in = len(q)
     # drop repeated consecutive samples: they carry no shape and break chord parameters
@@ -552,6 +706,8 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         return _polyline(q[:1], closed, n_in)
     corner_u = u[corners]
     base = np.unique(np.r_[_complexity_knots(q, u, total, mode == "periodic", None), corner_u])
+    if min_span > 0:
+        base = _spread_knots(base, np.r_[corner_u, 0.0, total], min_span)
     best = None
     for _ in range(MAX_ROUNDS):
         vals, cols, n, t = _design(u, base, degree, mode, corner_u)
@@ -568,6 +724,9 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
             break
         bad = np.unique(np.searchsorted(base, u[err > tolerance], side="right") - 1)
         bad = bad[(bad >= 0) & (bad < len(base) - 1)]
+        bad = bad[base[bad + 1] - base[bad] >= 2 * min_span]
+        if not len(bad):
+            break
         mids = 0.5 * (base[bad] + base[bad + 1])
         base = np.unique(np.r_[base, mids])
         if len(base) - 1 > len(q) // 4:

@@ -218,3 +218,44 @@ def order_curve(cells):
     srt = np.argsort(keys)
     graph = neighbour_graph(keys[srt], width)
     return cells[srt[longest_path(graph, np.arange(len(cells)))]], False
+
+
+#: a closed chain whose mean width (2 area / perimeter) is below this (cells) is flat
+FLAT_WIDTH = 0.05
+
+
+def unfold_flat(xy, chain, marks, closed):
+    """A closed chain enclosing no area, opened.
+
+    Where a surface is cut in a stretch shorter than the grid can tell from a ring (a
+    curve under SMALL_EXTENT cells, always taken as closed), its samples run out and back
+    along one line: a ring of zero area, which no region can be made of. Such a chain is
+    kept as the open curve from one of its ends to the other.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+        Samples, cells.
+    chain : (n, 2) int64
+    marks : (n,) int8 or None
+    closed : bool
+
+    Returns
+    -------
+    xy, chain, marks, closed
+        As given where the chain is open or encloses area.
+    """
+    n = len(xy)
+    if not closed or n < 2:
+        return xy, chain, marks, closed
+    perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
+    if abs(enclosed_area(xy)) >= 0.5 * FLAT_WIDTH * perimeter:
+        return xy, chain, marks, closed
+    # the chain walks out and back (a cell visited twice is refined to the same point): from
+    # a tip, where the samples either side coincide, its samples in order of first visit
+    same = np.linalg.norm(np.roll(xy, 1, axis=0) - np.roll(xy, -1, axis=0), axis=1) < 1e-9
+    start = int(np.argmax(same)) if same.any() else int(np.argmax(np.linalg.norm(xy - xy[0], axis=1)))
+    walk = (start + np.arange(n)) % n
+    _, first = np.unique(np.round(xy[walk], 9), axis=0, return_index=True)
+    idx = walk[np.sort(first)]
+    return xy[idx], chain[idx], None if marks is None else marks[idx], False

@@ -11,7 +11,7 @@ import numpy as np
 from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
-from .boundary import enclosed_area, order_curve
+from .boundary import enclosed_area, order_curve, unfold_flat
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
@@ -322,6 +322,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
                     marks = mark_creases(xy, chain, closed, marks, cells, by_surface, corner_angle)
         else:
             xy = chain + 0.5
+        xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
         mm = grid.to_mm(xy)
         if not closed and close_gaps > 0 and len(mm) > 2 and np.linalg.norm(mm[0] - mm[-1]) <= close_gaps:
             closed = True

@@ -63,15 +63,18 @@ def layer_rings(layer, tolerance):
     closed = [(i, polyline(c, tolerance)) for i, c in enumerate(layer.contours) if c.closed]
     closed = [(i, p) for i, p in closed if len(p) >= 3]
     polys = [shapely.Polygon(p) for _, p in closed]
-    reps = [shapely.Point(p[0]) for _, p in closed]
-    # depth of each ring: how many other rings contain it (tested at one of its points)
+    # depth of each ring: how many other rings contain it (tested at one of its points; a
+    # point-in-ring test, which no degenerate or self-crossing ring can make raise)
+    areas = np.array([abs(signed_area(p)) for _, p in closed])
+    first = np.array([p[0] for _, p in closed]).reshape(-1, 2)
     depth = np.zeros(len(closed), int)
     inside = {}
     for a, pa in enumerate(polys):
-        for b, rb in enumerate(reps):
-            if a != b and pa.area > polys[b].area and pa.contains(rb):
-                depth[b] += 1
-                inside.setdefault(b, []).append(a)
+        hit = shapely.contains_xy(pa, first[:, 0], first[:, 1]) & (areas[a] > areas)
+        hit[a] = False
+        for b in np.nonzero(hit)[0]:
+            depth[b] += 1
+            inside.setdefault(b, []).append(a)
     rings = []
     for k, (i, p) in enumerate(closed):
         hole = depth[k] % 2 == 1
@@ -83,7 +86,7 @@ def layer_rings(layer, tolerance):
             # the smallest container at depth - 1 is the outer ring this hole cuts
             cands = [a for a in inside.get(k, []) if depth[a] == depth[k] - 1]
             if cands:
-                parent = closed[min(cands, key=lambda a: polys[a].area)][0]
+                parent = closed[min(cands, key=lambda a: areas[a])][0]
         rings.append(Ring(p, "hole" if hole else "outer", i, parent))
     for i, c in enumerate(layer.contours):
         if not c.closed:
@@ -102,9 +105,12 @@ def roles(layer, tolerance):
 
 
 def layer_polygons(layer, tolerance):
-    """A shapely (Multi)Polygon of the layer's regions: outers with their holes."""
-    import shapely
+    """A valid shapely (Multi)Polygon of the layer's regions: outers with their holes.
 
+    Whatever the contours are (crossing, flat, collapsed to a line), the result is
+    polygonal and valid, so that offsets, infill and containment tests on it cannot raise:
+    a region that is not valid as nested is repaired (:func:`valid_regions`).
+    """
     rings = layer_rings(layer, tolerance)
     polys = []
     for r in rings:
@@ -114,7 +120,50 @@ def layer_polygons(layer, tolerance):
         polys.append(shapely.Polygon(r.points, holes))
     if not polys:
         return shapely.MultiPolygon()
-    return shapely.make_valid(shapely.MultiPolygon(polys)) if len(polys) > 1 else polys[0]
+    geom = shapely.MultiPolygon(polys) if len(polys) > 1 else polys[0]
+    return geom if shapely.is_valid(geom) else valid_regions(polys)
+
+
+def polygonal(geom):
+    """The polygonal parts of a geometry (a GeometryCollection from ``make_valid`` may hold
+    lines and points where a ring collapsed), as a list of Polygons."""
+    if geom is None or geom.is_empty:
+        return []
+    if geom.geom_type == "Polygon":
+        return [geom]
+    if geom.geom_type in ("MultiPolygon", "GeometryCollection"):
+        return [p for g in shapely.get_parts(geom) for p in polygonal(g)]
+    return []
+
+
+def valid_regions(polys):
+    """One valid (Multi)Polygon from polygons that may be invalid or overlap.
+
+    Each polygon is repaired alone (``make_valid``, keeping its polygonal parts: a ring
+    flattened to a line encloses nothing), then overlapping ones are merged (``make_valid``'s
+    structure method takes the union of the shells). GEOS errors on degenerate input give
+    the parts that could be repaired, never an exception.
+    """
+    parts = []
+    for p in polys:
+        try:
+            parts += polygonal(p if shapely.is_valid(p) else shapely.make_valid(p))
+        except shapely.errors.GEOSException:
+            continue  # a polygon GEOS cannot repair encloses nothing usable
+    parts = [p for p in parts if p.area > 0]
+    if not parts:
+        return shapely.MultiPolygon()
+    geom = shapely.MultiPolygon(parts) if len(parts) > 1 else parts[0]
+    if shapely.is_valid(geom):
+        return geom
+    try:
+        merged = polygonal(shapely.make_valid(geom, method="structure", keep_collapsed=False))
+    except shapely.errors.GEOSException:
+        merged = polygonal(shapely.union_all(parts))
+    merged = [p for p in merged if p.area > 0 and shapely.is_valid(p)]
+    if not merged:
+        return shapely.MultiPolygon()
+    return shapely.MultiPolygon(merged) if len(merged) > 1 else merged[0]
 
 
 class Defect(enum.Enum):
@@ -202,12 +251,13 @@ def validate_layer(layer, eps):
         if c.closed and len(p) >= 3:
             ring = shapely.LinearRing(p)
             lines.append(ring)
-            perimeter = ring.length
-            if abs(signed_area(p)) < 0.5 * ZERO_WIDTH * eps * perimeter:
+            simple = ring.is_simple
+            # a figure eight's lobes cancel in the signed area: count each lobe's own
+            area = abs(signed_area(p)) if simple else shapely.make_valid(shapely.Polygon(p)).area
+            if area < 0.5 * ZERO_WIDTH * eps * ring.length:
                 problems.append(Problem(Defect.ZERO_AREA, (i,), _where(ring),
-                                        f"area {abs(signed_area(p)):.3g} mm^2, perimeter {perimeter:.3g} mm"))
-                continue  # a flat ring crosses itself everywhere: one problem is enough
-            if not ring.is_simple:
+                                        f"area {area:.3g} mm^2, perimeter {ring.length:.3g} mm"))
+            elif not simple:
                 reason = shapely.is_valid_reason(shapely.Polygon(p))
                 problems.append(Problem(Defect.SELF_CROSSING, (i,), _reason_point(reason), reason))
         else:

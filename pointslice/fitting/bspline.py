@@ -81,6 +81,8 @@ class Contour:
     def sample(self, count=None, spacing=None):
         """(k, 2) float64 points along the curve (the last equals the first when closed)."""
         t0, t1 = self.knots[self.degree], self.knots[-self.degree - 1]
+        if not t1 > t0:  # a curve of one point
+            return np.repeat(np.asarray(self.control_points, np.float64)[:1], 2, axis=0)
         if count is None:
             length = np.linalg.norm(np.diff(self.control_points, axis=0), axis=1).sum()
             count = int(np.clip(length / (spacing or 0.01), 16, 200000))
@@ -493,7 +495,7 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     """
     first = fit_chain_unchecked(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
     check = CHECK_SPACING * (hard_tolerance or 5 * tolerance)
-    if first.degree == 1 or is_simple(first, check):
+    if is_simple(first, check):
         return first
     q = np.asarray(points, np.float64)
     spacing = float(np.median(np.linalg.norm(np.diff(q, axis=0), axis=1))) if len(q) > 1 else 0.0
@@ -528,6 +530,8 @@ def check_points(contour, spacing):
     k = contour.degree
     t = np.asarray(contour.knots, np.float64)
     t0, t1 = t[k], t[-k - 1]
+    if not t1 > t0:  # a curve of one point
+        return np.asarray(contour.control_points, np.float64)[:1]
     inner = np.unique(t[(t >= t0) & (t <= t1)])
     frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
     per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()

@@ -386,11 +386,14 @@ def _outside_material(contours, eps):
     """Mask of contours to keep: open ones lying wholly inside the material are dropped."""
     import shapely
 
-    region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
     keep = np.ones(len(contours), bool)
-    for i, c in enumerate(contours):
-        if not c.closed and not region.is_empty:
-            keep[i] = not region.contains(shapely.LineString(c.sample(spacing=eps)))
+    try:
+        region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
+        for i, c in enumerate(contours):
+            if not c.closed and not region.is_empty:
+                keep[i] = not region.contains(shapely.LineString(c.sample(spacing=eps)))
+    except shapely.errors.GEOSException:
+        keep[:] = True  # no region to test against: every open curve stays, and is reported
     return keep
 
 

@@ -7,11 +7,10 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pointslice import Model, slice_model
-from pointslice import api
+from pointslice import Model, api, slice_model
 from pointslice.export.regions import Defect, layer_polygons, layer_rings, roles, validate_layer
 from pointslice.fitting import bspline
-from pointslice.fitting.bspline import Contour, cut_loops, fit_chain, is_simple
+from pointslice.fitting.bspline import cut_loops, fit_chain, is_simple
 from pointslice.model import cylinder, sphere, torus
 from pointslice.params import SliceParams
 from pointslice.slicing.boundary import unfold_flat

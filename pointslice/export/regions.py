@@ -253,7 +253,7 @@ def validate_layer(layer, eps):
             lines.append(ring)
             simple = ring.is_simple
             # a figure eight's lobes cancel in the signed area: count each lobe's own
-            area = abs(signed_area(p)) if simple else shapely.make_valid(shapely.Polygon(p)).area
+            area = abs(signed_area(p)) if simple else _lobes_area(p)
             if area < 0.5 * ZERO_WIDTH * eps * ring.length:
                 problems.append(Problem(Defect.ZERO_AREA, (i,), _where(ring),
                                         f"area {area:.3g} mm^2, perimeter {ring.length:.3g} mm"))
@@ -278,6 +278,14 @@ def validate_layer(layer, eps):
     if reason is not None:
         problems.append(Problem(Defect.INVALID_REGION, (), _reason_point(reason), reason))
     return problems
+
+
+def _lobes_area(p):
+    """Area of a self-crossing ring counted lobe by lobe (0 where GEOS cannot repair it)."""
+    try:
+        return float(shapely.make_valid(shapely.Polygon(p)).area)
+    except shapely.errors.GEOSException:
+        return 0.0
 
 
 def region_reason(layer, tolerance):

@@ -518,7 +518,7 @@ LOOP_AREA = 1.0
 #: a curve is checked for self-crossings on points this far apart (in hard_tolerance), and
 #: on CHECK_PER_SPAN points in every knot span however short (a loop smaller than the
 #: spacing lies in a short span)
-CHECK_SPACING = 0.25
+CHECK_SPACING = 0.5
 CHECK_PER_SPAN = 16
 
 

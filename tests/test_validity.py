@@ -165,6 +165,8 @@ def test_unfold_flat_opens_an_out_and_back_ring():
     assert len(out) == 4 and shapely.LineString(out).is_simple
     ring = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [0.0, 3.0]])
     assert unfold_flat(ring, chain[:4], None, True)[3]
+    # a "ring" of one sample (a curve of a single BLACK cell) is a point, not an outer
+    assert not unfold_flat(xy[:1], chain[:1], None, True)[3]
 
 
 def _contours(data):

@@ -159,7 +159,10 @@ def valid_regions(polys):
     try:
         merged = polygonal(shapely.make_valid(geom, method="structure", keep_collapsed=False))
     except shapely.errors.GEOSException:
-        merged = polygonal(shapely.union_all(parts))
+        try:
+            merged = polygonal(shapely.union_all(parts))
+        except shapely.errors.GEOSException:
+            merged = [max(parts, key=lambda p: p.area)]  # the one region that is sure to be valid
     merged = [p for p in merged if p.area > 0 and shapely.is_valid(p)]
     if not merged:
         return shapely.MultiPolygon()
@@ -245,10 +248,14 @@ def validate_layer(layer, eps):
     for i, c in enumerate(layer.contours):
         # denser than the exports' polylines: a loop smaller than their spacing is still a loop
         p = check_points(c, eps * CHECK_SPACING)
-        if len(p) < 2:
+        if len(p) < 2 and not c.closed:
             lines.append(None)
             continue
-        if c.closed and len(p) >= 3:
+        if c.closed and len(p) < 3:
+            problems.append(Problem(Defect.ZERO_AREA, (i,), tuple(map(float, p[0])), f"{len(p)} distinct point(s)"))
+            lines.append(shapely.LineString(p) if len(p) == 2 else None)
+            continue
+        if c.closed:
             ring = shapely.LinearRing(p)
             lines.append(ring)
             simple = ring.is_simple

@@ -229,8 +229,8 @@ def unfold_flat(xy, chain, marks, closed):
 
     Where a surface is cut in a stretch shorter than the grid can tell from a ring (a
     curve under SMALL_EXTENT cells, always taken as closed), its samples run out and back
-    along one line: a ring of zero area, which no region can be made of. Such a chain is
-    kept as the open curve from one of its ends to the other.
+    along one line, or are one or two points: a ring of zero area, which no region can be
+    made of. Such a chain is kept as the open curve from one of its ends to the other.
 
     Parameters
     ----------
@@ -246,8 +246,10 @@ def unfold_flat(xy, chain, marks, closed):
         As given where the chain is open or encloses area.
     """
     n = len(xy)
-    if not closed or n < 2:
+    if not closed:
         return xy, chain, marks, closed
+    if len(np.unique(np.round(xy, 9), axis=0)) < 3:  # one or two points: no ring at all
+        return xy[:2], chain[:2], None if marks is None else marks[:2], False
     perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
     if abs(enclosed_area(xy)) >= 0.5 * FLAT_WIDTH * perimeter:
         return xy, chain, marks, closed

@@ -245,6 +245,8 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
     side (the crease itself), where that is near; samples only approach a corner to within a
     cell, the intersection of the two faces' traces does better."""
     q = q.copy()
+    # closed chains come counter-clockwise (or clockwise): a reflex corner turns the other way
+    orient = np.sign(_shoelace(q)) if closed else 0.0
     for c in corners:
         before, after = _sides(q, c, closed, 0, window)
         if len(before) < 2 or len(after) < 2:
@@ -267,9 +269,91 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
                 far = _crossing(before, after, spacing)
                 if far is not None and far[2]:
                     x, reach = far[0], 5.0 * spacing
+        elif not straight and orient != 0:
+            x, reach = _notch(q, c, closed, orient, spacing, x, reach)
         if np.linalg.norm(x - q[c]) <= reach:
             q[c] = x
     return q
+
+
+def _notch(q, c, closed, orient, spacing, x, reach):
+    """(corner, reach) at a reflex corner whose samples bridge a notch.
+
+    Where two bodies meet at an angle the cells cannot enter (a notch narrower than a cell
+    towards its tip), the samples there mix the two walls and cut across the notch a cell or
+    so short of its tip; the sides next to it are then not straight, although the walls are
+    smooth. At a reflex corner (the chain turns against its orientation) the walls through
+    the samples 3 to LONG_WINDOW back on either side (parabolas: the walls may be curved,
+    and a line through a stretch of arc misses its tip by the sagitta over 1 / sin) meet at
+    the tip; the two samples between on either side go onto their wall. A convex corner
+    keeps the near crossing: there a bend of the samples is a fillet.
+    """
+    before, after = _sides(q, c, closed, 2, LONG_WINDOW)
+    if len(before) < LONG_WINDOW - 3 or len(after) < LONG_WINDOW - 3:
+        return x, reach
+    d_in, d_out = q[c] - before.mean(axis=0), after.mean(axis=0) - q[c]
+    if orient * (d_in[0] * d_out[1] - d_in[1] * d_out[0]) >= 0:
+        return x, reach
+    walls = [_wall(side, spacing) for side in (before, after)]
+    if walls[0] is None or walls[1] is None:
+        return x, reach
+    tip = _walls_meet(*walls)
+    if tip is None or np.linalg.norm(tip - q[c]) > 5.0 * spacing:
+        return x, reach
+    m = len(q)
+    for wall, step in ((walls[0], -1), (walls[1], 1)):
+        for k in (1, 2):
+            j = (c + step * k) % m if closed else c + step * k
+            if 0 <= j < m:
+                q[j] = _on_wall(wall, q[j])
+    return tip, np.inf
+
+
+def _wall(p, spacing):
+    """A side's samples as a parabola over their line: (centre, direction, normal, coefficients
+    of the offset in t), or None where they are not that smooth (rms 0.05 spacing)."""
+    centre = p.mean(axis=0)
+    direction = np.linalg.svd(p - centre)[2][0]
+    normal = np.array([-direction[1], direction[0]])
+    t, off = (p - centre) @ direction, (p - centre) @ normal
+    coef = np.polyfit(t, off, 2)
+    if np.sqrt(np.mean((np.polyval(coef, t) - off) ** 2)) > 0.05 * spacing:
+        return None
+    return centre, direction, normal, coef
+
+
+def _wall_point(wall, t):
+    centre, direction, normal, coef = wall
+    return centre + t * direction + np.polyval(coef, t) * normal
+
+
+def _on_wall(wall, x):
+    """The point of a wall nearest ``x`` (a few Newton steps from its projection on the line)."""
+    centre, direction, normal, coef = wall
+    t = float((x - centre) @ direction)
+    deriv = np.polyder(coef)
+    for _ in range(4):
+        p = _wall_point(wall, t)
+        tangent = direction + np.polyval(deriv, t) * normal
+        t -= float((p - x) @ tangent) / float(tangent @ tangent)
+    return _wall_point(wall, t)
+
+
+def _walls_meet(w1, w2, iterations=8):
+    """Where two walls cross (Newton on both parameters from the crossing of their lines), or
+    None where the lines are nearly parallel."""
+    mat = np.column_stack([w1[1], -w2[1]])
+    if abs(np.linalg.det(mat)) < 0.1:
+        return None
+    t = np.linalg.solve(mat, w2[0] - w1[0])
+    d1, d2 = np.polyder(w1[3]), np.polyder(w2[3])
+    for _ in range(iterations):
+        r = _wall_point(w1, t[0]) - _wall_point(w2, t[1])
+        jac = np.column_stack([w1[1] + np.polyval(d1, t[0]) * w1[2], -(w2[1] + np.polyval(d2, t[1]) * w2[2])])
+        if abs(np.linalg.det(jac)) < 1e-9:
+            return None
+        t = t - np.linalg.solve(jac, r)
+    return _wall_point(w1, t[0])
 
 
 def _densify_at_corners(q, corners, loop):

@@ -41,11 +41,13 @@ def dense_simple(contour, spacing=0.002):
 
 # teapot layers where two bodies meet (spout and handle into the body) and the spout's tip
 TEAPOT_BAD = (165, 194, 264, 409, 493, 494, 495)
+# acute notches where the handle meets the body (z 17.45 and 17.95)
+TEAPOT_NOTCH = (174, 179)
 
 
 @pytest.fixture(scope="module")
 def teapot_bad():
-    layers, z = slice_planes("teapot", TEAPOT_BAD)
+    layers, z = slice_planes("teapot", TEAPOT_BAD + TEAPOT_NOTCH)
     return layers, z
 
 
@@ -76,14 +78,38 @@ def test_teapot_spout_tip_is_open_not_a_flat_outer(teapot_bad):
     assert len(top.gaps) == 1
 
 
+def test_teapot_handle_notch_matches_the_exact_outline(teapot_bad):
+    # OpenCascade's exact section of the same surfaces, its interior walls removed: the
+    # notch's tip was 1.27 and 4.7 eps off before the walls were intersected there
+    pytest.importorskip("OCP")
+    from scipy.spatial import cKDTree
+
+    from pointslice.evaluation.accuracy import surfaces_to_shape
+    from pointslice.evaluation.exact import exact_section, outline_loops
+    from pointslice.model import load_model
+
+    shape = surfaces_to_shape(load_model("teapot"))
+    layers, _ = teapot_bad
+    for layer in layers:
+        if layer.index not in TEAPOT_NOTCH:
+            continue
+        exact = np.vstack(outline_loops(exact_section(shape, layer.z)))
+        pts = np.vstack([c.sample(spacing=0.002) for c in layer.contours])
+        assert cKDTree(exact).query(pts)[0].max() < EPS / 2, layer.index
+        assert cKDTree(pts).query(exact)[0].max() < EPS / 2, layer.index
+
+
 def _circle_union_distance(pts, centres, r):
     """Distance of each point from the outline of the union of discs of radius r."""
     d = np.stack([np.linalg.norm(pts - c, axis=1) - r for c in centres])
     return np.abs(d.min(axis=0))
 
 
-def test_two_cylinders_union_has_the_junction_corner():
-    r, d = 10.0, 12.0
+@pytest.mark.parametrize("d", [12.0, 17.0, 19.0])
+def test_two_cylinders_union_has_the_junction_corner(d):
+    # the notch between the two walls opens at 106, 64 and 36 degrees: at the sharper two
+    # the cells cannot enter its tip, and the samples bridge it a cell short
+    r = 10.0
     a = cylinder(r, 3.0)
     b = Model([s.transformed(translate=(d, 0, 0)) for s in a.surfaces], source="b")
     result = slice_model(Model(a.surfaces + b.surfaces, source="two cylinders"), 1.0, EPS, jobs=1)
@@ -99,7 +125,7 @@ def test_two_cylinders_union_has_the_junction_corner():
         assert _circle_union_distance(pts, centres, r).max() < EPS
         for x in corners:
             near = np.linalg.norm(pts - x, axis=1)
-            assert near.min() < EPS, (layer.index, near.min())
+            assert near.min() < EPS / 4, (layer.index, near.min())
             # no loop at the junction: the curve stays outside both discs' interiors
             inside = np.linalg.norm(pts[near < 1.0][:, None] - centres, axis=2).min(axis=1)
             assert inside.min() > r - EPS

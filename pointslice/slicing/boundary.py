@@ -248,8 +248,10 @@ def unfold_flat(xy, chain, marks, closed):
     n = len(xy)
     if not closed:
         return xy, chain, marks, closed
-    if len(np.unique(np.round(xy, 9), axis=0)) < 3:  # one or two points: no ring at all
-        return xy[:2], chain[:2], None if marks is None else marks[:2], False
+    _, first = np.unique(np.round(xy, 9), axis=0, return_index=True)
+    if len(first) < 3:  # one or two points: no ring at all
+        idx = np.sort(first)
+        return xy[idx], chain[idx], None if marks is None else marks[idx], False
     perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
     if abs(enclosed_area(xy)) >= 0.5 * FLAT_WIDTH * perimeter:
         return xy, chain, marks, closed

@@ -3,6 +3,12 @@
 A contour inside an even number of others is an outer boundary (counter-clockwise), inside an
 odd number a hole (clockwise); islands inside holes are outer boundaries again. Open contours
 (open surfaces, defects) are kept, flagged ``open``, and never closed silently.
+
+:func:`layer_polygons` always gives a valid (Multi)Polygon, whatever the contours (GEOS
+errors on degenerate input are caught, collapsed parts dropped), so offsets, infill and
+rasterisation downstream cannot fail on it. :func:`validate_layer` says what is wrong with a
+layer's output, if anything: a contour crossing itself, two contours meeting, a closed
+contour without area, regions that are not valid as nested.
 """
 
 from __future__ import annotations

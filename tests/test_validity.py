@@ -225,3 +225,19 @@ def test_sparse_random_cloud_slices_without_geos_errors():
     for layer in result.layers:
         region = layer_polygons(layer, 0.005)
         assert region.geom_type in ("Polygon", "MultiPolygon") and region.is_valid
+
+
+@settings(max_examples=3, deadline=None, derandomize=True)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 3))
+def test_random_patches_slice_to_valid_regions(seed, count):
+    # free-form sheets in any position: open curves, tangencies, sheets crossing each other
+    from pointslice.model.surface import Surface
+
+    rng = np.random.default_rng(seed)
+    surfaces = [Surface.bezier(rng.uniform([0, 0, 0], [4, 4, 2], (4, 4, 3))) for _ in range(count)]
+    result = slice_model(Model(surfaces, source="patches"), 0.4, 0.1, jobs=1)
+    for layer in result.layers:
+        region = layer_polygons(layer, 0.005)
+        assert region.geom_type in ("Polygon", "MultiPolygon") and region.is_valid
+        for p in validate_layer(layer, 0.1):
+            assert p.defect is not Defect.ZERO_AREA, (layer.index, p)

@@ -81,12 +81,26 @@ class Contour:
     def sample(self, count=None, spacing=None):
         """(k, 2) float64 points along the curve (the last equals the first when closed)."""
         t0, t1 = self.knots[self.degree], self.knots[-self.degree - 1]
+        if not t1 > t0:  # a curve of one point
+            return np.repeat(np.asarray(self.control_points, np.float64)[:1], 2, axis=0)
         if count is None:
             length = np.linalg.norm(np.diff(self.control_points, axis=0), axis=1).sum()
             count = int(np.clip(length / (spacing or 0.01), 16, 200000))
         u = np.linspace(t0, t1, count)
         vals, first = basis_rows(u, np.asarray(self.knots, np.float64), self.degree)
         return _apply(vals, first[:, None] + np.arange(self.degree + 1), np.asarray(self.control_points, np.float64))
+
+
+def _spread_knots(base, fixed, min_span):
+    """Base knots without those closer than ``min_span`` to a kept one (the ``fixed`` ones,
+    corners and ends, are always kept)."""
+    fixed = np.unique(fixed)
+    keep = []
+    for b in base:
+        near_fixed = np.abs(fixed - b).min() < min_span
+        if b in fixed or not (near_fixed or (keep and b - keep[-1] < min_span)):
+            keep.append(b)
+    return np.unique(np.r_[keep, fixed[(fixed >= base[0]) & (fixed <= base[-1])]])
 
 
 def _chord_params(q, closed):
@@ -231,6 +245,8 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
     side (the crease itself), where that is near; samples only approach a corner to within a
     cell, the intersection of the two faces' traces does better."""
     q = q.copy()
+    # closed chains come counter-clockwise (or clockwise): a reflex corner turns the other way
+    orient = np.sign(_shoelace(q)) if closed else 0.0
     for c in corners:
         before, after = _sides(q, c, closed, 0, window)
         if len(before) < 2 or len(after) < 2:
@@ -253,9 +269,91 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
                 far = _crossing(before, after, spacing)
                 if far is not None and far[2]:
                     x, reach = far[0], 5.0 * spacing
+        elif not straight and orient != 0:
+            x, reach = _notch(q, c, closed, orient, spacing, x, reach)
         if np.linalg.norm(x - q[c]) <= reach:
             q[c] = x
     return q
+
+
+def _notch(q, c, closed, orient, spacing, x, reach):
+    """(corner, reach) at a reflex corner whose samples bridge a notch.
+
+    Where two bodies meet at an angle the cells cannot enter (a notch narrower than a cell
+    towards its tip), the samples there mix the two walls and cut across the notch a cell or
+    so short of its tip; the sides next to it are then not straight, although the walls are
+    smooth. At a reflex corner (the chain turns against its orientation) the walls through
+    the samples 3 to LONG_WINDOW back on either side (parabolas: the walls may be curved,
+    and a line through a stretch of arc misses its tip by the sagitta over 1 / sin) meet at
+    the tip; the two samples between on either side go onto their wall. A convex corner
+    keeps the near crossing: there a bend of the samples is a fillet.
+    """
+    before, after = _sides(q, c, closed, 2, LONG_WINDOW)
+    if len(before) < LONG_WINDOW - 3 or len(after) < LONG_WINDOW - 3:
+        return x, reach
+    d_in, d_out = q[c] - before.mean(axis=0), after.mean(axis=0) - q[c]
+    if orient * (d_in[0] * d_out[1] - d_in[1] * d_out[0]) >= 0:
+        return x, reach
+    walls = [_wall(side, spacing) for side in (before, after)]
+    if walls[0] is None or walls[1] is None:
+        return x, reach
+    tip = _walls_meet(*walls)
+    if tip is None or np.linalg.norm(tip - q[c]) > 5.0 * spacing:
+        return x, reach
+    m = len(q)
+    for wall, step in ((walls[0], -1), (walls[1], 1)):
+        for k in (1, 2):
+            j = (c + step * k) % m if closed else c + step * k
+            if 0 <= j < m:
+                q[j] = _on_wall(wall, q[j])
+    return tip, np.inf
+
+
+def _wall(p, spacing):
+    """A side's samples as a parabola over their line: (centre, direction, normal, coefficients
+    of the offset in t), or None where they are not that smooth (rms 0.05 spacing)."""
+    centre = p.mean(axis=0)
+    direction = np.linalg.svd(p - centre)[2][0]
+    normal = np.array([-direction[1], direction[0]])
+    t, off = (p - centre) @ direction, (p - centre) @ normal
+    coef = np.polyfit(t, off, 2)
+    if np.sqrt(np.mean((np.polyval(coef, t) - off) ** 2)) > 0.05 * spacing:
+        return None
+    return centre, direction, normal, coef
+
+
+def _wall_point(wall, t):
+    centre, direction, normal, coef = wall
+    return centre + t * direction + np.polyval(coef, t) * normal
+
+
+def _on_wall(wall, x):
+    """The point of a wall nearest ``x`` (a few Newton steps from its projection on the line)."""
+    centre, direction, normal, coef = wall
+    t = float((x - centre) @ direction)
+    deriv = np.polyder(coef)
+    for _ in range(4):
+        p = _wall_point(wall, t)
+        tangent = direction + np.polyval(deriv, t) * normal
+        t -= float((p - x) @ tangent) / float(tangent @ tangent)
+    return _wall_point(wall, t)
+
+
+def _walls_meet(w1, w2, iterations=8):
+    """Where two walls cross (Newton on both parameters from the crossing of their lines), or
+    None where the lines are nearly parallel."""
+    mat = np.column_stack([w1[1], -w2[1]])
+    if abs(np.linalg.det(mat)) < 0.1:
+        return None
+    t = np.linalg.solve(mat, w2[0] - w1[0])
+    d1, d2 = np.polyder(w1[3]), np.polyder(w2[3])
+    for _ in range(iterations):
+        r = _wall_point(w1, t[0]) - _wall_point(w2, t[1])
+        jac = np.column_stack([w1[1] + np.polyval(d1, t[0]) * w1[2], -(w2[1] + np.polyval(d2, t[1]) * w2[2])])
+        if abs(np.linalg.det(jac)) < 1e-9:
+            return None
+        t = t - np.linalg.solve(jac, r)
+    return _wall_point(w1, t[0])
 
 
 def _densify_at_corners(q, corners, loop):
@@ -469,6 +567,147 @@ def _polyline(q, closed, n):
 
 
 def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, marks=None):
+    """Approximate an ordered chain by a B-spline within ``tolerance``, as a simple curve.
+
+    Parameters and result as for :func:`fit_chain_unchecked`. Where that fit crosses itself
+    (a knot span halved again and again at a corner holds no sample, and its control point
+    swings the curve back in a small loop; or the samples themselves cross where a sharp tip
+    was traced), the chain is fitted again with knot spans no shorter than half the sample
+    spacing, then with the samples' own small loops cut (:func:`cut_loops`, loops of less
+    than LOOP_AREA hard_tolerance^2), and last as the polyline through those samples. A fit
+    that is simple the first time is returned as it is.
+    """
+    first = fit_chain_unchecked(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
+    check = CHECK_SPACING * (hard_tolerance or 5 * tolerance)
+    if is_simple(first, check):
+        return first
+    q = np.asarray(points, np.float64)
+    spacing = float(np.median(np.linalg.norm(np.diff(q, axis=0), axis=1))) if len(q) > 1 else 0.0
+    args = (closed, tolerance, degree, hard_tolerance, corner_angle)
+    second = fit_chain_unchecked(q, *args, marks, min_span=0.5 * spacing)
+    if is_simple(second, check):
+        return second
+    area = LOOP_AREA * (hard_tolerance or 5 * tolerance) ** 2
+    cut, keep = cut_loops(q, closed, area)
+    cut_marks = None if marks is None else np.asarray(marks, np.int8)[keep]
+    third = fit_chain_unchecked(cut, *args, cut_marks, min_span=0.5 * spacing)
+    if is_simple(third, check):
+        return third
+    plain = _polyline(_distinct(cut, closed), closed, len(q))
+    return plain if is_simple(plain, check) else first
+
+
+#: loops of a chain's samples enclosing less than this (in hard_tolerance^2) are defects
+LOOP_AREA = 1.0
+#: a curve is checked for self-crossings on points this far apart (in hard_tolerance), and
+#: on CHECK_PER_SPAN points in every knot span however short (a loop smaller than the
+#: spacing lies in a short span)
+CHECK_SPACING = 0.5
+CHECK_PER_SPAN = 16
+
+
+def check_points(contour, spacing):
+    """(k, 2) points of a contour for a crossing test: every ``spacing`` (parameters are chord
+    lengths, mm) and CHECK_PER_SPAN in each knot span, where a short span's loop would slip
+    between evenly spaced points; a closed curve's closing point left out."""
+
+    k = contour.degree
+    t = np.asarray(contour.knots, np.float64)
+    t0, t1 = t[k], t[-k - 1]
+    if not t1 > t0:  # a curve of one point
+        return np.asarray(contour.control_points, np.float64)[:1]
+    inner = np.unique(t[(t >= t0) & (t <= t1)])
+    frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
+    per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
+    count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
+    u = np.unique(np.r_[per_span, np.linspace(t0, t1, count), t1])
+    vals, first = basis_rows(u, t, k)
+    pts = _apply(vals, first[:, None] + np.arange(k + 1), np.asarray(contour.control_points, np.float64))
+    return _distinct(pts, contour.closed)
+
+
+#: points closer than this (mm) are one: a clamped closed curve ends within rounding of its start
+SAME_POINT = 1e-9
+
+
+def _distinct(pts, closed):
+    """Points without consecutive repeats (nor a closing repeat of the first when closed)."""
+    keep = np.r_[True, np.linalg.norm(np.diff(pts, axis=0), axis=1) > SAME_POINT]
+    pts = pts[keep]
+    if closed and len(pts) > 1 and np.linalg.norm(pts[0] - pts[-1]) <= SAME_POINT:
+        pts = pts[:-1]
+    return pts
+
+
+def is_simple(contour, spacing):
+    """Whether a contour does not cross or touch itself, tested on :func:`check_points`."""
+    import shapely
+
+    pts = check_points(contour, spacing)
+    if contour.closed:
+        return len(pts) >= 3 and bool(shapely.LinearRing(pts).is_simple)
+    return len(pts) < 2 or bool(shapely.LineString(pts).is_simple)
+
+
+def cut_loops(q, closed, max_area, rounds=64):
+    """The chain with its small self-crossing loops cut out.
+
+    Where two chords of the chain cross, the samples between them on the side enclosing less
+    than ``max_area`` (a tip traced past itself, a junction's zigzag) are replaced by the
+    crossing point. Larger loops (two lobes of a figure eight) are left.
+
+    Returns
+    -------
+    q : (m', 2) float64
+    keep : (m',) int64
+        For each output sample, the input sample it stands for (the one before a crossing).
+    """
+    import shapely
+
+    q = np.asarray(q, np.float64)
+    keep = np.arange(len(q))
+    for _ in range(rounds):
+        n = len(q)
+        if n < 4:
+            break
+        ends = np.arange(n) if closed else np.arange(n - 1)
+        segs = shapely.linestrings(np.stack([q[ends], q[(ends + 1) % n]], axis=1))
+        a, b = shapely.STRtree(segs).query(segs, predicate="intersects")
+        # chords next to each other share an end (the last and the first too, when closed)
+        pairs = (a < b) & (b - a > 1) & ((b - a < n - 1) | (not closed))
+        if not pairs.any():
+            break
+        cut = None
+        for i, j in zip(a[pairs], b[pairs]):
+            x = shapely.get_coordinates(shapely.intersection(segs[i], segs[j]))
+            if not len(x):
+                continue
+            inner = np.arange(i + 1, j + 1)  # the samples between the two chords
+            outer = np.arange(j + 1, i + n + 1) % n
+            for side in (inner, outer) if closed else (inner,):
+                loop = np.vstack([x[:1], q[side]])
+                if len(side) < n - 2 and abs(_shoelace(loop)) < max_area:
+                    if cut is None or len(side) < len(cut[0]):
+                        cut = (side, x[0])
+        if cut is None:
+            break
+        side, x = cut
+        mask = np.ones(n, bool)
+        mask[side] = False
+        at = int(side[0])
+        q = np.insert(q, at, x, axis=0)
+        keep = np.insert(keep, at, keep[(at - 1) % n])
+        mask = np.insert(mask, at, True)
+        q, keep = q[mask], keep[mask]
+    return q, keep
+
+
+def _shoelace(p):
+    return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]))
+
+
+def fit_chain_unchecked(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, marks=None,
+                        min_span=0.0):
     """Approximate an ordered chain by a B-spline within ``tolerance``.
 
     Parameters
@@ -493,6 +732,9 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
         fillet's arc, where no corner is made; 2 at its ends (the tangent points) and at the
         feet of a step, corners left where they are; 3 where two faces meet at an angle too
         small for ``corner_angle``, a corner all the same.
+    min_span : float, optional
+        Knot spans are not halved below this length (mm): a span holding no sample only
+        lets the curve swing.
 
     Returns
     -------
@@ -501,18 +743,18 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     if marks is not None and np.any(np.asarray(marks) == 3):
         # a crease's corner can leave a neighbouring corner's spans unable to settle (they
         # swing out further as knots are added): then the fit without the creases' corners
-        first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
+        first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks, min_span)
         if first.degree > 1 and first.max_error <= tolerance:
             return first
         plain = np.where(np.asarray(marks) == 3, 0, marks).astype(np.int8)
-        second = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, plain)
+        second = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, plain, min_span)
         if first.degree > 1 and (second.degree == 1 or first.max_error <= second.max_error):
             return first
         return second
-    return _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
+    return _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks, min_span)
 
 
-def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks):
+def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks, min_span=0.0):
     q = np.asarray(points, dtype=np.float64)
     n_in = len(q)
     # drop repeated consecutive samples: they carry no shape and break chord parameters
@@ -552,6 +794,8 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         return _polyline(q[:1], closed, n_in)
     corner_u = u[corners]
     base = np.unique(np.r_[_complexity_knots(q, u, total, mode == "periodic", None), corner_u])
+    if min_span > 0:
+        base = _spread_knots(base, np.r_[corner_u, 0.0, total], min_span)
     best = None
     for _ in range(MAX_ROUNDS):
         vals, cols, n, t = _design(u, base, degree, mode, corner_u)
@@ -568,6 +812,9 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
             break
         bad = np.unique(np.searchsorted(base, u[err > tolerance], side="right") - 1)
         bad = bad[(bad >= 0) & (bad < len(base) - 1)]
+        bad = bad[base[bad + 1] - base[bad] >= 2 * min_span]
+        if not len(bad):
+            break
         mids = 0.5 * (base[bad] + base[bad + 1])
         base = np.unique(np.r_[base, mids])
         if len(base) - 1 > len(q) // 4:

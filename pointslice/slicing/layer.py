@@ -11,7 +11,7 @@ import numpy as np
 from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
-from .boundary import enclosed_area, order_curve
+from .boundary import enclosed_area, order_curve, unfold_flat
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
 from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
@@ -327,6 +327,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
                     marks = mark_creases(xy, chain, closed, marks, cells, by_surface, corner_angle)
         else:
             xy = chain + 0.5
+        xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
         pieces.append(Piece(grid.to_mm(xy), closed, marks, chain))
         tb += time.perf_counter() - ta
     times.boundary += tb
@@ -409,13 +410,17 @@ def _outside_material(contours, eps):
     """
     import shapely
 
-    region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
     keep = np.ones(len(contours), bool)
-    for i, c in enumerate(contours):
-        if not c.closed and not region.is_empty:
-            pts = c.sample(spacing=eps)
-            nearly_closed = np.linalg.norm(pts[-1] - pts[0]) < NEARLY_CLOSED * np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
-            keep[i] = nearly_closed or not region.contains(shapely.LineString(pts))
+    try:
+        region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
+        for i, c in enumerate(contours):
+            if not c.closed and not region.is_empty:
+                pts = c.sample(spacing=eps)
+                length = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
+                nearly_closed = np.linalg.norm(pts[-1] - pts[0]) < NEARLY_CLOSED * length
+                keep[i] = nearly_closed or not region.contains(shapely.LineString(pts))
+    except shapely.errors.GEOSException:
+        keep[:] = True  # no region to test against: every open curve stays, and is reported
     return keep
 
 

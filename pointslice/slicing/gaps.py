@@ -263,6 +263,18 @@ def _concatenate(pieces, order, closed):
                  np.vstack([c for _, _, c in parts]))
 
 
+def _flat(xy):
+    """Whether a closed run of samples encloses no area: its mean width (2 area / perimeter)
+    is under :data:`.boundary.FLAT_WIDTH` of its sample spacing (a flat ring that
+    :func:`.boundary.unfold_flat` opened must not be closed again by the join)."""
+    from .boundary import FLAT_WIDTH, enclosed_area
+
+    seg = np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1)
+    if len(xy) < 3:
+        return True
+    return abs(enclosed_area(xy)) < 0.5 * FLAT_WIDTH * float(np.median(seg)) * float(seg.sum())
+
+
 def join(pieces, width):
     """Join the open pieces whose free ends are at most ``width`` apart.
 
@@ -300,7 +312,10 @@ def join(pieces, width):
         if len(order) == 1 and not closed:
             replaced[open_idx[first]] = opened[first]
             continue
-        replaced[open_idx[first]] = _concatenate(opened, order, closed)
+        joined = _concatenate(opened, order, closed)
+        if closed and _flat(joined.xy):
+            joined = _concatenate(opened, order, False)  # out and back along one line: no ring
+        replaced[open_idx[first]] = joined
     out = []
     for i, p in enumerate(pieces):
         if p.closed or len(p.xy) < 2:

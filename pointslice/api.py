@@ -239,6 +239,10 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
             f"epsilon {params.epsilon:g} mm is larger than the model ({size[0]:.3g} x {size[1]:.3g} mm)"
         )
     z = plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height)
+    if model.face_issues:  # faces of a CAD file skipped or approximate, with the layers they touch
+        from .model.occ_faces import face_warnings
+
+        warnings += face_warnings(model, z)
     if len(z) == 0:
         raise ParameterError(
             f"layer-height {params.layer_height:g} mm is larger than the model's height "

@@ -208,6 +208,15 @@ def cmd_info(args):
         med, p95 = cloud_spacing(m.points)
         print(f"points: {len(m.points):,}; spacing {med:.3g} mm median, {p95:.3g} mm at the 95th percentile; "
               f"smallest epsilon it supports: {cloud_epsilon(m.points):.3g} mm")
+    issues = m.face_issues
+    if issues or m.source.lower().endswith((".step", ".stp", ".iges", ".igs", ".brep", ".brp", ".rle")):
+        unusable = [i for i in issues if i.skipped]
+        print(f"faces it cannot use: {len(unusable) or 'none'}"
+              + (f"; used approximately: {len(issues) - len(unusable)}" if len(issues) > len(unusable) else ""))
+        for i in issues:
+            lo, hi = np.asarray(i.zrange, float) * m.scale + m.translate[2]
+            print(f"  face {i.index}: {i.kind}, {i.area * m.scale**2:.4g} mm^2, z {lo:.4g} to {hi:.4g} mm, "
+                  f"{'not used' if i.skipped else 'used approximately'} ({i.reason})")
     for note in m.notes:
         print(f"note: {note}")
     eps = args.epsilon

@@ -29,6 +29,9 @@ class Model:
         ... then shifted by ``translate`` to give these surfaces.
     notes : tuple of str
         Warnings gathered while reading (skipped faces and the like).
+    face_issues : tuple of FaceIssue
+        Faces of a CAD file skipped or used only approximately (``model.occ_faces``), with
+        their z range in source coordinates.
     """
 
     surfaces: tuple = ()
@@ -39,6 +42,7 @@ class Model:
     triangles: np.ndarray | None = None
     points: np.ndarray | None = None
     units: str = "mm"
+    face_issues: tuple = ()
 
     def __post_init__(self):
         object.__setattr__(self, "surfaces", tuple(self.surfaces))

@@ -16,17 +16,31 @@ from __future__ import annotations
 
 import contextlib
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ModelError, require
 from .model import Model
+from .occ_faces import (
+    AREA_TOLERANCE,
+    FALLBACK_DEVIATION,
+    FaceIssue,
+    FaceRoute,
+    area_error,
+    face_area,
+    face_zrange,
+    interpolate_face,
+    repaired_loops,
+)
 from .surface import Surface
 
 #: p-curve points per edge used to polygonise trim loops (more for long edges)
 MIN_EDGE_POINTS = 16
 MAX_EDGE_POINTS = 2000
+#: bytes at the start of a text BRep file in which its "CASCADE Topology V" header must appear
+BREP_HEADER_BYTES = 512
 
 
 @contextlib.contextmanager
@@ -44,6 +58,41 @@ def _quiet():
     finally:
         os.dup2(fd, 1)
         os.close(fd)
+
+
+def check_brep_text(path: Path):
+    """Refuse a text BRep file whose shape table is cut short, before OpenCascade reads it.
+
+    ``BRepTools.Read_s`` loops for ever at the end of a file truncated inside its ``TShapes``
+    section (``occ_bottle.brep`` cut to 95, 98 or 99 %): it waits for the ``*`` that ends each
+    shape's list of sub-shapes. So the section is counted first, line by line: the number of
+    shapes it announces, one ``*``-terminated line per shape, then the root shape's line.
+    Earlier sections cut short make Read_s fail by itself.
+    """
+    try:
+        with open(path, "rb") as fh:
+            if b"CASCADE Topology V" not in fh.read(BREP_HEADER_BYTES):
+                raise ModelError(f"{path}: not an OpenCascade text BRep file (no 'CASCADE Topology' header)")
+            fh.seek(0)
+            announced, ended, root = None, 0, False
+            for line in fh:
+                if announced is None:
+                    if line.startswith(b"TShapes "):
+                        announced = int(line.split()[1])
+                elif ended < announced:
+                    ended += line.rstrip().endswith(b"*")
+                elif line.strip():
+                    root = True
+                    break
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    except (ValueError, IndexError):
+        raise ModelError(f"{path}: damaged BRep file (bad TShapes count)") from None
+    if announced is None:
+        raise ModelError(f"{path}: truncated or damaged BRep file (no TShapes section)")
+    if ended < announced or not root:
+        raise ModelError(f"{path}: truncated BRep file ({ended} of {announced} shapes"
+                         f"{'' if ended < announced else ', no root shape'})")
 
 
 def read_shape(path: Path):
@@ -69,6 +118,7 @@ def read_shape(path: Path):
         from OCP.BRepTools import BRepTools
         from OCP.TopoDS import TopoDS_Shape
 
+        check_brep_text(path)
         shape = TopoDS_Shape()
         try:
             ok = BRepTools.Read_s(shape, str(path), BRep_Builder())
@@ -264,8 +314,107 @@ def _turned_into_period(face):
     return copy
 
 
-def shape_to_surfaces(shape, source="shape"):
-    """Trimmed B-spline surfaces of every face, and notes on the faces skipped."""
+def _kind(face):
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+
+    return str(BRepAdaptor_Surface(face, False).GetType()).split(".")[-1].replace("GeomAbs_", "")
+
+
+def _diagonal(shape):
+    """The length of a shape's bounding-box diagonal (1 where it has none)."""
+    from OCP.Bnd import Bnd_Box
+    from OCP.BRepBndLib import BRepBndLib
+
+    box = Bnd_Box()
+    BRepBndLib.Add_s(shape, box)
+    if box.IsVoid():
+        return 1.0
+    d = box.CornerMax().Distance(box.CornerMin())
+    return d if np.isfinite(d) and d > 0 else 1.0
+
+
+def _candidates(face, name, tolerance):
+    """Surfaces for one face, best first, each lazily: (route, make() -> (Surface, deviation))."""
+    def converted():
+        conv, bs = _convert(face)
+        deg, ku, kv, ctrl, w = _surface_arrays(bs)
+        loops, _ = repaired_loops(_trims(conv))
+        return Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=name), 0.0
+
+    def own():
+        bs = _bspline_of(face)
+        if bs is None:
+            raise ValueError("not a B-spline or Bezier face")
+        deg, ku, kv, ctrl, w = _surface_arrays(bs)
+        loops, _ = repaired_loops(_trims(face))
+        return Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=name), 0.0
+
+    def interpolant():
+        surf, dev = interpolate_face(face, tolerance, name)
+        loops, _ = repaired_loops(_trims(face))
+        return replace(surf, trims=tuple(loops)), dev
+
+    return ((FaceRoute.CONVERTED, converted), (FaceRoute.OWN_BSPLINE, own), (FaceRoute.INTERPOLANT, interpolant))
+
+
+def face_surface(face, index, tolerance):
+    """The Surface of one face, by the first route whose trimmed area matches the face's.
+
+    Parameters
+    ----------
+    face : TopoDS_Face
+    index : int
+    tolerance : float
+        Deviation bound for the interpolant fallback, source units.
+
+    Returns
+    -------
+    surface : Surface or None
+    route : FaceRoute
+    issue : FaceIssue or None
+        Why the face is skipped, or used with an area or a deviation out of tolerance.
+    """
+    kind = _kind(face)
+    name = f"face {index}: {kind}"
+    ref = face_area(face)
+    best, errors = None, []
+    for route, make in _candidates(face, name, tolerance):
+        try:
+            surf, dev = make()
+        except Exception as exc:  # OCC's exceptions are not Python's; try the next route
+            errors.append(f"{route.value}: {str(exc) or type(exc).__name__}")
+            continue
+        err = area_error(surf, ref)
+        if err <= AREA_TOLERANCE and dev <= tolerance:
+            return surf, route, None
+        errors.append(f"{route.value}: trimmed area {100 * err:.3g}% off" if err > AREA_TOLERANCE
+                      else f"{route.value}: deviates {dev:.2g} from the surface")
+        if best is None or (err, dev) < best[0]:
+            best = ((err, dev), surf, route)
+    zr = face_zrange(face)
+    if best is None:
+        return None, FaceRoute.SKIPPED, FaceIssue(index, kind, ref, "; ".join(errors), zr, True)
+    return best[1], best[2], FaceIssue(index, kind, ref, "; ".join(errors), zr, False)
+
+
+def shape_to_surfaces(shape, source="shape", issues=None, routes=None):
+    """Trimmed B-spline surfaces of every face, and notes on the faces not used exactly.
+
+    Parameters
+    ----------
+    shape : TopoDS_Shape
+    source : str
+        For the notes.
+    issues : list, optional
+        Gets a :class:`FaceIssue` per face skipped or used approximately.
+    routes : list, optional
+        Gets the :class:`FaceRoute` of every face, in order.
+
+    Returns
+    -------
+    surfaces : list of Surface
+    notes : list of str
+    """
     from OCP.ShapeUpgrade import ShapeUpgrade_ShapeDivideClosed
 
     try:
@@ -274,30 +423,35 @@ def shape_to_surfaces(shape, source="shape"):
         shape = div.Result()
     except Exception:
         pass  # convert as it is; faces that then fail are reported below
-    from OCP.BRepAdaptor import BRepAdaptor_Surface
-
-    surfaces, skipped = [], []
+    tolerance = FALLBACK_DEVIATION * _diagonal(shape)
+    issues = [] if issues is None else issues
+    surfaces = []
     for k, face in enumerate(_faces(shape)):
-        try:
-            kind = str(BRepAdaptor_Surface(face, False).GetType()).split(".")[-1].replace("GeomAbs_", "")
-            conv, bs = _convert(face)
-            deg, ku, kv, ctrl, w = _surface_arrays(bs)
-            loops = _trims(conv)
-            surfaces.append(Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=f"face {k}: {kind}"))
-        except Exception as exc:  # OCC's exceptions are not Python's; report and go on
-            skipped.append((k, _area(face), str(exc) or type(exc).__name__))
+        surf, route, issue = face_surface(face, k, tolerance)
+        if surf is not None:
+            surfaces.append(surf)
+        if issue is not None:
+            issues.append(issue)
+        if routes is not None:
+            routes.append(route)
     notes = []
+    skipped = [i for i in issues if i.skipped]
     if skipped:
-        area = sum(a for _, a, _ in skipped if np.isfinite(a))
-        faces = ", ".join(str(k) for k, _, _ in skipped[:20])
+        area = sum(i.area for i in skipped if np.isfinite(i.area))
+        faces = ", ".join(str(i.index) for i in skipped[:20])
         notes.append(f"{source}: skipped {len(skipped)} face(s) that could not be converted "
                      f"({faces}{' ...' if len(skipped) > 20 else ''}; {area:.4g} mm^2 in all)")
+    for i in issues:
+        if not i.skipped:
+            notes.append(f"{source}: face {i.index} ({i.kind}) used approximately ({i.reason})")
     return surfaces, notes
 
 
 def read_occ(path: Path) -> Model:
     shape = read_shape(path)
-    surfaces, notes = shape_to_surfaces(shape, str(path))
+    issues = []
+    surfaces, notes = shape_to_surfaces(shape, str(path), issues)
     if not surfaces:
         raise ModelError(f"{path}: no surfaces could be read" + (f" ({notes[0]})" if notes else ""))
-    return Model(surfaces, source=str(path), notes=tuple(notes))
+    # the faces' notes are not kept: ``info`` lists the issues, ``slice`` warns with their layers
+    return Model(surfaces, source=str(path), face_issues=tuple(issues))

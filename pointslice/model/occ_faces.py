@@ -139,12 +139,31 @@ def trimmed_area(surf: Surface, cells=AREA_CELLS):
     boxes = shapely.box(lo_u.ravel(), lo_v.ravel(), hi_u.ravel(), hi_v.ravel())
     hit = np.flatnonzero(shapely.intersects(region, boxes))
     full = shapely.contains(region, boxes[hit])
+    # whole cells at their centres; cells the outline crosses by their clipped part, at its centroid
     part = shapely.intersection(region, boxes[hit[~full]])
     area = np.r_[shapely.area(boxes[hit[full]]), shapely.area(part)]
     centre = shapely.centroid(np.r_[boxes[hit[full]], part])
     keep = area > 0
-    _, su, sv = surf.derivatives(shapely.get_x(centre[keep]), shapely.get_y(centre[keep]))
-    return float(np.sum(np.linalg.norm(np.cross(su, sv), axis=1) * area[keep]))
+    if not keep.any():
+        return 0.0
+    step = 1e-4 * np.array([us[1] - us[0], vs[1] - vs[0]])
+    return float(np.sum(_area_element(surf, shapely.get_x(centre[keep]), shapely.get_y(centre[keep]), step)
+                        * area[keep]))
+
+
+def _area_element(surf: Surface, u, v, step):
+    """(m,) float64: |S_u x S_v| at scattered parameters, by central differences of ``step``.
+
+    The compiled point evaluation is far quicker than the sparse derivative matrices here, and
+    a step of 1e-4 cell keeps the difference error near 1e-8 relative. Differences are taken
+    inside the domain (one-sided at its edges).
+    """
+    (u0, u1), (v0, v1) = surf.domain
+    ua, ub = np.clip(u - step[0], u0, u1), np.clip(u + step[0], u0, u1)
+    va, vb = np.clip(v - step[1], v0, v1), np.clip(v + step[1], v0, v1)
+    su = (surf.evaluate(ub, v) - surf.evaluate(ua, v)) / (ub - ua)[:, None]
+    sv = (surf.evaluate(u, vb) - surf.evaluate(u, va)) / (vb - va)[:, None]
+    return np.linalg.norm(np.cross(su, sv), axis=1)
 
 
 def repaired_loops(loops):

@@ -182,3 +182,40 @@ def test_truncated_brep_cli_one_line(tmp_path):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "cut.brep" in lines[0] and "truncated" in lines[0], r.stderr
+
+
+def a_face_issue():
+    from pointslice.model.occ_faces import FaceIssue
+
+    # source z -10 to -5 of the built-in sphere (radius 20, placed on z = 0): model z 10 to 15
+    return FaceIssue(3, "OffsetSurface", 0.5, "no route", (-10.0, -5.0), True)
+
+
+def test_slice_warns_with_the_layers(monkeypatch):
+    from dataclasses import replace
+
+    from pointslice import slice_model
+    from pointslice.model import sphere
+
+    m = replace(sphere(), face_issues=(a_face_issue(),))
+    r = slice_model(m, layer_height=2.0, epsilon=0.2, jobs=1)
+    (w,) = [w for w in r.warnings if "face 3" in w]
+    z = np.array([layer.z for layer in r.layers])
+    hit = np.flatnonzero((z >= 10) & (z <= 15))
+    assert len(hit) and f"layers {hit[0]} to {hit[-1]}" in w, (w, z)
+
+
+def test_info_lists_unusable_faces(monkeypatch, capsys):
+    import argparse
+    from dataclasses import replace
+
+    import pointslice.model
+    from pointslice.cli import cmd_info
+    from pointslice.model import sphere
+
+    monkeypatch.setattr(pointslice.model, "load_model",
+                        lambda *a, **k: replace(sphere(), face_issues=(a_face_issue(),)).on_build_plate())
+    cmd_info(argparse.Namespace(model="x.step", scale=1.0, units=None, epsilon=0.5))
+    out = capsys.readouterr().out
+    assert "faces it cannot use: 1" in out
+    assert "face 3: OffsetSurface, 0.5 mm^2, z 10 to 15 mm, not used" in out, out

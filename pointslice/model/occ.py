@@ -7,9 +7,15 @@ Every face becomes a trimmed B-spline surface, face by face:
   loops stay in the new surface's parameters; a Bezier face it leaves as Bezier is converted
   with ``GeomConvert`` (same parameters);
 - the face's wires, read through their p-curves, become (u, v) polygons: the outer wire first,
-  then the holes;
-- a face that fails is skipped and reported (with its area), and the rest go on.
-STEP and IGES come out in millimetres; BRep files carry no unit and are taken as millimetres.
+  then the holes (a loop with a small self-crossing is repaired);
+- the area of the trimmed region so made must match OpenCascade's area of the original face;
+  where conversion fails or loses area, the face's own B-spline, else an interpolant of the
+  original surface built from OpenCascade's own evaluation, is trimmed by the original
+  p-curves (``occ_faces``);
+- a face no route gives is skipped, and listed (``Model.face_issues``) with its area and z range.
+Text BRep files are checked for a complete shape table before OpenCascade reads them (it loops
+for ever on one cut short). STEP and IGES come out in millimetres; BRep files carry no unit and
+are taken as millimetres.
 """
 
 from __future__ import annotations

@@ -366,6 +366,10 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
     # refused from the sizes alone, before the planes, the grid or any sample is allocated
     estimate_work(model, params, bbox)
     z = plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height)
+    if model.face_issues:  # faces of a CAD file skipped or approximate, with the layers they touch
+        from .model.occ_faces import face_warnings
+
+        warnings += face_warnings(model, z)
     if len(z) == 0:
         raise ParameterError(
             f"layer-height {params.layer_height:g} mm is larger than the height of {name}, "

@@ -221,13 +221,14 @@ def cmd_accuracy(args):
     from . import slice_model
     from .errors import MissingExtraError
     from .evaluation.accuracy import (
+        exact_statistics,
         format_table,
         paper_statistics,
         placed_file_shape,
         report,
         surfaces_to_shape,
-        two_sided_statistics,
     )
+    from .evaluation.planes import spread
     from .export import atomic_write
 
     result = slice_model(args.model, layer_height=args.layer_height, epsilon=args.epsilon, refine=args.refine,
@@ -245,9 +246,7 @@ def cmd_accuracy(args):
                 else surfaces_to_shape(result.model)
         except (ImportError, MissingExtraError):
             raise PointsliceError("the exact check needs OpenCascade: pip install 'pointslice[cad]' (or --no-exact)") from None
-        n = len(result.layers)
-        picks = None if not args.layers or args.layers >= n else np.linspace(0, n - 1, args.layers).astype(int)
-        exact = two_sided_statistics(result, shape, picks)
+        exact = exact_statistics(result, shape, spread(len(result.layers), args.layers))
     rep = report(result, paper, exact)
     print(format_table(rep))
     if args.json:
@@ -336,9 +335,9 @@ def build_parser():
     i.add_argument("--scale", type=_positive("--scale"), default=1.0)
     i.add_argument("--units", choices=UNIT_NAMES)
     i.set_defaults(func=cmd_info)
-    a = sub.add_parser("accuracy", help="the paper's accuracy table and a two-sided check against the exact section")
+    a = sub.add_parser("accuracy", help="the paper's accuracy table, and curve and region distances to the exact section")
     _slicing_options(a)
-    a.add_argument("--layers", type=int, default=0, help="check this many layers, evenly spread, against the exact section (default all)")
+    a.add_argument("--layers", type=int, default=0, help="check this many layers, evenly spread, against the exact section's outline (default all)")
     a.add_argument("--no-exact", action="store_true", help="skip the OpenCascade check")
     a.add_argument("--json", help="also write the numbers to this file")
     a.set_defaults(func=cmd_accuracy)

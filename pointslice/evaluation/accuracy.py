@@ -4,11 +4,11 @@
     projected onto the model's surfaces (Gauss-Newton on the NURBS, started from the nearest
     point of a parameter grid); per slice the minimum, maximum and mean distance; over the
     slices the averages of those and their standard deviations.
-(b) Two ways, against OpenCascade's exact section of the same model by each plane: distance
-    from contour points to the section and from section points to the contours, in the plane.
-    Section points more than eps / 10 inside the layer's material are left out of the second:
-    they are interior walls (a spout passing into a body, faces inside faces) that no print
-    has and that the outline of the union rightly omits.
+(b) Against the exact reference of each plane (:mod:`.reference`: OpenCascade's face-by-face
+    sections, chained, oriented and united by positive winding, built from the shape alone):
+    the curve distance (Hausdorff between the outlines, both ways) and the region distance (the
+    largest distance of a point of the regions' symmetric difference to the other region), per
+    layer in mm, summarised in units of eps (:mod:`.distances`).
 """
 
 from __future__ import annotations
@@ -37,17 +37,59 @@ class PaperStatistics:
 
 
 @dataclass(frozen=True)
-class TwoSidedStatistics:
-    """Per-layer two-sided distances to the exact section (mm), summarised."""
+class LayerCheck:
+    """One layer against the exact reference (mm).
 
-    layers: int
-    max_error: float  # worst layer
-    max_error_p99: float  # the 99th percentile of the layers' maxima
-    mean_error: float  # mean over layers of the layer mean
-    within_half_eps: float  # share of layers whose max is below eps / 2
-    within_quarter_eps: float  # share of layers whose max is below eps / 4
-    per_layer: tuple  # (z, max, mean) per layer
-    section_misses: int = 0  # layers where OCC's section missed part of a face (measured to the faces)
+    ``curve``: Hausdorff distance between the outlines (the larger of ``curve_to_reference``
+    and ``curve_to_candidate``); ``region``: the largest distance of a point of the regions'
+    symmetric difference to the other region (``region_extra``: candidate material outside the
+    reference; ``region_missed``: reference material outside the candidate).
+    """
+
+    index: int
+    z: float
+    curve: float
+    curve_to_reference: float
+    curve_to_candidate: float
+    region: float
+    region_extra: float
+    region_missed: float
+    contours: int
+    open_contours: int
+    reference_loops: int
+    reference_open: int
+
+
+@dataclass(frozen=True)
+class Summary:
+    """A figure over the checked layers (mm): worst, 99th percentile, mean, and the shares of
+    layers within eps and within eps / 2."""
+
+    worst: float
+    p99: float
+    mean: float
+    within_eps: float
+    within_half_eps: float
+
+    @classmethod
+    def of(cls, values, eps):
+        v = np.asarray(values, float)
+        if not len(v):
+            return cls(0.0, 0.0, 0.0, 1.0, 1.0)
+        # a layer with nothing to compare on one side is inf: keep the percentile defined
+        big = np.finfo(float).max / 4
+        p99 = float(np.percentile(np.minimum(v, big), 99))
+        return cls(float(v.max()), p99 if p99 < big / 2 else float("inf"),
+            float(v.mean()), float((v <= eps).mean()), float((v <= eps / 2).mean()))
+
+
+@dataclass(frozen=True)
+class ExactStatistics:
+    """Per-layer curve and region distances to the exact reference, and their summaries."""
+
+    layers: tuple  # of LayerCheck
+    curve: Summary
+    region: Summary
 
 
 class SurfaceDistance:
@@ -135,49 +177,63 @@ def paper_statistics(result, spacing=None) -> PaperStatistics:
     )
 
 
-def two_sided_statistics(result, shape, layers=None) -> TwoSidedStatistics:
-    """Two-sided distances to OpenCascade's exact section, per layer (``layers``: indices)."""
-    from .exact import compare_layer, exact_section
+def candidate_region(layer, tolerance=1e-4):
+    """The layer's regions (shapely), closed contours nested even-odd, made valid."""
+    from ..export.regions import layer_polygons
+    from .reference import _polygonal
+
+    if not any(c.closed for c in layer.contours):
+        import shapely
+
+        return shapely.GeometryCollection()
+    return _polygonal(layer_polygons(layer, tolerance))
+
+
+def check_layer(layer, reference, step) -> LayerCheck:
+    """:class:`LayerCheck` of one layer against its :class:`~.reference.Reference`."""
+    from .distances import curve_distance, region_distance
+
+    lines = [c.sample(spacing=step) for c in layer.contours]
+    to_ref, to_cand = curve_distance(lines, reference.outline, step)
+    extra, missed = region_distance(candidate_region(layer), reference.region, step)
+    return LayerCheck(
+        index=int(layer.index), z=float(layer.z), curve=max(to_ref, to_cand), curve_to_reference=to_ref,
+        curve_to_candidate=to_cand, region=max(extra, missed), region_extra=extra, region_missed=missed,
+        contours=len(layer.contours), open_contours=sum(not c.closed for c in layer.contours),
+        reference_loops=reference.loops, reference_open=reference.open_chains,
+    )
+
+
+def exact_statistics(result, shape, layers=None, step=None, join=None) -> ExactStatistics:
+    """Curve and region distances to the exact reference built from ``shape`` alone.
+
+    Parameters
+    ----------
+    result : SliceResult
+    shape : TopoDS_Shape
+        The model as placed (:func:`placed_file_shape` or :func:`surfaces_to_shape`).
+    layers : sequence of int, optional
+        Positions in ``result.layers`` to check (default all).
+    step : float, optional
+        Sample spacing on both sides (default eps / 10).
+    join : float, optional
+        Section ends within this distance are joined into loops (default eps / 2).
+    """
+    from .reference import ExactSections
 
     eps = result.params.epsilon
+    step = step or eps / 10
+    join = join or eps / 2
+    sections = ExactSections(shape)
     picked = result.layers if layers is None else [result.layers[i] for i in layers]
-    from .exact import distance_to_shape, unexplained
-
-    rows, patched = [], 0
+    rows = []
     for layer in picked:
-        exact = exact_section(shape, layer.z)
-        if not exact and not layer.contours:
+        ref = sections.reference(layer.z, join)
+        if not layer.contours and not ref.outline:
             continue
-        c = compare_layer(layer, exact, interior=eps / 10)
-        to_exact = c.to_exact_max
-        mean_exact = c.to_exact_mean
-        if layer.contours and to_exact >= eps / 4:
-            # BRepAlgoAPI_Section can miss a piece of a face (teapot lid, unsewn hammer): the
-            # contour points it leaves unexplained are measured to the faces themselves
-            n_far, _ = unexplained(layer, exact, shape, eps / 4, limit=0)
-            if n_far:
-                curve = np.vstack([c_.sample(spacing=0.005) for c_ in layer.contours])
-                d = cKDTree(np.vstack([e for e in exact if len(e)]) if exact else curve[:1]).query(curve)[0]
-                far = curve[d >= eps / 4]
-                far = far[np.linspace(0, len(far) - 1, min(len(far), 300)).astype(int)]
-                face = distance_to_shape(np.column_stack([far, np.full(len(far), layer.z)]), shape)
-                near = d[d < eps / 4]
-                to_exact = max(float(near.max(initial=0.0)), float(face.max()))
-                # the mean too: near points as measured, far ones by their distance to the faces
-                mean_exact = (near.sum() + face.mean() * (len(d) - len(near))) / len(d)
-                patched += to_exact < c.to_exact_max
-        rows.append((layer.z, max(to_exact, c.to_contours_max), 0.5 * (mean_exact + c.to_contours_mean)))
-    arr = np.array([(m, a) for _, m, a in rows]).reshape(-1, 2)
-    return TwoSidedStatistics(
-        layers=len(rows),
-        max_error=float(arr[:, 0].max()),
-        max_error_p99=float(np.percentile(arr[:, 0], 99)),
-        mean_error=float(arr[:, 1].mean()),
-        within_half_eps=float((arr[:, 0] < eps / 2).mean()),
-        within_quarter_eps=float((arr[:, 0] < eps / 4).mean()),
-        per_layer=tuple(rows),
-        section_misses=int(patched),
-    )
+        rows.append(check_layer(layer, ref, step))
+    return ExactStatistics(tuple(rows), Summary.of([r.curve for r in rows], eps),
+                           Summary.of([r.region for r in rows], eps))
 
 
 def surfaces_to_shape(model):
@@ -239,7 +295,7 @@ def placed_file_shape(result):
     return BRepBuilderAPI_Transform(shape, t, True).Shape()
 
 
-def report(result, paper: PaperStatistics | None, exact: TwoSidedStatistics | None) -> dict:
+def report(result, paper: PaperStatistics | None, exact: ExactStatistics | None) -> dict:
     eps = result.params.epsilon
     out = {"model": result.model.source, "layer_height": result.params.layer_height, "epsilon": eps,
            "refine": result.params.refine.value,
@@ -248,9 +304,8 @@ def report(result, paper: PaperStatistics | None, exact: TwoSidedStatistics | No
     if paper is not None:
         out["paper"] = asdict(paper)
     if exact is not None:
-        d = asdict(exact)
-        d["per_layer"] = [{"z": z, "max": m, "mean": a} for z, m, a in exact.per_layer]
-        out["two_sided"] = d
+        out["exact"] = {"layers": len(exact.layers), "curve": asdict(exact.curve), "region": asdict(exact.region),
+                        "per_layer": [asdict(r) for r in exact.layers]}
     return json.loads(json.dumps(out))
 
 
@@ -268,14 +323,16 @@ def format_table(rep: dict) -> str:
         for key, label in (("min_error", "minimum"), ("max_error", "maximum"), ("mean_error", "overall")):
             v, sd = p[key], p[key + "_std"]
             lines.append(f"    average {label:<8} error        {v:.6f} +- {sd:.6f} mm  ({v / eps:.3f} +- {sd / eps:.3f} eps)")
-    if "two_sided" in rep:
-        t = rep["two_sided"]
-        lines += [
-            f"  two-sided, against OpenCascade's exact section ({t['layers']} layers):",
-            f"    worst layer max   {t['max_error']:.6f} mm  ({t['max_error'] / eps:.3f} eps)",
-            f"    99th pct of max   {t['max_error_p99']:.6f} mm  ({t['max_error_p99'] / eps:.3f} eps)",
-            f"    mean              {t['mean_error']:.6f} mm  ({t['mean_error'] / eps:.3f} eps)",
-            f"    layers with max < eps/2: {100 * t['within_half_eps']:.1f}%, < eps/4: {100 * t['within_quarter_eps']:.1f}%",
-            f"    layers where OCC's section missed part of a face (contour measured to the faces): {t['section_misses']}",
-        ]
+    if "exact" in rep:
+        t = rep["exact"]
+        lines.append(f"  against the exact section's own outline (OpenCascade, face by face; {t['layers']} layers):")
+        lines.append(f"    {'':<16}{'worst':>20}{'99th pct':>20}{'mean':>20}  <= eps  <= eps/2")
+        for key, label in (("curve", "curve distance"), ("region", "region distance")):
+            f = t[key]
+            cells = "".join(f"{f[k]:>9.6f} ({f[k] / eps:6.3f} eps)"[:20].rjust(20) for k in ("worst", "p99", "mean"))
+            lines.append(f"    {label:<16}{cells}  {100 * f['within_eps']:5.1f}%  {100 * f['within_half_eps']:5.1f}%")
+        worst = sorted(t["per_layer"], key=lambda r: -max(r["curve"], r["region"]))[:3]
+        for r in worst:
+            lines.append(f"    layer {r['index']} z {r['z']:.3f}: curve {r['curve'] / eps:.3f} eps, "
+                         f"region {r['region'] / eps:.3f} eps")
     return "\n".join(lines)

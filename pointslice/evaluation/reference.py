@@ -1,0 +1,406 @@
+"""The exact reference region of a plane section, from OpenCascade's sections alone.
+
+Each face that reaches the plane is cut by it on its own (``BRepAlgoAPI_Section``), so no
+edge bridges a region the trims cut out of a face (the whole-shape section of an unsewn model
+can). The edges are chained into loops by their end points, and each loop gets a sign: for
+the faces of a solid, the solid's loops nest even-odd (a valid solid's section loops do not
+cross); for faces in no solid (shells, sheets, the teapot's patches), the faces' own normals
+say on which side of each edge the material lies, so a loop is an outer (+1) or a hole (-1),
+with nesting depth as the fallback where the normals disagree along a loop. The region is
+where the winding (the sum of the signs of the loops around a point) is positive, united over
+the solids: interior walls (a spout passing into a body, a wall two touching solids share)
+fall inside it and are not part of its outline. The candidate's contours are never used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+#: Loops whose normal votes agree on less than this share of their length take their sign
+#: from their nesting depth instead.
+CONSISTENT_VOTE = 0.5
+#: Snap grid for noding the loops (mm): edges of neighbouring faces meet only to within OCC's
+#: tolerance.
+SNAP = 1e-5
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One section edge as a polyline.
+
+    ``vote``: the length-weighted share of it with the material on its left (+) or right (-),
+    from the face's normal; ``group``: the solid it bounds (-1: a face in no solid).
+    """
+
+    points: np.ndarray  # (k, 2) float64
+    vote: float
+    weight: float
+    group: int
+
+
+@dataclass(frozen=True)
+class Chain:
+    """Pieces joined end to end. ``gap``: distance between its ends (0 for a loop)."""
+
+    points: np.ndarray  # (k, 2) float64
+    closed: bool
+    vote: float
+    weight: float
+    group: int
+    gap: float
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The exact answer for one plane.
+
+    Attributes
+    ----------
+    z : float
+    region : shapely geometry
+        Where the winding is positive (empty for a sheet that encloses nothing).
+    outline : list of (k, 2) float64
+        The region's boundary rings, then the parts of open chains outside the region.
+    loops, open_chains : int
+        Closed loops and chains left open (a sheet's edge, a gap wider than the join tolerance).
+    max_gap : float
+        The widest gap of an open chain of a solid or shell (between its own ends), mm.
+    """
+
+    z: float
+    region: object
+    outline: list
+    loops: int
+    open_chains: int
+    max_gap: float
+
+
+def _polyline(edge, deflection):
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.GCPnts import GCPnts_QuasiUniformDeflection
+
+    curve = BRepAdaptor_Curve(edge)
+    d = GCPnts_QuasiUniformDeflection(curve, deflection)
+    if not d.IsDone() or d.NbPoints() < 2:
+        return None, curve
+    pts = np.array([(p.X(), p.Y()) for p in (d.Value(i) for i in range(1, d.NbPoints() + 1))])
+    return pts, curve
+
+
+def _votes(edge, face, curve, pts):
+    """Length-weighted vote (material left +) of a section edge from its face's normals."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepGProp import BRepGProp_Face
+    from OCP.gp import gp_Pnt, gp_Vec
+
+    prop = BRepGProp_Face(face)
+    first, last = curve.FirstParameter(), curve.LastParameter()
+    try:
+        pcurve = BRep_Tool.CurveOnSurface_s(edge, face, first, last)
+    except Exception:  # no p-curve: project instead
+        pcurve = None
+    vote, weight = 0.0, 0.0
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    for t in first + (last - first) * np.array([0.25, 0.5, 0.75]):
+        p, tan = gp_Pnt(), gp_Vec()
+        curve.D1(t, p, tan)
+        if pcurve is not None:
+            uv = pcurve.Value(t)
+            u, v = uv.X(), uv.Y()
+        else:
+            from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+
+            proj = GeomAPI_ProjectPointOnSurf(p, BRep_Tool.Surface_s(face))
+            if proj.NbPoints() == 0:
+                continue
+            u, v = proj.LowerDistanceParameters()
+        q, n = gp_Pnt(), gp_Vec()
+        prop.Normal(u, v, q, n)
+        tx, ty = tan.X(), tan.Y()
+        norm_t = np.hypot(tx, ty)
+        if norm_t == 0:
+            continue
+        # outward normal to the right of the travel direction: the material is on the left
+        side = (ty * n.X() - tx * n.Y()) / norm_t
+        w = np.hypot(n.X(), n.Y()) / max(n.Magnitude(), 1e-300)
+        vote += np.sign(side) * w
+        weight += w
+    if weight == 0:
+        return 0.0, 0.0
+    return length * vote / 3, length * weight / 3
+
+
+class ExactSections:
+    """Face-by-face plane sections of an OpenCascade shape, set up once per shape.
+
+    Parameters
+    ----------
+    shape : TopoDS_Shape
+    deflection : float
+        Chordal deflection of the discretised section edges, mm.
+    """
+
+    def __init__(self, shape, deflection=5e-4):
+        from OCP.Bnd import Bnd_Box
+        from OCP.BRepBndLib import BRepBndLib
+        from OCP.TopAbs import TopAbs_FACE, TopAbs_SOLID
+        from OCP.TopExp import TopExp_Explorer
+        from OCP.TopoDS import TopoDS
+
+        self.deflection = deflection
+        faces, groups = [], []
+        solids = TopExp_Explorer(shape, TopAbs_SOLID)
+        k = 0
+        while solids.More():
+            ex = TopExp_Explorer(solids.Current(), TopAbs_FACE)
+            while ex.More():
+                faces.append(TopoDS.Face(ex.Current()))
+                groups.append(k)
+                ex.Next()
+            k += 1
+            solids.Next()
+        self.n_solids = k
+        ex = TopExp_Explorer(shape, TopAbs_FACE, TopAbs_SOLID)  # faces in no solid
+        while ex.More():
+            faces.append(TopoDS.Face(ex.Current()))
+            groups.append(-1)
+            ex.Next()
+        self.faces, self.groups = faces, np.array(groups, int)
+        zr = np.empty((len(faces), 2))
+        for i, f in enumerate(faces):
+            box = Bnd_Box()
+            BRepBndLib.Add_s(f, box, False)
+            zr[i] = box.CornerMin().Z(), box.CornerMax().Z()
+        self.z_range = zr
+
+    def pieces(self, z):
+        """The section edges of every face the plane reaches, as :class:`Piece`s."""
+        from OCP.BRepAlgoAPI import BRepAlgoAPI_Section
+        from OCP.gp import gp_Dir, gp_Pln, gp_Pnt
+        from OCP.TopAbs import TopAbs_EDGE
+        from OCP.TopExp import TopExp_Explorer
+        from OCP.TopoDS import TopoDS
+
+        plane = gp_Pln(gp_Pnt(0, 0, float(z)), gp_Dir(0, 0, 1))
+        out = []
+        pad = 1e-7 * max(1.0, float(np.abs(self.z_range).max(initial=1.0)))
+        hit = np.nonzero((self.z_range[:, 0] <= z + pad) & (self.z_range[:, 1] >= z - pad))[0]
+        for i in hit:
+            face = self.faces[i]
+            sec = BRepAlgoAPI_Section(face, plane, False)
+            sec.ComputePCurveOn1(True)
+            sec.Approximation(False)
+            sec.Build()
+            if not sec.IsDone():
+                continue
+            ex = TopExp_Explorer(sec.Shape(), TopAbs_EDGE)
+            while ex.More():
+                edge = TopoDS.Edge(ex.Current())
+                pts, curve = _polyline(edge, self.deflection)
+                if pts is not None:
+                    vote, weight = _votes(edge, face, curve, pts)
+                    out.append(Piece(pts, vote, weight, int(self.groups[i])))
+                ex.Next()
+        return out
+
+    def reference(self, z, join):
+        """The :class:`Reference` at ``z``; section ends within ``join`` mm are joined."""
+        return build_reference(z, self.pieces(z), join)
+
+
+def chain_pieces(pieces, join):
+    """Join pieces of the same group end to end, nearest ends first, within ``join`` mm.
+
+    Returns a list of :class:`Chain`.
+    """
+    chains = []
+    for g in sorted({p.group for p in pieces}):
+        chains += _chain_group([p for p in pieces if p.group == g], join, g)
+    return chains
+
+
+def _chain_group(pieces, join, group):
+    n = len(pieces)
+    if n == 0:
+        return []
+    ends = np.array([[p.points[0], p.points[-1]] for p in pieces]).reshape(-1, 2)  # 2i start, 2i+1 end
+    pairs = np.array(sorted(cKDTree(ends).query_pairs(join)), int).reshape(-1, 2)
+    d = np.linalg.norm(ends[pairs[:, 0]] - ends[pairs[:, 1]], axis=1)
+    link = np.full(2 * n, -1)
+    for a, b in pairs[np.argsort(d, kind="stable")]:
+        if link[a] < 0 and link[b] < 0:
+            link[a], link[b] = b, a
+    seen = np.zeros(n, bool)
+    out = []
+    # open chains first (start from a free end), then what is left is loops
+    starts = [e for e in range(2 * n) if link[e] < 0] + list(range(0, 2 * n, 2))
+    for e0 in starts:
+        if seen[e0 // 2]:
+            continue
+        parts, vote, weight, e = [], 0.0, 0.0, e0
+        closed = False
+        while True:
+            i = e // 2
+            seen[i] = True
+            forward = e % 2 == 0  # entered at its start: walk it forwards
+            p = pieces[i]
+            parts.append(p.points if forward else p.points[::-1])
+            vote += p.vote if forward else -p.vote
+            weight += p.weight
+            other = e + 1 if forward else e - 1
+            nxt = link[other]
+            if nxt < 0:
+                break
+            if seen[nxt // 2]:
+                closed = nxt == e0
+                break
+            e = nxt
+        pts = np.vstack(parts)
+        gap = float(np.linalg.norm(pts[0] - pts[-1]))
+        if closed:
+            pts = np.vstack([pts, pts[:1]])
+        out.append(Chain(pts, closed, vote, weight, group, 0.0 if closed else gap))
+    return out
+
+
+def _signed_area(p):
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _inside(loop, pts):
+    """(m,) bool: even-odd inside test of points against a closed polyline."""
+    from matplotlib.path import Path
+
+    return Path(loop, closed=True).contains_points(pts) if len(pts) else np.zeros(0, bool)
+
+
+def _depths(loops):
+    """Nesting depth of each loop: how many of the others contain its first point."""
+    depth = np.zeros(len(loops), int)
+    for a, la in enumerate(loops):
+        reps = np.array([lb[len(lb) // 3] for lb in loops])
+        inside = _inside(la, reps)
+        inside[a] = False
+        depth += inside
+    return depth
+
+
+def _winding_region(loops, signs):
+    """The union of the faces of the loops' arrangement where sum(sign x inside) > 0."""
+    import shapely
+
+    if not loops:
+        return shapely.GeometryCollection()
+    lines = shapely.set_precision(shapely.MultiLineString(loops), SNAP)
+    faces = shapely.get_parts(shapely.polygonize([shapely.node(lines)]))
+    if not len(faces):
+        return shapely.GeometryCollection()
+    reps = np.array([f.point_on_surface().coords[0] for f in faces])
+    w = np.zeros(len(faces))
+    for loop, s in zip(loops, signs):
+        w += s * _inside(loop, reps)
+    keep = faces[w > 0.5]
+    return shapely.make_valid(shapely.union_all(keep)) if len(keep) else shapely.GeometryCollection()
+
+
+def loop_signs(chains):
+    """+1 (outer) or -1 (hole) per closed chain of faces in no solid, and the normals' sense.
+
+    Returns
+    -------
+    signs : (k,) float64
+    flip : float
+        -1 where the outermost loops' normals point inwards (then every vote is read reversed).
+    """
+    loops = [c.points for c in chains]
+    areas = np.array([_signed_area(p) for p in loops])
+    votes = np.array([c.vote / c.weight if c.weight > 0 else 0.0 for c in chains])
+    signs = np.sign(votes) * np.sign(areas)
+    depth = _depths(loops)
+    top = depth == 0
+    length = np.array([np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in loops])
+    flip = 1.0
+    if (length * signs)[top].sum() < 0:
+        # the outermost loops say hole: the sheets' normals point inwards throughout
+        signs, flip = -signs, -1.0
+    weak = np.abs(votes) < CONSISTENT_VOTE
+    signs[weak] = np.where(depth[weak] % 2 == 0, 1.0, -1.0)
+    signs[top] = 1.0  # nothing around it to be a hole in
+    return signs, flip
+
+
+def build_reference(z, pieces, join):
+    """:class:`Reference` from the section pieces of one plane."""
+    import shapely
+
+    chains = chain_pieces(pieces, join)
+    closed = [c for c in chains if c.closed and len(c.points) >= 4]
+    regions, flip = [], 1.0
+    for g in sorted({c.group for c in closed}):
+        mine = [c for c in closed if c.group == g]
+        if g >= 0:  # a solid: its loops nest even-odd
+            signs = np.where(_depths([c.points for c in mine]) % 2 == 0, 1.0, -1.0)
+        else:
+            signs, flip = loop_signs(mine)
+        regions.append(_winding_region([c.points for c in mine], signs))
+    region = _polygonal(shapely.union_all(regions)) if regions else shapely.GeometryCollection()
+    opened = [c for c in chains if not c.closed]
+    region = _tube_ends(region, opened, flip)
+    outline = region_rings(region)
+    for c in opened:
+        line = shapely.LineString(c.points)
+        rest = line.difference(region) if not region.is_empty else line
+        for part in shapely.get_parts(rest):
+            if part.geom_type == "LineString" and len(part.coords) >= 2:
+                outline.append(np.asarray(part.coords))
+    max_gap = max((c.gap for c in opened), default=0.0)
+    return Reference(float(z), region, outline, len(closed), len(opened), max_gap)
+
+
+def _polygonal(geom):
+    """The polygons of a geometry, made valid (lines and points left by make_valid dropped)."""
+    import shapely
+
+    geom = shapely.make_valid(geom)
+    parts = [g for g in shapely.get_parts(geom) if g.geom_type in ("Polygon", "MultiPolygon")]
+    return shapely.union_all(parts) if parts else shapely.GeometryCollection()
+
+
+def _tube_ends(region, opened, flip):
+    """Add what open chains enclose where both their ends lie inside the region.
+
+    A tube passing into a body and ending inside it (the teapot's handle and spout) is cut
+    near its end into an arc whose ends lie in the body: the arc and the body's material
+    enclose the part of the tube outside the body. The arc is closed by its chord (inside the
+    body) and added where its normals say the material is inside it.
+    """
+    import shapely
+
+    if region.is_empty or not opened:
+        return region
+    ends = np.array([[c.points[0], c.points[-1]] for c in opened]).reshape(-1, 2)
+    inside = shapely.contains_xy(region, ends[:, 0], ends[:, 1]).reshape(-1, 2).all(axis=1)
+    add = []
+    for c, ok in zip(opened, inside):
+        if not ok or c.weight == 0 or len(c.points) < 3:
+            continue
+        loop = np.vstack([c.points, c.points[:1]])
+        if flip * np.sign(c.vote) * np.sign(_signed_area(loop)) > 0:
+            add.append(_polygonal(shapely.Polygon(loop)))
+    return _polygonal(shapely.union_all([region, *add])) if add else region
+
+
+def region_rings(region):
+    """(k, 2) arrays of every exterior and interior ring of a (Multi)Polygon."""
+    import shapely
+
+    rings = []
+    for g in shapely.get_parts(region):
+        if g.geom_type != "Polygon" or g.is_empty:
+            continue
+        rings += [np.asarray(r.coords) for r in (g.exterior, *g.interiors)]
+    return rings

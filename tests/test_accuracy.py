@@ -1,4 +1,5 @@
-"""Accuracy bounds against exact answers: sphere, torus, a tilted cylinder (two-sided)."""
+"""Accuracy bounds against exact answers (sphere, torus, a tilted cylinder, two-sided), and the
+exact reference and its two figures against analytic answers."""
 
 import json
 
@@ -137,10 +138,13 @@ def test_accuracy_command(tmp_path, capsys):
     rc = main(["accuracy", "sphere", "--layer-height", "4", "--layers", "4", "--jobs", "1", "--json", str(out)])
     text = capsys.readouterr().out
     assert rc == 0
-    assert "average maximum" in text and "two-sided" in text
+    assert "average maximum" in text and "curve distance" in text and "region distance" in text
     data = json.loads(out.read_text())
-    assert data["two_sided"]["layers"] == 4
-    assert data["two_sided"]["max_error"] < 0.5 * EPS
+    assert data["exact"]["layers"] == 4 == len(data["exact"]["per_layer"])
+    # a sphere: both figures are within eps / 2 on every layer
+    assert data["exact"]["curve"]["worst"] < 0.5 * EPS
+    assert data["exact"]["region"]["worst"] < 0.5 * EPS
+    assert data["exact"]["curve"]["within_half_eps"] == 1.0
 
 
 def rounded_square(half, r, height, theta):
@@ -236,3 +240,181 @@ def test_obtuse_creases_stay_sharp():
     t = np.arange(12) * np.pi / 6
     err = prism_errors(np.c_[np.cos(t), np.sin(t)] * 6.0, 0.1)
     assert err.max() < 0.15 * EPS, err / EPS
+
+
+# --- the exact reference (evaluation/reference.py) and the two figures (evaluation/distances.py)
+
+
+def _occ():
+    return pytest.importorskip("OCP", reason="the exact reference needs the cad extra")
+
+
+def _compound(*shapes):
+    from OCP.BRep import BRep_Builder
+    from OCP.TopoDS import TopoDS_Compound
+
+    builder, comp = BRep_Builder(), TopoDS_Compound()
+    builder.MakeCompound(comp)
+    for s in shapes:
+        builder.Add(comp, s)
+    return comp
+
+
+def _reference(shape, z, join=0.025):
+    from pointslice.evaluation.reference import ExactSections
+
+    return ExactSections(shape).reference(z, join)
+
+
+def _ring_distance(ref, centre, radius):
+    """Largest distance of the reference outline from a circle."""
+    pts = np.vstack(ref.outline)
+    return np.abs(np.linalg.norm(pts - centre, axis=1) - radius).max()
+
+
+@pytest.mark.parametrize("built_in", [False, True])
+def test_reference_of_a_sphere_is_a_disc(built_in):
+    _occ()
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeSphere
+    from OCP.gp import gp_Pnt
+
+    if built_in:  # the built-in's NURBS patches, faces in no solid: signs from their normals
+        from pointslice.evaluation.accuracy import surfaces_to_shape
+
+        shape, centre = surfaces_to_shape(sphere(20)), np.zeros(3)
+    else:
+        shape, centre = BRepPrimAPI_MakeSphere(gp_Pnt(1, 2, 3), 20.0).Shape(), np.array([1.0, 2.0, 3.0])
+    z = centre[2] + 7.0
+    r = np.sqrt(400 - 49)
+    ref = _reference(shape, z)
+    assert ref.region.geom_type == "Polygon" and not ref.region.interiors
+    assert ref.loops == 1 and ref.open_chains == 0
+    assert abs(ref.region.area - np.pi * r * r) < 2e-3 * np.pi * r * r
+    assert _ring_distance(ref, centre[:2], r) < 1e-3
+
+
+@pytest.mark.parametrize("built_in", [False, True])
+def test_reference_of_a_torus_keeps_its_hole(built_in):
+    _occ()
+    import shapely
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeTorus
+
+    from pointslice.model import torus
+
+    if built_in:
+        from pointslice.evaluation.accuracy import surfaces_to_shape
+
+        shape, zc = surfaces_to_shape(torus(30, 10)), 0.0
+    else:
+        shape, zc = BRepPrimAPI_MakeTorus(30.0, 10.0).Shape(), 0.0
+    h = np.sqrt(100 - 36)
+    ref = _reference(shape, zc + 6.0)
+    assert ref.region.geom_type == "Polygon" and len(ref.region.interiors) == 1
+    assert not shapely.contains_xy(ref.region, 0.0, 0.0)  # the hole is a hole
+    area = np.pi * ((30 + h) ** 2 - (30 - h) ** 2)
+    assert abs(ref.region.area - area) < 2e-3 * area
+    inner, outer = sorted(ref.outline, key=lambda p: np.linalg.norm(p, axis=1).mean())
+    assert np.abs(np.linalg.norm(inner, axis=1) - (30 - h)).max() < 1e-3
+    assert np.abs(np.linalg.norm(outer, axis=1) - (30 + h)).max() < 1e-3
+
+
+def test_reference_of_overlapping_cylinders_is_their_union():
+    _occ()
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeCylinder
+    from OCP.gp import gp_Ax2, gp_Dir, gp_Pnt
+
+    r, d = 5.0, 6.0  # two solids, not fused: the section has each circle whole
+    cyl = [BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(x, 0, 0), gp_Dir(0, 0, 1)), r, 10.0).Shape() for x in (0.0, d)]
+    ref = _reference(_compound(*cyl), 5.0)
+    assert ref.region.geom_type == "Polygon" and not ref.region.interiors
+    # the union of two discs: 2 pi r^2 minus the lens 2 r^2 acos(d / 2r) - d/2 sqrt(4 r^2 - d^2)
+    lens = 2 * r * r * np.arccos(d / (2 * r)) - d / 2 * np.sqrt(4 * r * r - d * d)
+    assert abs(ref.region.area - (2 * np.pi * r * r - lens)) < 1e-3 * ref.region.area
+    # no interior wall: every outline point is on one circle and outside the other disc
+    pts = np.vstack(ref.outline)
+    d0, d1 = (np.linalg.norm(pts - [x, 0], axis=1) for x in (0.0, d))
+    assert np.minimum(np.abs(d0 - r), np.abs(d1 - r)).max() < 1e-3
+    assert np.minimum(d0, d1).min() > r - 1e-3
+    assert len(ref.outline) == 1
+
+
+def _l_prism(outline, height=4.0):
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakePolygon
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakePrism
+    from OCP.gp import gp_Pnt, gp_Vec
+
+    poly = BRepBuilderAPI_MakePolygon()
+    for x, y in outline:
+        poly.Add(gp_Pnt(x, y, 0))
+    poly.Close()
+    face = BRepBuilderAPI_MakeFace(poly.Wire()).Face()
+    return BRepPrimAPI_MakePrism(face, gp_Vec(0, 0, height)).Shape()
+
+
+L_SHAPE = [(0, 0), (10, 0), (10, 4), (4, 4), (4, 10), (0, 10)]
+
+
+def test_reference_of_an_l_shaped_notch():
+    _occ()
+    import shapely
+
+    ref = _reference(_l_prism(L_SHAPE), 2.0)
+    exact = shapely.Polygon(L_SHAPE)
+    assert ref.region.symmetric_difference(exact).area < 1e-6
+    assert shapely.hausdorff_distance(ref.region.exterior, exact.exterior) < 1e-6
+
+
+def test_region_distance_of_a_candidate_that_fills_a_notch():
+    import shapely
+
+    from pointslice.evaluation.distances import curve_distance, region_distance
+
+    # a square with a notch 0.03 deep and 0.12 wide in its top side; the candidate fills it
+    depth, step = 0.03, 0.005
+    ref = shapely.Polygon([(0, 0), (2, 0), (2, 2), (1.06, 2), (1.06, 2 - depth), (0.94, 2 - depth), (0.94, 2), (0, 2)])
+    cand = shapely.Polygon([(0, 0), (2, 0), (2, 2), (0, 2)])
+    extra, missed = region_distance(cand, ref, step)
+    assert abs(extra - depth) < 1e-9 and missed == 0.0
+    to_ref, to_cand = curve_distance([np.asarray(cand.exterior.coords)], [np.asarray(ref.exterior.coords)], step)
+    assert abs(to_cand - depth) < 1e-9 and abs(to_ref - depth) < 1e-9
+    # an acute V notch (half-angle 10 degrees, 0.1 deep) cut straight across: the curve
+    # distance is the notch's depth, the region distance the largest distance of the filled
+    # triangle from the notch's flanks, at its mouth's ends: 0.1 tan(10 deg) cos(10 deg)
+    half, deep = np.radians(10), 0.1
+    w = deep * np.tan(half)
+    vee = shapely.Polygon([(0, 0), (2, 0), (2, 2), (1 + w, 2), (1, 2 - deep), (1 - w, 2), (0, 2)])
+    extra, _ = region_distance(cand, vee, step)
+    assert abs(extra - w * np.cos(half)) < 1e-9
+    _, to_cand = curve_distance([np.asarray(cand.exterior.coords)], [np.asarray(vee.exterior.coords)], step)
+    assert abs(to_cand - deep) < 1e-9
+
+
+def test_region_distance_of_a_sliver_between_touching_bodies():
+    import shapely
+
+    from pointslice.evaluation.distances import curve_distance, region_distance
+
+    # the reference is one 4 x 2 body (two touching solids); the candidate leaves a 0.02 crack
+    gap = 0.02
+    ref = shapely.box(0, 0, 4, 2)
+    cand = shapely.union_all([shapely.box(0, 0, 2 - gap / 2, 2), shapely.box(2 + gap / 2, 0, 4, 2)])
+    extra, missed = region_distance(cand, ref, 0.005)
+    assert extra == 0.0 and abs(missed - gap / 2) < 1e-9
+    # the crack's walls are 1 mm from the reference outline: the curve distance says 1
+    lines = [np.asarray(g.exterior.coords) for g in cand.geoms]
+    to_ref, _ = curve_distance(lines, [np.asarray(ref.exterior.coords)], 0.005)
+    assert abs(to_ref - 1.0) < 1e-9
+
+
+def test_region_distance_inside_a_missed_hole():
+    import shapely
+
+    from pointslice.evaluation.distances import region_distance
+
+    # the candidate misses a disc of radius 0.5 in the middle: the farthest point from the
+    # candidate is the disc's centre, inside the difference, not on its boundary
+    ref = shapely.box(-3, -3, 3, 3)
+    cand = ref.difference(shapely.Point(0, 0).buffer(0.5, quad_segs=256))
+    _, missed = region_distance(cand, ref, 0.005)
+    h = max(0.005, np.sqrt(np.pi * 0.25 / 20000))  # the grid's spacing
+    assert 0.5 - h < missed <= 0.5 + 1e-6

@@ -22,6 +22,7 @@ def exact_section(shape, z, deflection=0.001):
     from OCP.TopoDS import TopoDS
 
     sec = BRepAlgoAPI_Section(shape, gp_Pln(gp_Pnt(0, 0, float(z)), gp_Dir(0, 0, 1)), False)
+    sec.SetNonDestructive(True)  # or the shape's tolerances grow, and later planes can miss faces
     sec.Approximation(False)
     sec.Build()
     lines = []

@@ -133,6 +133,41 @@ def _votes(edge, face, curve, pts):
     return length * vote / 3, length * weight / 3
 
 
+#: (fuzzy value, approximation) tried in turn until a face's section has an edge: the plain
+#: section finds nothing on some B-spline faces that the plane crosses (soapbox.stp face 68 at
+#: z 14.75), where a fuzzy value of 1e-5 mm finds them.
+SECTION_TRIES = ((0.0, False), (1e-5, False), (1e-5, True))
+
+
+def _face_section(face, plane):
+    """The edges of one face's section by a plane (list of TopoDS_Edge)."""
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Section
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    for fuzzy, approx in SECTION_TRIES:
+        sec = BRepAlgoAPI_Section(face, plane, False)
+        # a Boolean may raise the tolerances of its arguments in place, after which later
+        # planes found nothing on some faces (spring.igs): leave the shape as it is
+        sec.SetNonDestructive(True)
+        if fuzzy:
+            sec.SetFuzzyValue(fuzzy)
+        sec.ComputePCurveOn1(True)
+        sec.Approximation(approx)
+        sec.Build()
+        if not sec.IsDone():
+            continue
+        edges = []
+        ex = TopExp_Explorer(sec.Shape(), TopAbs_EDGE)
+        while ex.More():
+            edges.append(TopoDS.Edge(ex.Current()))
+            ex.Next()
+        if edges:
+            return edges
+    return []
+
+
 class ExactSections:
     """Face-by-face plane sections of an OpenCascade shape, set up once per shape.
 
@@ -169,6 +204,12 @@ class ExactSections:
             groups.append(-1)
             ex.Next()
         self.faces, self.groups = faces, np.array(groups, int)
+        from OCP.collections import IndexedMap_TopoDS_Shape_TopTools_ShapeMapHasher as ShapeMap
+
+        self.shape = shape
+        self.index = ShapeMap()
+        for f in faces:
+            self.index.Add(f)
         zr = np.empty((len(faces), 2))
         for i, f in enumerate(faces):
             box = Bnd_Box()
@@ -177,38 +218,87 @@ class ExactSections:
         self.z_range = zr
 
     def pieces(self, z):
-        """The section edges of every face the plane reaches, as :class:`Piece`s."""
-        from OCP.BRepAlgoAPI import BRepAlgoAPI_Section
+        """The section edges of every face the plane reaches, as :class:`Piece`s.
+
+        Each face's edges are those the whole shape's section attributes to it (on the face's
+        trimmed part), or, where that has none, the face's own section. Either alone misses
+        edges: the whole shape's on some unsewn faces, a face's own on some B-spline faces
+        (soapbox.stp face 68 at z 15.35: 3 of its 4 edges).
+        """
         from OCP.gp import gp_Dir, gp_Pln, gp_Pnt
-        from OCP.TopAbs import TopAbs_EDGE
-        from OCP.TopExp import TopExp_Explorer
-        from OCP.TopoDS import TopoDS
 
         plane = gp_Pln(gp_Pnt(0, 0, float(z)), gp_Dir(0, 0, 1))
         out = []
         pad = 1e-7 * max(1.0, float(np.abs(self.z_range).max(initial=1.0)))
         hit = np.nonzero((self.z_range[:, 0] <= z + pad) & (self.z_range[:, 1] >= z - pad))[0]
+        whole = self._whole_section(plane)
         for i in hit:
             face = self.faces[i]
-            sec = BRepAlgoAPI_Section(face, plane, False)
-            sec.ComputePCurveOn1(True)
-            sec.Approximation(False)
-            sec.Build()
-            if not sec.IsDone():
-                continue
-            ex = TopExp_Explorer(sec.Shape(), TopAbs_EDGE)
-            while ex.More():
-                edge = TopoDS.Edge(ex.Current())
+            for edge in whole.get(self.index.FindIndex(face), []) or _face_section(face, plane):
                 pts, curve = _polyline(edge, self.deflection)
                 if pts is not None:
                     vote, weight = _votes(edge, face, curve, pts)
                     out.append(Piece(pts, vote, weight, int(self.groups[i])))
-                ex.Next()
         return out
 
-    def reference(self, z, join):
-        """The :class:`Reference` at ``z``; section ends within ``join`` mm are joined."""
-        return build_reference(z, self.pieces(z), join)
+    def _whole_section(self, plane):
+        """Face index (in ``self.index``) -> the whole shape's section edges on that face.
+
+        An edge whose middle lies outside its face's trimmed part is left out: on an unsewn
+        model the section can bridge a region the trims cut away (hammer.iges, the mouth of
+        the claw's V-slot).
+        """
+        from OCP.BRep import BRep_Tool
+        from OCP.BRepAdaptor import BRepAdaptor_Curve
+        from OCP.BRepAlgoAPI import BRepAlgoAPI_Section
+        from OCP.BRepClass import BRepClass_FaceClassifier
+        from OCP.TopAbs import TopAbs_EDGE, TopAbs_OUT
+        from OCP.TopExp import TopExp_Explorer
+        from OCP.TopoDS import TopoDS, TopoDS_Face
+
+        sec = BRepAlgoAPI_Section(self.shape, plane, False)
+        sec.SetNonDestructive(True)
+        sec.ComputePCurveOn1(True)
+        sec.Approximation(False)
+        sec.Build()
+        out = {}
+        if not sec.IsDone():
+            return out
+        ex = TopExp_Explorer(sec.Shape(), TopAbs_EDGE)
+        while ex.More():
+            edge = TopoDS.Edge(ex.Current())
+            ex.Next()
+            face = TopoDS_Face()
+            if not sec.HasAncestorFaceOn1(edge, face):
+                continue
+            curve = BRepAdaptor_Curve(edge)
+            t = 0.5 * (curve.FirstParameter() + curve.LastParameter())
+            try:
+                uv = BRep_Tool.CurveOnSurface_s(edge, face, curve.FirstParameter(), curve.LastParameter()).Value(t)
+            except Exception:  # no p-curve: keep the edge
+                uv = None
+            if uv is not None and BRepClass_FaceClassifier(face, uv, 1e-7).State() == TopAbs_OUT:
+                continue
+            out.setdefault(self.index.FindIndex(face), []).append(edge)
+        return out
+
+    def cut_height(self, z, below):
+        """``z``, or ``z - below`` where a flat face lies on the plane (within ``below``).
+
+        A face in the plane has its whole boundary in the section, on top of the walls'
+        edges there; pointslice takes such a face as above the plane (the layer shows the
+        material below it), and so does the reference.
+        """
+        flat = (self.z_range[:, 1] - self.z_range[:, 0] < below) & (np.abs(self.z_range.mean(axis=1) - z) < below)
+        return z - below if flat.any() else z
+
+    def reference(self, z, join, below=None):
+        """The :class:`Reference` at ``z``; section ends within ``join`` mm are joined.
+
+        ``below``: how far under a flat face lying on the plane to cut instead (default
+        ``join / 50``).
+        """
+        return build_reference(z, self.pieces(self.cut_height(z, below or join / 50)), join)
 
 
 def chain_pieces(pieces, join):
@@ -279,10 +369,10 @@ def _inside(loop, pts):
 
 
 def _depths(loops):
-    """Nesting depth of each loop: how many of the others contain its first point."""
+    """Nesting depth of each loop: how many of the others contain a point of it."""
     depth = np.zeros(len(loops), int)
+    reps = np.array([lb[len(lb) // 3] for lb in loops])
     for a, la in enumerate(loops):
-        reps = np.array([lb[len(lb) // 3] for lb in loops])
         inside = _inside(la, reps)
         inside[a] = False
         depth += inside

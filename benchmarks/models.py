@@ -71,7 +71,8 @@ def run_model(name, layers):
     skipped = sum(int(m.group(1)) for w in res.warnings for m in [re.search(r"skipped (\d+) face", w)] if m)
     return {
         "model": name, "file": src, "scale": scale, "kind": _kind(shape),
-        "layers": len(stats.layers), "planes": len(res.layers), "skipped_faces": skipped,
+        "layers": len(stats.layers) - len(stats.incomplete), "planes": len(res.layers), "skipped_faces": skipped,
+        "incomplete": list(stats.incomplete),
         "open_contours": sum(r.open_contours for r in stats.layers),
         "curve": asdict(stats.curve), "region": asdict(stats.region),
         "slice_s": t1 - t0, "check_s": t2 - t1, "warnings": list(res.warnings),
@@ -81,7 +82,7 @@ def run_model(name, layers):
 
 def table(rows):
     eps = EPSILON
-    out = ["| model | kind | layers checked | skipped faces | open contours | region distance worst (eps) "
+    out = ["| model | kind | layers checked (left out) | skipped faces | open contours | region distance worst (eps) "
            "| curve distance 99th pct (eps) | curve distance worst (eps) | layers with curve distance <= eps "
            "| seconds (slice + check) |",
            "|---|---|---|---|---|---|---|---|---|---|"]
@@ -89,7 +90,8 @@ def table(rows):
         scale = f" x{r['scale']:g}" if r["scale"] != 1 else ""
         n_ok = round(r["curve"]["within_eps"] * r["layers"])
         out.append(
-            f"| {r['file']}{scale} | {r['kind']} | {r['layers']} | {r['skipped_faces']} | {r['open_contours']} "
+            f"| {r['file']}{scale} | {r['kind']} | {r['layers']}{f' ({len(incomplete)})' if (incomplete := r['incomplete']) else ''} "
+            f"| {r['skipped_faces']} | {r['open_contours']} "
             f"| {r['region']['worst'] / eps:.3f} | {r['curve']['p99'] / eps:.3f} | {r['curve']['worst'] / eps:.3f} "
             f"| {n_ok} of {r['layers']} | {r['slice_s']:.0f} + {r['check_s']:.0f} |")
     return "\n".join(out)
@@ -99,9 +101,13 @@ def worst_layers(rows, count=3):
     eps = EPSILON
     lines = []
     for r in rows:
-        worst = sorted(r["per_layer"], key=lambda x: -max(x["curve"], x["region"]))[:count]
+        worst = sorted((x for x in r["per_layer"] if not x["reference_incomplete"]),
+                       key=lambda x: -max(x["curve"], x["region"]))[:count]
         shown = "; ".join(f"z {x['z']:.2f}: curve {x['curve'] / eps:.2f}, region {x['region'] / eps:.2f}" for x in worst)
         lines.append(f"- {r['file']}: {shown}")
+        if r["incomplete"]:
+            lines.append(f"  - left out (OpenCascade's section of the solid not closed): z "
+                         f"{', '.join(f'{z:.2f}' for z in r['incomplete'])}")
     return "\n".join(lines)
 
 

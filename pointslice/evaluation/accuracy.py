@@ -58,6 +58,7 @@ class LayerCheck:
     open_contours: int
     reference_loops: int
     reference_open: int
+    reference_incomplete: bool = False  # open chains on a solid's faces: OCC missed a piece
 
 
 @dataclass(frozen=True)
@@ -85,11 +86,13 @@ class Summary:
 
 @dataclass(frozen=True)
 class ExactStatistics:
-    """Per-layer curve and region distances to the exact reference, and their summaries."""
+    """Per-layer curve and region distances to the exact reference, and their summaries
+    (over the layers whose reference is complete: ``incomplete`` lists the others' z)."""
 
     layers: tuple  # of LayerCheck
     curve: Summary
     region: Summary
+    incomplete: tuple = ()
 
 
 class SurfaceDistance:
@@ -201,6 +204,7 @@ def check_layer(layer, reference, step) -> LayerCheck:
         curve_to_candidate=to_cand, region=max(extra, missed), region_extra=extra, region_missed=missed,
         contours=len(layer.contours), open_contours=sum(not c.closed for c in layer.contours),
         reference_loops=reference.loops, reference_open=reference.open_chains,
+        reference_incomplete=reference.solid_open > 0,
     )
 
 
@@ -232,8 +236,9 @@ def exact_statistics(result, shape, layers=None, step=None, join=None) -> ExactS
         if not layer.contours and not ref.outline:
             continue
         rows.append(check_layer(layer, ref, step))
-    return ExactStatistics(tuple(rows), Summary.of([r.curve for r in rows], eps),
-                           Summary.of([r.region for r in rows], eps))
+    done = [r for r in rows if not r.reference_incomplete]
+    return ExactStatistics(tuple(rows), Summary.of([r.curve for r in done], eps), Summary.of([r.region for r in done], eps),
+                           tuple(r.z for r in rows if r.reference_incomplete))
 
 
 def surfaces_to_shape(model):
@@ -305,7 +310,7 @@ def report(result, paper: PaperStatistics | None, exact: ExactStatistics | None)
         out["paper"] = asdict(paper)
     if exact is not None:
         out["exact"] = {"layers": len(exact.layers), "curve": asdict(exact.curve), "region": asdict(exact.region),
-                        "per_layer": [asdict(r) for r in exact.layers]}
+                        "incomplete": list(exact.incomplete), "per_layer": [asdict(r) for r in exact.layers]}
     return json.loads(json.dumps(out))
 
 
@@ -331,6 +336,8 @@ def format_table(rep: dict) -> str:
             f = t[key]
             cells = "".join(f"{f[k]:>9.6f} ({f[k] / eps:6.3f} eps)"[:20].rjust(20) for k in ("worst", "p99", "mean"))
             lines.append(f"    {label:<16}{cells}  {100 * f['within_eps']:5.1f}%  {100 * f['within_half_eps']:5.1f}%")
+        if t["incomplete"]:
+            lines.append(f"    left out, OpenCascade's section of a solid not closed: z {', '.join(f'{z:.2f}' for z in t['incomplete'])}")
         worst = sorted(t["per_layer"], key=lambda r: -max(r["curve"], r["region"]))[:3]
         for r in worst:
             lines.append(f"    layer {r['index']} z {r['z']:.3f}: curve {r['curve'] / eps:.3f} eps, "

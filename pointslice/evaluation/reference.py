@@ -67,7 +67,10 @@ class Reference:
     loops, open_chains : int
         Closed loops and chains left open (a sheet's edge, a gap wider than the join tolerance).
     max_gap : float
-        The widest gap of an open chain of a solid or shell (between its own ends), mm.
+        The widest gap of an open chain (between its own ends), mm.
+    solid_open : int
+        Open chains on the faces of a solid: OpenCascade's section missed a piece of a face
+        (a solid's section is closed), so the reference is incomplete there.
     """
 
     z: float
@@ -76,6 +79,7 @@ class Reference:
     loops: int
     open_chains: int
     max_gap: float
+    solid_open: int = 0
 
 
 def _polyline(edge, deflection):
@@ -448,7 +452,8 @@ def build_reference(z, pieces, join):
             if part.geom_type == "LineString" and len(part.coords) >= 2:
                 outline.append(np.asarray(part.coords))
     max_gap = max((c.gap for c in opened), default=0.0)
-    return Reference(float(z), region, outline, len(closed), len(opened), max_gap)
+    solid_open = sum(c.group >= 0 for c in opened)
+    return Reference(float(z), region, outline, len(closed), len(opened), max_gap, solid_open)
 
 
 def _polygonal(geom):

@@ -172,6 +172,122 @@ def _face_section(face, plane):
     return []
 
 
+#: Parameter grid of the sampled section (faces OpenCascade's section finds nothing on): a
+#: coarse one to see whether the plane crosses the face at all, then the fine one.
+COARSE_GRID, FINE_GRID = 40, 300
+
+
+def _grid_xyz(adaptor, u, v):
+    from OCP.gp import gp_Pnt
+
+    out = np.empty((len(u), len(v), 3))
+    p = gp_Pnt()
+    for i, a in enumerate(u):
+        for j, b in enumerate(v):
+            adaptor.D0(a, b, p)
+            out[i, j] = p.X(), p.Y(), p.Z()
+    return out
+
+
+def _on_plane(adaptor, uv, z, iterations=4):
+    """Newton steps along the height's gradient in (u, v): points of the surface at height z.
+
+    Returns (k, 2) uv, (k, 3) xyz and (k, 3) surface normals (Su x Sv).
+    """
+    from OCP.gp import gp_Pnt, gp_Vec
+
+    p, su, sv = gp_Pnt(), gp_Vec(), gp_Vec()
+    uv = np.array(uv, float)
+    xyz, nrm = np.empty((len(uv), 3)), np.empty((len(uv), 3))
+    for k in range(len(uv)):
+        a, b = uv[k]
+        for _ in range(iterations):
+            adaptor.D1(a, b, p, su, sv)
+            g = np.array([su.Z(), sv.Z()])
+            gg = g @ g
+            if gg < 1e-30 or abs(p.Z() - z) < 1e-10:
+                break
+            a, b = np.array([a, b]) - (p.Z() - z) * g / gg
+        adaptor.D1(a, b, p, su, sv)
+        uv[k] = a, b
+        xyz[k] = p.X(), p.Y(), p.Z()
+        n = su.Crossed(sv)
+        nrm[k] = n.X(), n.Y(), n.Z()
+    return uv, xyz, nrm
+
+
+def sampled_section(face, z, group):
+    """Pieces of a face's section found on a parameter grid, for faces OpenCascade's section
+    misses entirely (hammer.iges face 34 at z 187.25).
+
+    The height on a ``FINE_GRID`` grid over the face's (u, v) bounds is contoured at ``z``
+    (contourpy), each vertex is moved onto the surface at ``z`` by Newton steps, and the
+    runs inside the face's trims (``BRepClass_FaceClassifier``) are kept, their ends moved
+    onto the trim by bisection.
+    """
+    import contourpy
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.BRepClass import BRepClass_FaceClassifier
+    from OCP.BRepTools import BRepTools
+    from OCP.gp import gp_Pnt2d
+    from OCP.TopAbs import TopAbs_OUT, TopAbs_REVERSED
+
+    adaptor = BRepAdaptor_Surface(face)
+    u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+    coarse = _grid_xyz(adaptor, np.linspace(u0, u1, COARSE_GRID), np.linspace(v0, v1, COARSE_GRID))[..., 2]
+    if coarse.min() > z or coarse.max() < z:
+        return []
+    u, v = np.linspace(u0, u1, FINE_GRID), np.linspace(v0, v1, FINE_GRID)
+    height = _grid_xyz(adaptor, u, v)[..., 2]
+    lines = contourpy.contour_generator(x=v, y=u, z=height).lines(z)  # (v, u) columns
+    classifier = BRepClass_FaceClassifier()
+    tol = 1e-7 * max(u1 - u0, v1 - v0)
+
+    def inside(a, b):
+        classifier.Perform(face, gp_Pnt2d(a, b), tol)
+        return classifier.State() != TopAbs_OUT
+
+    sign = -1.0 if face.Orientation() == TopAbs_REVERSED else 1.0
+    out = []
+    for line in lines:
+        uv = np.asarray(line)[:, ::-1]
+        if len(uv) < 2:
+            continue
+        uv, xyz, nrm = _on_plane(adaptor, uv, z)
+        keep = np.array([inside(a, b) for a, b in uv])
+        # runs of inside vertices; each end moved onto the trim between it and its outside neighbour
+        edges = np.flatnonzero(np.diff(np.r_[0, keep.astype(int), 0]))
+        for s0, s1 in zip(edges[::2], edges[1::2]):
+            run = [uv[s0:s1]]
+            if s0 > 0:
+                run.insert(0, _bisect(inside, uv[s0 - 1], uv[s0])[None])
+            if s1 < len(uv):
+                run.append(_bisect(inside, uv[s1], uv[s1 - 1])[None])
+            ruv, rxyz, rn = _on_plane(adaptor, np.vstack(run), z)
+            if len(ruv) < 2:
+                continue
+            pts = rxyz[:, :2]
+            tan = np.gradient(pts, axis=0)
+            side = (tan[:, 1] * rn[:, 0] - tan[:, 0] * rn[:, 1]) * sign
+            w = np.hypot(rn[:, 0], rn[:, 1]) / np.maximum(np.linalg.norm(rn, axis=1), 1e-300)
+            seg = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
+            weight = w.mean() * seg
+            out.append(Piece(pts, float(np.sign(side) @ w / len(w) * seg), float(weight), group))
+    return out
+
+
+def _bisect(inside, out_uv, in_uv, steps=30):
+    """The point of the segment from an outside to an inside (u, v) where the trim is."""
+    a, b = np.asarray(out_uv, float), np.asarray(in_uv, float)
+    for _ in range(steps):
+        m = 0.5 * (a + b)
+        if inside(*m):
+            b = m
+        else:
+            a = m
+    return b
+
+
 class ExactSections:
     """Face-by-face plane sections of an OpenCascade shape, set up once per shape.
 
@@ -238,7 +354,10 @@ class ExactSections:
         whole = self._whole_section(plane)
         for i in hit:
             face = self.faces[i]
-            for edge in whole.get(self.index.FindIndex(face), []) or _face_section(face, plane):
+            edges = whole.get(self.index.FindIndex(face), []) or _face_section(face, plane)
+            if not edges:
+                out += sampled_section(face, z, int(self.groups[i]))
+            for edge in edges:
                 pts, curve = _polyline(edge, self.deflection)
                 if pts is not None:
                     vote, weight = _votes(edge, face, curve, pts)
@@ -302,7 +421,25 @@ class ExactSections:
         ``below``: how far under a flat face lying on the plane to cut instead (default
         ``join / 50``).
         """
-        return build_reference(z, self.pieces(self.cut_height(z, below or join / 50)), join)
+        zc = self.cut_height(z, below or join / 50)
+        return build_reference(z, self.pieces(zc), join, lambda a, b: self.on_faces(a, b, zc, 2 * join))
+
+    def on_faces(self, a, b, z, tol):
+        """Whether the chord from ``a`` to ``b`` in the plane ``z`` stays within ``tol`` of
+        the shape's faces (points every ``tol / 2``, the middle first)."""
+        from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+        from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+        from OCP.gp import gp_Pnt
+
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / (tol / 2))))
+        t = np.linspace(0, 1, n + 1)[1:-1]
+        order = np.argsort(np.abs(t - 0.5))
+        for x, y in (a + t[order, None] * (b - a)):
+            v = BRepBuilderAPI_MakeVertex(gp_Pnt(float(x), float(y), float(z))).Vertex()
+            d = BRepExtrema_DistShapeShape(v, self.shape)
+            if not d.IsDone() or d.Value() > tol:
+                return False
+        return True
 
 
 def chain_pieces(pieces, join):
@@ -316,7 +453,7 @@ def chain_pieces(pieces, join):
     return chains
 
 
-def _chain_group(pieces, join, group):
+def _chain_group(pieces, join, group, accept=None):
     n = len(pieces)
     if n == 0:
         return []
@@ -325,7 +462,7 @@ def _chain_group(pieces, join, group):
     d = np.linalg.norm(ends[pairs[:, 0]] - ends[pairs[:, 1]], axis=1)
     link = np.full(2 * n, -1)
     for a, b in pairs[np.argsort(d, kind="stable")]:
-        if link[a] < 0 and link[b] < 0:
+        if link[a] < 0 and link[b] < 0 and (accept is None or accept(ends[a], ends[b])):
             link[a], link[b] = b, a
     seen = np.zeros(n, bool)
     out = []
@@ -427,11 +564,31 @@ def loop_signs(chains):
     return signs, flip
 
 
-def build_reference(z, pieces, join):
-    """:class:`Reference` from the section pieces of one plane."""
+def bridge_chains(chains, reach, accept):
+    """Join the ends of open chains (nearest first, up to ``reach`` apart) where ``accept``
+    says the straight chord between them lies on the model (within eps of its faces)."""
+    closed = [c for c in chains if c.closed]
+    opened = [c for c in chains if not c.closed]
+    out = []
+    for g in sorted({c.group for c in opened}):
+        mine = [Piece(c.points, c.vote, c.weight, g) for c in opened if c.group == g]
+        out += _chain_group(mine, reach, g, accept)
+    return closed + out
+
+
+def build_reference(z, pieces, join, accept=None, reach=np.inf):
+    """:class:`Reference` from the section pieces of one plane.
+
+    ``accept(a, b)``: whether the ends ``a`` and ``b`` of open chains may be joined by a
+    straight chord (an unsewn model whose faces meet within eps: the wall of hammer.iges at
+    z 192.15 stops 0.03 mm under a face that lies 0.8 degrees off the plane, 12.9 mm away in
+    the plane); ``reach`` bounds the chord's length.
+    """
     import shapely
 
     chains = chain_pieces(pieces, join)
+    if accept is not None and any(not c.closed for c in chains):
+        chains = bridge_chains(chains, min(reach, 1e6), accept)
     closed = [c for c in chains if c.closed and len(c.points) >= 4]
     regions, flip = [], 1.0
     for g in sorted({c.group for c in closed}):

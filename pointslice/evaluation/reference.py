@@ -172,6 +172,10 @@ def _face_section(face, plane):
     return []
 
 
+def _length(pieces):
+    return sum(float(np.linalg.norm(np.diff(p.points, axis=0), axis=1).sum()) for p in pieces)
+
+
 #: Parameter grid of the sampled section (faces OpenCascade's section finds nothing on): a
 #: coarse one to see whether the plane crosses the face at all, then the fine one.
 COARSE_GRID, FINE_GRID = 40, 300
@@ -337,13 +341,15 @@ class ExactSections:
             zr[i] = box.CornerMin().Z(), box.CornerMax().Z()
         self.z_range = zr
 
-    def pieces(self, z):
+    def pieces(self, z, whole=False):
         """The section edges of every face the plane reaches, as :class:`Piece`s.
 
-        Each face's edges are those the whole shape's section attributes to it (on the face's
-        trimmed part), or, where that has none, the face's own section. Either alone misses
-        edges: the whole shape's on some unsewn faces, a face's own on some B-spline faces
-        (soapbox.stp face 68 at z 15.35: 3 of its 4 edges).
+        Each face's own section (``BRepAlgoAPI_Section`` of the face, with fuzzy retries;
+        sampled on its parameter grid where that finds nothing). With ``whole``, a face's
+        edges are replaced by those the whole shape's section attributes to it (on its trimmed
+        part) where those are longer: a face's own section can miss an edge (soapbox.stp face
+        68 at z 15.35: 3 of its 4). Not by default: the whole shape's section splits edges
+        where faces cross (the teapot's spout and body), which the chaining cannot pair.
         """
         from OCP.gp import gp_Dir, gp_Pln, gp_Pnt
 
@@ -351,17 +357,25 @@ class ExactSections:
         out = []
         pad = 1e-7 * max(1.0, float(np.abs(self.z_range).max(initial=1.0)))
         hit = np.nonzero((self.z_range[:, 0] <= z + pad) & (self.z_range[:, 1] >= z - pad))[0]
-        whole = self._whole_section(plane)
+        shape_edges = self._whole_section(plane) if whole else {}
         for i in hit:
-            face = self.faces[i]
-            edges = whole.get(self.index.FindIndex(face), []) or _face_section(face, plane)
-            if not edges:
-                out += sampled_section(face, z, int(self.groups[i]))
-            for edge in edges:
-                pts, curve = _polyline(edge, self.deflection)
-                if pts is not None:
-                    vote, weight = _votes(edge, face, curve, pts)
-                    out.append(Piece(pts, vote, weight, int(self.groups[i])))
+            face, group = self.faces[i], int(self.groups[i])
+            own = self._edge_pieces(_face_section(face, plane), face, group)
+            if not own:
+                own = sampled_section(face, z, group)
+            other = self._edge_pieces(shape_edges.get(self.index.FindIndex(face), []), face, group)
+            if _length(other) > 1.001 * _length(own) + 1e-6:
+                own = other
+            out += own
+        return out
+
+    def _edge_pieces(self, edges, face, group):
+        out = []
+        for edge in edges:
+            pts, curve = _polyline(edge, self.deflection)
+            if pts is not None:
+                vote, weight = _votes(edge, face, curve, pts)
+                out.append(Piece(pts, vote, weight, group))
         return out
 
     def _whole_section(self, plane):
@@ -422,7 +436,10 @@ class ExactSections:
         ``join / 50``).
         """
         zc = self.cut_height(z, below or join / 50)
-        return build_reference(z, self.pieces(zc), join, lambda a, b: self.on_faces(a, b, zc, 2 * join))
+        pieces = self.pieces(zc)
+        if any(not c.closed for c in chain_pieces(pieces, join)):
+            pieces = self.pieces(zc, whole=True)
+        return build_reference(z, pieces, join, lambda a, b: self.on_faces(a, b, zc, 2 * join))
 
     def on_faces(self, a, b, z, tol):
         """Whether the chord from ``a`` to ``b`` in the plane ``z`` stays within ``tol`` of
@@ -565,10 +582,14 @@ def loop_signs(chains):
 
 
 def bridge_chains(chains, reach, accept):
-    """Join the ends of open chains (nearest first, up to ``reach`` apart) where ``accept``
-    says the straight chord between them lies on the model (within eps of its faces)."""
-    closed = [c for c in chains if c.closed]
-    opened = [c for c in chains if not c.closed]
+    """Join the ends of open chains of faces in no solid (nearest first, up to ``reach``
+    apart) where ``accept`` says the straight chord between them lies on the model (within eps
+    of its faces)."""
+    # only faces in no solid: a solid's section is closed unless OpenCascade missed a piece,
+    # and a chord over a face lying within eps of the plane (spring.igs's ground end at
+    # z 0.05) stays near the faces wherever it runs
+    closed = [c for c in chains if c.closed or c.group >= 0]
+    opened = [c for c in chains if not c.closed and c.group < 0]
     out = []
     for g in sorted({c.group for c in opened}):
         mine = [Piece(c.points, c.vote, c.weight, g) for c in opened if c.group == g]

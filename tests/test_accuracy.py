@@ -418,3 +418,39 @@ def test_region_distance_inside_a_missed_hole():
     _, missed = region_distance(cand, ref, 0.005)
     h = max(0.005, np.sqrt(np.pi * 0.25 / 20000))  # the grid's spacing
     assert 0.5 - h < missed <= 0.5 + 1e-6
+
+
+def test_sampled_section_of_a_sphere_face_is_its_circle():
+    # the fallback for faces OpenCascade's section misses: the parameter-grid section, moved
+    # onto the plane, chained into one loop
+    _occ()
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeSphere
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    from pointslice.evaluation.reference import build_reference, sampled_section
+
+    ex = TopExp_Explorer(BRepPrimAPI_MakeSphere(10.0).Shape(), TopAbs_FACE)
+    face = TopoDS.Face(ex.Current())
+    pieces = sampled_section(face, 6.0, -1)
+    ref = build_reference(6.0, pieces, 0.025)
+    assert ref.loops == 1 and ref.open_chains == 0
+    pts = np.vstack([p.points for p in pieces])
+    assert np.abs(np.linalg.norm(pts, axis=1) - 8.0).max() < 1e-6
+    assert abs(ref.region.area - 64 * np.pi) < 1e-3 * 64 * np.pi
+
+
+def test_flat_face_on_the_plane_is_taken_as_above_it():
+    # a 10 x 10 block with a 4 x 4 block on top; the plane through the step's flat face
+    # (z = 2) gives the lower block's square, as pointslice's layers do
+    _occ()
+    import shapely
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Fuse
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
+    from OCP.gp import gp_Pnt
+
+    lower = BRepPrimAPI_MakeBox(gp_Pnt(0, 0, 0), gp_Pnt(10, 10, 2)).Shape()
+    upper = BRepPrimAPI_MakeBox(gp_Pnt(3, 3, 2), gp_Pnt(7, 7, 4)).Shape()
+    ref = _reference(BRepAlgoAPI_Fuse(lower, upper).Shape(), 2.0)
+    assert ref.region.symmetric_difference(shapely.box(0, 0, 10, 10)).area < 1e-6

@@ -331,11 +331,12 @@ def format_table(rep: dict) -> str:
     if "exact" in rep:
         t = rep["exact"]
         lines.append(f"  against the exact section's own outline (OpenCascade, face by face; {t['layers']} layers):")
-        lines.append(f"    {'':<16}{'worst':>20}{'99th pct':>20}{'mean':>20}  <= eps  <= eps/2")
-        for key, label in (("curve", "curve distance"), ("region", "region distance")):
+        for key, label in (("curve", "curve distance "), ("region", "region distance")):
             f = t[key]
-            cells = "".join(f"{f[k]:>9.6f} ({f[k] / eps:6.3f} eps)"[:20].rjust(20) for k in ("worst", "p99", "mean"))
-            lines.append(f"    {label:<16}{cells}  {100 * f['within_eps']:5.1f}%  {100 * f['within_half_eps']:5.1f}%")
+            cells = ", ".join(f"{name} {f[k]:.6f} mm ({f[k] / eps:.3f} eps)"
+                              for k, name in (("worst", "worst"), ("p99", "99th pct"), ("mean", "mean")))
+            lines.append(f"    {label}: {cells}; layers within eps {100 * f['within_eps']:.1f}%, "
+                         f"within eps/2 {100 * f['within_half_eps']:.1f}%")
         if t["incomplete"]:
             lines.append(f"    left out, OpenCascade's section of a solid not closed: z {', '.join(f'{z:.2f}' for z in t['incomplete'])}")
         worst = sorted(t["per_layer"], key=lambda r: -max(r["curve"], r["region"]))[:3]

@@ -601,9 +601,9 @@ def build_reference(z, pieces, join, accept=None, reach=np.inf):
     """:class:`Reference` from the section pieces of one plane.
 
     ``accept(a, b)``: whether the ends ``a`` and ``b`` of open chains may be joined by a
-    straight chord (an unsewn model whose faces meet within eps: the wall of hammer.iges at
-    z 192.15 stops 0.03 mm under a face that lies 0.8 degrees off the plane, 12.9 mm away in
-    the plane); ``reach`` bounds the chord's length.
+    straight chord (an unsewn model whose faces meet within eps: hammer.iges at z 192.15,
+    under a face 0.8 degrees off the plane, where the faces' sections end 12.9 mm apart);
+    ``reach`` bounds the chord's length.
     """
     import shapely
 

@@ -14,6 +14,7 @@ from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
+from .flats import sliver_loop
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -294,7 +295,11 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         chain, closed = order_curve(cells.xy(black[g]))
         marks = None
         keys = chain[:, 1] * grid.width + chain[:, 0]
-        if moments is not None:
+        # a band read as open may be a sliver under a ridge or crest (slicing/flats.py)
+        sliver = None if closed or cell_points is None else sliver_loop(chain, cells, cell_points)
+        if sliver is not None:
+            (xy, chain), closed = sliver, True
+        elif moments is not None:
             xy, ok, spread = refine(keys, cells, moments, by_surface)
             if not ok.all():
                 _height_fallback(xy, ok, chain, cells, cell_points)

@@ -1,0 +1,195 @@
+"""Slivers: layers whose plane lies within a cell of a ridge, a crest or a flat top.
+
+A plane just under the top ridge of a tilted box, under the crest of a cylinder lying on its
+side, or under the rim where a nearly flat dome meets a wall, cuts the solid in a sliver
+narrower than a cell. Its BLACK cells form a band one or two cells wide, which the boundary
+tracer reads as an open surface (a band whose outer border encloses next to no area), and
+the layer gets an open contour on a closed solid.
+
+What tells the two apart is the height profile across the band. An open surface crosses the
+plane once: the points rise (or fall) from one side of the band to the other. A sliver is
+crossed twice: the points are above the plane in the middle and below it on both sides (a
+ridge, the material in the middle), or the other way round (a groove's bottom, a thin slit).
+Each crossing is found from the points of each surface alone (every point remembers its
+surface), fitted as a height field across the band, or, where a surface is a wall standing
+in the band, at the wall. Where most of the band shows two crossings, the band becomes one
+closed contour: out along one crossing and back along the other.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .refine import _OFFSETS
+
+#: Fraction of the band's cells that must show two crossings for it to be a sliver.
+MIN_TWO_CROSSINGS = 0.8
+#: Half-length (cells) of the strip across the band in which each cell's points are read.
+STRIP_HALF = 1.0
+#: Crossings farther than this (cells) from the band's cell centre are another curve's.
+REACH = 1.6
+#: A surface whose points in a strip span less than this across the band (cells) while they lie
+#: on both sides of the plane stands in it: a wall, crossing where it stands.
+WALL_SPREAD = 0.25
+#: Points of one surface a strip needs for a fit.
+MIN_POINTS = 4
+#: Crossings closer than this (cells) are one (two patches meeting on the same line).
+SAME_CROSSING = 0.15
+#: RMS residual (cells) above which a height-field fit of one surface is not trusted.
+MAX_RESIDUAL = 0.05
+
+
+def _frames(chain):
+    """(k, 2) unit tangents and left normals along a path of cells (central differences)."""
+    k = len(chain)
+    idx = np.arange(k)
+    a = chain[np.clip(idx - 2, 0, k - 1)].astype(float)
+    b = chain[np.clip(idx + 2, 0, k - 1)].astype(float)
+    t = b - a
+    t /= np.maximum(np.linalg.norm(t, axis=1), 1e-12)[:, None]
+    return t, np.column_stack([-t[:, 1], t[:, 0]])
+
+
+def _surface_crossings(s, u, h):
+    """Crossings of one surface's points with the plane across the band.
+
+    ``s``, ``u``: offsets across and along the band (cells); ``h``: height above the plane
+    (cells). A wall standing in the strip crosses where it stands; any other surface is fitted
+    as a height field h = a + b s + c s^2 + e u, and the roots of its trace on the strip's
+    centre line (u = 0) are its crossings.
+
+    Returns
+    -------
+    roots : (r,) float64
+        Offsets s of the crossings.
+    rising : (r,) int8
+        +1 where the surface rises through the plane with s, -1 where it falls, 0 for a wall.
+    """
+    none = np.zeros(0), np.zeros(0, np.int8)
+    if np.ptp(s) < WALL_SPREAD:
+        if (h >= 0).any() and (h < 0).any():
+            return np.array([np.median(s)]), np.zeros(1, np.int8)
+        return none
+    quad = np.ptp(s) > 1.0 and len(s) >= MIN_POINTS + 2
+    a = np.column_stack([np.ones_like(s), s, u] + ([s * s] if quad else []))
+    coef, *_ = np.linalg.lstsq(a, h, rcond=None)
+    if np.sqrt(np.mean((a @ coef - h) ** 2)) > MAX_RESIDUAL:
+        return none
+    c0, c1 = coef[0], coef[1]
+    c2 = coef[3] if quad else 0.0
+    if abs(c2) < 1e-9:
+        if abs(c1) < 1e-9:
+            return none
+        roots = np.array([-c0 / c1])
+    else:
+        disc = c1 * c1 - 4 * c2 * c0
+        if disc < 0:
+            return none
+        r = np.sqrt(disc)
+        roots = np.sort(np.array([(-c1 - r) / (2 * c2), (-c1 + r) / (2 * c2)]))
+    return roots, np.sign(c1 + 2 * c2 * roots).astype(np.int8)
+
+
+def _strip_crossings(g, h, sid, centre, t, n):
+    """The two crossings of a strip, or None.
+
+    Returns
+    -------
+    roots : (2,) float64
+        s1 < s2, cells along ``n`` from ``centre``.
+    ridge : bool
+        The points between them lie above the plane (else below).
+
+    Two patches meeting on one line give that line twice, rising the same way: one crossing.
+    A sliver's two crossings rise opposite ways (or one of them is a wall).
+    """
+    d = g - centre
+    s, u = d @ n, d @ t
+    near = (np.abs(u) <= STRIP_HALF) & (np.abs(s) <= REACH + 0.5)
+    if sid is None:
+        sid = np.zeros(len(g), np.int64)
+    roots, rising = [], []
+    for k in np.unique(sid[near]):
+        m = near & (sid == k)
+        if m.sum() >= MIN_POINTS:
+            r, w = _surface_crossings(s[m], u[m], h[m])
+            roots.append(r)
+            rising.append(w)
+    if not roots:
+        return None
+    roots, rising = np.concatenate(roots), np.concatenate(rising)
+    inside = np.abs(roots) <= REACH
+    roots, rising = roots[inside], rising[inside]
+    order = np.argsort(roots)
+    roots, rising = roots[order], rising[order]
+    same = np.r_[False, (np.diff(roots) <= SAME_CROSSING) & (rising[1:] == rising[:-1]) & (rising[1:] != 0)]
+    roots, rising = roots[~same], rising[~same]
+    if len(roots) != 2 or (rising[0] == rising[1] != 0):
+        return None
+    # under a ridge the points between the crossings are above the plane, in a groove below
+    return roots, bool(rising[0] > 0 or rising[1] < 0)
+
+
+def _end_shift(g, h, centre, t, n, roots, ridge):
+    """How far (cells, along ``t``) the sliver's own points reach past its end cell's centre.
+
+    Those are the points between the two crossings on the sliver's side of the plane: under a
+    ridge the ones above it, ending where the ridge's faces end (a wall) or where the two
+    crossings meet.
+    """
+    d = g - centre
+    s = d @ n
+    mine = (s >= roots[0] - 0.25) & (s <= roots[1] + 0.25) & ((h >= 0) if ridge else (h < 0))
+    if not mine.any():
+        return 0.0
+    return float(np.clip((d[mine] @ t).max(), -0.5, 1.0))
+
+
+def sliver_loop(chain, cells, cell_points):
+    """A closed contour around a sliver the boundary tracer took for an open band.
+
+    Parameters
+    ----------
+    chain : (k, 2) int64
+        The band's cells, end to end (an open chain from ``order_curve``).
+    cells : LayerCells
+    cell_points : callable(rows) -> (g (p, 2) float64, h (p,) float64, sid (p,) int or None)
+        The points of the given cells: position (grid units), height above the plane (cells)
+        and surface.
+
+    Returns
+    -------
+    (xy (m, 2) float64 grid units, chain (m, 2) int64), or None
+        The loop, out along one crossing and back along the other (each sample with the cell
+        it came from), or None where the band is an open surface's.
+    """
+    k = len(chain)
+    if k < 3:
+        return None
+    t, n = _frames(chain)
+    centres = chain + 0.5
+    two = np.full((k, 2), np.nan)
+    ridge = np.zeros(k, bool)
+    strips = []
+    for i in range(k):
+        g, h, sid = cell_points(cells.rows(chain[i] + _OFFSETS))
+        strips.append((g, h))
+        found = _strip_crossings(g, h, sid, centres[i], t[i], n[i]) if len(g) else None
+        if found is not None:
+            two[i], ridge[i] = found
+    ok = ~np.isnan(two[:, 0])
+    if ok.mean() < MIN_TWO_CROSSINGS:
+        return None
+    # a strip that missed one of its crossings takes its neighbours' offsets
+    idx = np.arange(k)
+    two = np.column_stack([np.interp(idx, idx[ok], two[ok, j]) for j in range(2)])
+    is_ridge = ridge[ok].mean() >= 0.5
+    left = centres + two[:, :1] * n
+    right = centres + two[:, 1:] * n
+    # the ends: as far as the sliver's points reach
+    for i, sign in ((0, -1.0), (k - 1, 1.0)):
+        shift = _end_shift(*strips[i], centres[i], sign * t[i], n[i], two[i], is_ridge) * sign * t[i]
+        left[i] += shift
+        right[i] += shift
+    xy = np.vstack([left, right[::-1]])
+    return xy, np.vstack([chain, chain[::-1]])

@@ -50,6 +50,19 @@ def _frames(chain):
     return t, np.column_stack([-t[:, 1], t[:, 0]])
 
 
+def _wall_offset(s, u):
+    """Where a surface standing in the strip (its points on a line in the plane, thinner than
+    WALL_SPREAD across it) crosses the strip's centre line, or None."""
+    p = np.column_stack([s, u])
+    m = p.mean(axis=0)
+    _, sv, vt = np.linalg.svd(p - m, full_matrices=False)
+    thick = sv[-1] / np.sqrt(len(p))
+    d = vt[0]
+    if 2 * thick >= WALL_SPREAD or abs(d[1]) < 0.3:
+        return None
+    return float(m[0] - d[0] * m[1] / d[1])
+
+
 def _surface_crossings(s, u, h):
     """Crossings of one surface's points with the plane across the band.
 
@@ -61,15 +74,18 @@ def _surface_crossings(s, u, h):
     Returns
     -------
     roots : (r,) float64
-        Offsets s of the crossings.
+        Offsets s of the crossings (for a wall, where it stands).
     rising : (r,) int8
         +1 where the surface rises through the plane with s, -1 where it falls, 0 for a wall.
+    height : callable(s) -> h, or None for a wall
+        The fitted height field on the centre line.
     """
-    none = np.zeros(0), np.zeros(0, np.int8)
-    if np.ptp(s) < WALL_SPREAD:
-        if (h >= 0).any() and (h < 0).any():
-            return np.array([np.median(s)]), np.zeros(1, np.int8)
-        return none
+    none = np.zeros(0), np.zeros(0, np.int8), None
+    wall = _wall_offset(s, u)
+    if wall is not None:
+        # a wall sampled only below the plane may still poke above it between its samples:
+        # whether it bounds the sliver is for the surface beside it to say
+        return np.array([wall]), np.zeros(1, np.int8), None
     quad = np.ptp(s) > 1.0 and len(s) >= MIN_POINTS + 2
     a = np.column_stack([np.ones_like(s), s, u] + ([s * s] if quad else []))
     coef, *_ = np.linalg.lstsq(a, h, rcond=None)
@@ -77,6 +93,10 @@ def _surface_crossings(s, u, h):
         return none
     c0, c1 = coef[0], coef[1]
     c2 = coef[3] if quad else 0.0
+
+    def height(x):
+        return c0 + c1 * x + c2 * x * x
+
     if abs(c2) < 1e-9:
         if abs(c1) < 1e-9:
             return none
@@ -87,50 +107,65 @@ def _surface_crossings(s, u, h):
             return none
         r = np.sqrt(disc)
         roots = np.sort(np.array([(-c1 - r) / (2 * c2), (-c1 + r) / (2 * c2)]))
-    return roots, np.sign(c1 + 2 * c2 * roots).astype(np.int8)
+    return roots, np.sign(c1 + 2 * c2 * roots).astype(np.int8), height
 
 
 def _strip_crossings(g, h, sid, centre, t, n):
     """The two crossings of a strip, or None.
 
+    Two patches meeting on one line give that line twice, rising the same way: one crossing.
+    A sliver's two crossings rise opposite ways; or one is a wall, standing where the surface
+    beside it is on the sliver's side of the plane; or both are walls (a thin plate).
+
     Returns
     -------
     roots : (2,) float64
         s1 < s2, cells along ``n`` from ``centre``.
-    ridge : bool
-        The points between them lie above the plane (else below).
-
-    Two patches meeting on one line give that line twice, rising the same way: one crossing.
-    A sliver's two crossings rise opposite ways (or one of them is a wall).
+    side : int
+        +1: the points between them lie above the plane (under a ridge), -1: below (a
+        groove's bottom), 0: both (between two walls).
     """
     d = g - centre
     s, u = d @ n, d @ t
     near = (np.abs(u) <= STRIP_HALF) & (np.abs(s) <= REACH + 0.5)
     if sid is None:
         sid = np.zeros(len(g), np.int64)
-    roots, rising = [], []
+    roots, rising, fits, walls = [], [], [], []
     for k in np.unique(sid[near]):
         m = near & (sid == k)
-        if m.sum() >= MIN_POINTS:
-            r, w = _surface_crossings(s[m], u[m], h[m])
-            roots.append(r)
-            rising.append(w)
+        if m.sum() < MIN_POINTS:
+            continue
+        r, w, f = _surface_crossings(s[m], u[m], h[m])
+        inside = np.abs(r) <= REACH
+        if f is None:
+            walls.extend(r[inside])
+        else:
+            roots.extend(r[inside])
+            rising.extend(w[inside])
+            fits.extend([f] * int(inside.sum()))
     if not roots:
-        return None
-    roots, rising = np.concatenate(roots), np.concatenate(rising)
-    inside = np.abs(roots) <= REACH
-    roots, rising = roots[inside], rising[inside]
+        return (np.sort(walls), 0) if len(walls) == 2 else None
     order = np.argsort(roots)
-    roots, rising = roots[order], rising[order]
-    same = np.r_[False, (np.diff(roots) <= SAME_CROSSING) & (rising[1:] == rising[:-1]) & (rising[1:] != 0)]
-    roots, rising = roots[~same], rising[~same]
-    if len(roots) != 2 or (rising[0] == rising[1] != 0):
+    roots, rising = np.asarray(roots)[order], np.asarray(rising)[order]
+    fits = [fits[i] for i in order]
+    same = np.r_[False, (np.diff(roots) <= SAME_CROSSING) & (rising[1:] == rising[:-1])]
+    keep = np.nonzero(~same)[0]
+    roots, rising, fits = roots[keep], rising[keep], [fits[i] for i in keep]
+    if len(roots) == 2:
+        if rising[0] == rising[1]:
+            return None
+        return roots, 1 if rising[0] > 0 else -1
+    if len(roots) != 1 or not walls:
         return None
-    # under a ridge the points between the crossings are above the plane, in a groove below
-    return roots, bool(rising[0] > 0 or rising[1] < 0)
+    walls = np.asarray(walls)
+    w = walls[np.argmin(np.abs(walls - roots[0]))]
+    if abs(w - roots[0]) <= SAME_CROSSING:
+        return None  # the surface ends on the wall: one crossing, not a sliver
+    side = 1 if fits[0](0.5 * (w + roots[0])) > 0 else -1
+    return np.sort([w, roots[0]]), side
 
 
-def _end_shift(g, h, centre, t, n, roots, ridge):
+def _end_shift(g, h, centre, t, n, roots, side):
     """How far (cells, along ``t``) the sliver's own points reach past its end cell's centre.
 
     Those are the points between the two crossings on the sliver's side of the plane: under a
@@ -139,7 +174,7 @@ def _end_shift(g, h, centre, t, n, roots, ridge):
     """
     d = g - centre
     s = d @ n
-    mine = (s >= roots[0] - 0.25) & (s <= roots[1] + 0.25) & ((h >= 0) if ridge else (h < 0))
+    mine = (s >= roots[0] - 0.25) & (s <= roots[1] + 0.25) & (h * side >= 0)
     if not mine.any():
         return 0.0
     return float(np.clip((d[mine] @ t).max(), -0.5, 1.0))
@@ -169,26 +204,27 @@ def sliver_loop(chain, cells, cell_points):
     t, n = _frames(chain)
     centres = chain + 0.5
     two = np.full((k, 2), np.nan)
-    ridge = np.zeros(k, bool)
+    side = np.zeros(k, np.int8)
     strips = []
     for i in range(k):
         g, h, sid = cell_points(cells.rows(chain[i] + _OFFSETS))
         strips.append((g, h))
         found = _strip_crossings(g, h, sid, centres[i], t[i], n[i]) if len(g) else None
         if found is not None:
-            two[i], ridge[i] = found
+            two[i], side[i] = found
     ok = ~np.isnan(two[:, 0])
     if ok.mean() < MIN_TWO_CROSSINGS:
         return None
     # a strip that missed one of its crossings takes its neighbours' offsets
     idx = np.arange(k)
     two = np.column_stack([np.interp(idx, idx[ok], two[ok, j]) for j in range(2)])
-    is_ridge = ridge[ok].mean() >= 0.5
+    votes = side[ok].sum()
+    major = int(np.sign(votes))
     left = centres + two[:, :1] * n
     right = centres + two[:, 1:] * n
     # the ends: as far as the sliver's points reach
     for i, sign in ((0, -1.0), (k - 1, 1.0)):
-        shift = _end_shift(*strips[i], centres[i], sign * t[i], n[i], two[i], is_ridge) * sign * t[i]
+        shift = _end_shift(*strips[i], centres[i], sign * t[i], n[i], two[i], major) * sign * t[i]
         left[i] += shift
         right[i] += shift
     xy = np.vstack([left, right[::-1]])

@@ -35,6 +35,10 @@ WALL_SPREAD = 0.25
 MIN_POINTS = 4
 #: Crossings closer than this (cells) are one (two patches meeting on the same line).
 SAME_CROSSING = 0.15
+#: Spread across the band (cells) from which a surface is fitted with curvature.
+QUAD_SPREAD = 0.6
+#: How far (cells) beyond its outermost point in the strip a surface's crossing may lie.
+BEYOND = 0.25
 #: RMS residual (cells) above which a height-field fit of one surface is not trusted.
 MAX_RESIDUAL = 0.05
 
@@ -86,7 +90,8 @@ def _surface_crossings(s, u, h):
         # a wall sampled only below the plane may still poke above it between its samples:
         # whether it bounds the sliver is for the surface beside it to say
         return np.array([wall]), np.zeros(1, np.int8), None
-    quad = np.ptp(s) > 1.0 and len(s) >= MIN_POINTS + 2
+    # a crest (a cylinder on its side) is a parabola across the band; a plane fits c = 0
+    quad = np.ptp(s) > QUAD_SPREAD and len(s) >= MIN_POINTS + 2 and len(np.unique(np.round(s, 3))) >= 3
     a = np.column_stack([np.ones_like(s), s, u] + ([s * s] if quad else []))
     coef, *_ = np.linalg.lstsq(a, h, rcond=None)
     if np.sqrt(np.mean((a @ coef - h) ** 2)) > MAX_RESIDUAL:
@@ -107,6 +112,8 @@ def _surface_crossings(s, u, h):
             return none
         r = np.sqrt(disc)
         roots = np.sort(np.array([(-c1 - r) / (2 * c2), (-c1 + r) / (2 * c2)]))
+    # a root beyond the surface's own points is where its extension would cross, not it
+    roots = roots[(roots >= s.min() - BEYOND) & (roots <= s.max() + BEYOND)]
     return roots, np.sign(c1 + 2 * c2 * roots).astype(np.int8), height
 
 

@@ -1,0 +1,118 @@
+"""Layers whose plane lies within eps of a flat top, a ridge or a crest (slicing/flats.py).
+
+Each case is an OpenCascade solid sliced at a single plane near its highest point and
+compared with the exact answer: the analytic section, and OpenCascade's own plane section.
+"""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("OCP")
+
+import shapely  # noqa: E402
+from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform  # noqa: E402
+from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder  # noqa: E402
+from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec  # noqa: E402
+
+from pointslice.api import prepare  # noqa: E402
+from pointslice.evaluation.exact import compare_layer, exact_section  # noqa: E402
+from pointslice.export.regions import layer_polygons  # noqa: E402
+from pointslice.model import Model  # noqa: E402
+from pointslice.model.occ import shape_to_surfaces  # noqa: E402
+from pointslice.params import SliceParams  # noqa: E402
+from pointslice.sampling import sample  # noqa: E402
+from pointslice.slicing.layer import Grid, slice_layer  # noqa: E402
+
+EPS = 0.05
+TILT = 0.5
+
+
+def _moved(shape, trsf):
+    return BRepBuilderAPI_Transform(shape, trsf, True).Shape()
+
+
+def _box(tilt=0.0):
+    shape = BRepPrimAPI_MakeBox(gp_Pnt(-10, -5, -2.5), 20.0, 10.0, 5.0).Shape()
+    if tilt:
+        t = gp_Trsf()
+        t.SetRotation(gp_Ax1(gp_Pnt(0, 0, 0), gp_Dir(1, 0, 0)), tilt)
+        shape = _moved(shape, t)
+    return shape
+
+
+def _lying_cylinder(radius, length):
+    return BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(-length / 2, 0, 0), gp_Dir(1, 0, 0)), radius, length).Shape()
+
+
+class _Sliced:
+    """A solid placed as pointslice places it, sliced at any one plane."""
+
+    def __init__(self, shape):
+        surfaces, _ = shape_to_surfaces(shape, "test")
+        params = SliceParams(layer_height=0.1, epsilon=EPS)
+        self.model, self.params, self.plan, bbox, _, _ = prepare(Model(surfaces, source="test"), params)
+        self.top = float(bbox[1, 2])
+        self.grid = Grid.around(bbox, EPS)
+        t = gp_Trsf()
+        t.SetTranslation(gp_Vec(*map(float, self.model.translate)))
+        self.shape = _moved(shape, t)
+
+    def layer(self, z):
+        pts, ids = sample(self.model, self.plan, z - EPS, z + EPS, clip=False, with_ids=True)
+        m = (pts[:, 2] >= z - EPS) & (pts[:, 2] < z + EPS)
+        p = self.params
+        layer, _ = slice_layer(pts[m], z, 0, self.grid, surface_ids=ids[m], tolerance=p.tolerance,
+                               degree=p.degree, corner_angle=p.corner_angle)
+        return layer
+
+
+@pytest.fixture(scope="module")
+def box():
+    return _Sliced(_box())
+
+
+@pytest.mark.parametrize("below", [EPS / 10, EPS / 2])
+def test_box_just_below_its_top_is_the_whole_rectangle(box, below):
+    layer = box.layer(box.top - below)
+    assert [c.closed for c in layer.contours] == [True]
+    region = layer_polygons(layer, EPS / 20)
+    rect = shapely.box(-10, -5, 10, 5)
+    # the outline within a tenth of eps all round: less than perimeter x eps / 10 of area apart
+    assert region.symmetric_difference(rect).area < 60 * EPS / 10
+
+
+def test_box_just_above_its_top_is_empty(box):
+    assert box.layer(box.top + EPS / 10).contours == ()
+
+
+@pytest.fixture(scope="module")
+def tilted_box():
+    return _Sliced(_box(TILT))
+
+
+@pytest.mark.parametrize("below", [0.001, 0.01, EPS / 2])
+def test_tilted_box_ridge_is_a_closed_sliver(tilted_box, below):
+    """Under the ridge of a box tilted 0.5 rad about x the section is a 20 mm long strip
+    below * (tan 0.5 + cot 0.5) wide (0.002 to 0.06 mm: a cell or less): one closed contour,
+    within eps of the exact section, its area that of the strip."""
+    z = tilted_box.top - below
+    layer = tilted_box.layer(z)
+    assert [c.closed for c in layer.contours] == [True]
+    exact = exact_section(tilted_box.shape, z)
+    assert compare_layer(layer, exact).max <= EPS
+    width = below * (np.tan(TILT) + 1 / np.tan(TILT))
+    area = layer_polygons(layer, EPS / 20).area
+    assert area == pytest.approx(20 * width, rel=0.08)
+
+
+def test_lying_cylinder_crest_is_a_closed_strip():
+    """A cylinder (r 1 mm) on its side, the plane 0.0002 mm under its top line: the section is
+    a strip of the chord's width 2 sqrt(2 r d - d^2) (0.04 mm, under a cell), closed."""
+    cyl = _Sliced(_lying_cylinder(1.0, 10.0))
+    d = 0.0002
+    z = cyl.top - d
+    layer = cyl.layer(z)
+    assert [c.closed for c in layer.contours] == [True]
+    chord = 2 * np.sqrt(2 * 1.0 * d - d * d)
+    assert layer_polygons(layer, EPS / 20).area == pytest.approx(10.0 * chord, rel=0.02)
+    assert compare_layer(layer, exact_section(cyl.shape, z)).max <= EPS

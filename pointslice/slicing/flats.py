@@ -22,8 +22,18 @@ import numpy as np
 
 from .refine import _OFFSETS
 
+#: The 5 x 5 neighbourhood of a cell, for bands up to five cells wide.
+_OFFSETS5 = np.array([(dx, dy) for dy in range(-2, 3) for dx in range(-2, 3)], dtype=np.int64)
+
+#: The fit's mark for a corner kept whatever its angle (see :func:`pointslice.fitting.fit_chain`).
+CREASE = 3
 #: Fraction of the band's cells that must show two crossings for it to be a sliver.
 MIN_TWO_CROSSINGS = 0.8
+#: A closed curve is tried as a sliver where all its cells lie within this (cells) of its
+#: longest path, and that path is at least MIN_BAND_LENGTH cells long.
+BAND_HALF_WIDTH = 2.5
+MIN_BAND_LENGTH = 8
+MAX_AREA_PER_BORDER_CELL = 2.0
 #: Half-length (cells) of the strip across the band in which each cell's points are read.
 STRIP_HALF = 1.0
 #: Crossings farther than this (cells) from the band's cell centre are another curve's.
@@ -47,8 +57,8 @@ def _frames(chain):
     """(k, 2) unit tangents and left normals along a path of cells (central differences)."""
     k = len(chain)
     idx = np.arange(k)
-    a = chain[np.clip(idx - 2, 0, k - 1)].astype(float)
-    b = chain[np.clip(idx + 2, 0, k - 1)].astype(float)
+    a = np.asarray(chain[np.clip(idx - 2, 0, k - 1)], float)
+    b = np.asarray(chain[np.clip(idx + 2, 0, k - 1)], float)
     t = b - a
     t /= np.maximum(np.linalg.norm(t, axis=1), 1e-12)[:, None]
     return t, np.column_stack([-t[:, 1], t[:, 0]])
@@ -117,7 +127,7 @@ def _surface_crossings(s, u, h):
     return roots, np.sign(c1 + 2 * c2 * roots).astype(np.int8), height
 
 
-def _strip_crossings(g, h, sid, centre, t, n):
+def _strip_crossings(g, h, sid, centre, t, n, reach=REACH):
     """The two crossings of a strip, or None.
 
     Two patches meeting on one line give that line twice, rising the same way: one crossing.
@@ -134,7 +144,7 @@ def _strip_crossings(g, h, sid, centre, t, n):
     """
     d = g - centre
     s, u = d @ n, d @ t
-    near = (np.abs(u) <= STRIP_HALF) & (np.abs(s) <= REACH + 0.5)
+    near = (np.abs(u) <= STRIP_HALF) & (np.abs(s) <= reach + 0.5)
     if sid is None:
         sid = np.zeros(len(g), np.int64)
     roots, rising, fits, walls = [], [], [], []
@@ -143,7 +153,7 @@ def _strip_crossings(g, h, sid, centre, t, n):
         if m.sum() < MIN_POINTS:
             continue
         r, w, f = _surface_crossings(s[m], u[m], h[m])
-        inside = np.abs(r) <= REACH
+        inside = np.abs(r) <= reach
         if f is None:
             walls.extend(r[inside])
         else:
@@ -172,7 +182,7 @@ def _strip_crossings(g, h, sid, centre, t, n):
     return np.sort([w, roots[0]]), side
 
 
-def _end_shift(g, h, centre, t, n, roots, side):
+def _end_shift(g, h, centre, t, n, roots, side, longest=1.0):
     """How far (cells, along ``t``) the sliver's own points reach past its end cell's centre.
 
     Those are the points between the two crossings on the sliver's side of the plane: under a
@@ -184,16 +194,53 @@ def _end_shift(g, h, centre, t, n, roots, side):
     mine = (s >= roots[0] - 0.25) & (s <= roots[1] + 0.25) & (h * side >= 0)
     if not mine.any():
         return 0.0
-    return float(np.clip((d[mine] @ t).max(), -0.5, 1.0))
+    return float(np.clip((d[mine] @ t).max(), -0.5, longest))
 
 
-def sliver_loop(chain, cells, cell_points):
-    """A closed contour around a sliver the boundary tracer took for an open band.
+def _band_path(members):
+    """(k, 2) float64: the middle line of a thin band, end to end, or None where the curve is
+    not one.
+
+    A band is thin when every one of its cells lies within BAND_HALF_WIDTH of its longest
+    path (a ring's longest path goes half way round, leaving the other half far from it).
+    """
+    from scipy.spatial import cKDTree
+
+    from .boundary import longest_path
+    from .cells import neighbour_graph
+
+    lo = members.min(axis=0)
+    local = members - lo + 1
+    width = int(local[:, 0].max() + 2)
+    keys = local[:, 1] * width + local[:, 0]
+    srt = np.argsort(keys)
+    path = members[srt[longest_path(neighbour_graph(keys[srt], width), np.arange(len(members)))]]
+    if len(path) < MIN_BAND_LENGTH:
+        return None
+    # the path may hug one side of a wide band: the strips are read from its middle
+    tree = cKDTree(members + 0.5)
+    near = tree.query_ball_point(path + 0.5, BAND_HALF_WIDTH + 0.5)
+    middle = np.array([(members[idx] + 0.5).mean(axis=0) for idx in near])
+    if cKDTree(middle).query(members + 0.5)[0].max() > BAND_HALF_WIDTH:
+        return None
+    return middle
+
+
+def sliver_loop(chain, closed, members, cells, cell_points):
+    """A closed contour around a sliver: a band of cells crossed twice across its width.
+
+    The boundary tracer reads a band one or two cells wide as an open surface's; one a little
+    wider it closes, but its border cells then hold both crossings, which the plane fits
+    cannot tell apart. Either way the strips across the band give the two crossings.
 
     Parameters
     ----------
     chain : (k, 2) int64
-        The band's cells, end to end (an open chain from ``order_curve``).
+        The curve's cells as ``order_curve`` ordered them: end to end where ``closed`` is
+        False, the outer border where it is True.
+    closed : bool
+    members : (m, 2) int64
+        All the curve's BLACK cells.
     cells : LayerCells
     cell_points : callable(rows) -> (g (p, 2) float64, h (p,) float64, sid (p,) int or None)
         The points of the given cells: position (grid units), height above the plane (cells)
@@ -201,22 +248,37 @@ def sliver_loop(chain, cells, cell_points):
 
     Returns
     -------
-    (xy (m, 2) float64 grid units, chain (m, 2) int64), or None
+    (xy (m, 2) float64 grid units, chain (m, 2) int64, marks (m,) int8), or None
         The loop, out along one crossing and back along the other (each sample with the cell
-        it came from), or None where the band is an open surface's.
+        it came from, its four ends marked as corners for the fit), or None where the band is
+        not a sliver.
     """
+    if closed:
+        from .boundary import enclosed_area
+
+        # cheap first: a band w cells wide encloses about (w - 1) / 2 cells per border cell
+        if abs(enclosed_area(chain)) > MAX_AREA_PER_BORDER_CELL * len(chain):
+            return None
+        centres = _band_path(members)
+        if centres is None:
+            return None
+        chain = np.floor(centres).astype(np.int64)
     k = len(chain)
     if k < 3:
         return None
-    t, n = _frames(chain)
-    centres = chain + 0.5
+    if closed:
+        offsets, reach = _OFFSETS5, REACH + 1.0
+    else:
+        centres = chain + 0.5
+        offsets, reach = _OFFSETS, REACH
+    t, n = _frames(centres)
     two = np.full((k, 2), np.nan)
     side = np.zeros(k, np.int8)
     strips = []
     for i in range(k):
-        g, h, sid = cell_points(cells.rows(chain[i] + _OFFSETS))
+        g, h, sid = cell_points(cells.rows(chain[i] + offsets))
         strips.append((g, h))
-        found = _strip_crossings(g, h, sid, centres[i], t[i], n[i]) if len(g) else None
+        found = _strip_crossings(g, h, sid, centres[i], t[i], n[i], reach) if len(g) else None
         if found is not None:
             two[i], side[i] = found
     ok = ~np.isnan(two[:, 0])
@@ -231,8 +293,12 @@ def sliver_loop(chain, cells, cell_points):
     right = centres + two[:, 1:] * n
     # the ends: as far as the sliver's points reach
     for i, sign in ((0, -1.0), (k - 1, 1.0)):
-        shift = _end_shift(*strips[i], centres[i], sign * t[i], n[i], two[i], major) * sign * t[i]
+        shift = _end_shift(*strips[i], centres[i], sign * t[i], n[i], two[i], major, reach) * sign * t[i]
         left[i] += shift
         right[i] += shift
     xy = np.vstack([left, right[::-1]])
-    return xy, np.vstack([chain, chain[::-1]])
+    # the four ends of the two crossings are corners whatever their angle (a fitted spline
+    # rounding a turn across a sliver's width swings out of it)
+    marks = np.zeros(2 * k, np.int8)
+    marks[[0, k - 1, k, 2 * k - 1]] = CREASE
+    return xy, np.vstack([chain, chain[::-1]]), marks

@@ -295,10 +295,10 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         chain, closed = order_curve(cells.xy(black[g]))
         marks = None
         keys = chain[:, 1] * grid.width + chain[:, 0]
-        # a band read as open may be a sliver under a ridge or crest (slicing/flats.py)
-        sliver = None if closed or cell_points is None else sliver_loop(chain, cells, cell_points)
+        # a thin band may be a sliver under a ridge or crest (slicing/flats.py)
+        sliver = None if cell_points is None else sliver_loop(chain, closed, cells.xy(black[g]), cells, cell_points)
         if sliver is not None:
-            (xy, chain), closed = sliver, True
+            (xy, chain, marks), closed = sliver, True
         elif moments is not None:
             xy, ok, spread = refine(keys, cells, moments, by_surface)
             if not ok.all():

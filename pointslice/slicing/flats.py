@@ -34,6 +34,8 @@ MIN_TWO_CROSSINGS = 0.8
 BAND_HALF_WIDTH = 2.5
 MIN_BAND_LENGTH = 8
 MAX_AREA_PER_BORDER_CELL = 2.0
+#: Strips read first, evenly along the band, before the band is read whole.
+PROBES = 12
 #: Half-length (cells) of the strip across the band in which each cell's points are read.
 STRIP_HALF = 1.0
 #: Crossings farther than this (cells) from the band's cell centre are another curve's.
@@ -274,13 +276,24 @@ def sliver_loop(chain, closed, members, cells, cell_points):
     t, n = _frames(centres)
     two = np.full((k, 2), np.nan)
     side = np.zeros(k, np.int8)
-    strips = []
-    for i in range(k):
+    strips = [None] * k
+
+    def read(i):
         g, h, sid = cell_points(cells.rows(chain[i] + offsets))
-        strips.append((g, h))
+        strips[i] = (g, h)
         found = _strip_crossings(g, h, sid, centres[i], t[i], n[i], reach) if len(g) else None
         if found is not None:
             two[i], side[i] = found
+
+    # a few strips first: most bands are an open surface's, and one strip in two showing a
+    # single crossing settles it
+    probe = np.unique(np.linspace(0, k - 1, min(k, PROBES)).astype(np.int64))
+    for i in probe:
+        read(i)
+    if (~np.isnan(two[probe, 0])).mean() < MIN_TWO_CROSSINGS:
+        return None
+    for i in np.setdiff1d(np.arange(k), probe):
+        read(i)
     ok = ~np.isnan(two[:, 0])
     if ok.mean() < MIN_TWO_CROSSINGS:
         return None

@@ -223,9 +223,29 @@ def _band_path(members):
     tree = cKDTree(members + 0.5)
     near = tree.query_ball_point(path + 0.5, BAND_HALF_WIDTH + 0.5)
     middle = np.array([(members[idx] + 0.5).mean(axis=0) for idx in near])
-    if cKDTree(middle).query(members + 0.5)[0].max() > BAND_HALF_WIDTH:
+    if cKDTree(middle).query(members + 0.5)[0].max() <= BAND_HALF_WIDTH:
+        return middle
+    return _straight_middle(members)
+
+
+def _straight_middle(members):
+    """The middle line of a straight band, or None: the centroids of its cells in unit bins
+    along its principal axis, where every cell lies within BAND_HALF_WIDTH of the axis.
+
+    The longest path misses a band whose two crossings were traced as two lines joined at
+    the ends (a ring around cells of one colour): straight, it is still one sliver.
+    """
+    p = members + 0.5
+    m = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - m, full_matrices=False)
+    along, across = (p - m) @ vt[0], (p - m) @ vt[1]
+    if np.abs(across - np.median(across)).max() > BAND_HALF_WIDTH:
         return None
-    return middle
+    bins = np.floor(along - along.min()).astype(np.int64)
+    count = np.bincount(bins)
+    if (count == 0).any() or len(count) < MIN_BAND_LENGTH:
+        return None
+    return np.column_stack([np.bincount(bins, p[:, j]) / count for j in range(2)])
 
 
 def sliver_loop(chain, closed, members, cells, cell_points):

@@ -101,20 +101,24 @@ def test_tilted_box_ridge_is_a_closed_sliver(tilted_box, below):
     exact = exact_section(tilted_box.shape, z)
     assert compare_layer(layer, exact).max <= EPS
     width = below * (np.tan(TILT) + 1 / np.tan(TILT))
-    area = layer_polygons(layer, EPS / 20).area
-    assert area == pytest.approx(20 * width, rel=0.08)
+    assert shapely.Polygon(layer.contours[0].sample(spacing=EPS / 20)).is_valid  # simple
+    region = layer_polygons(layer, EPS / 20)
+    assert region.area == pytest.approx(20 * width, rel=0.08)
 
 
-@pytest.mark.parametrize("radius, d", [(1.0, 0.0002), (1.0, 0.001), (5.0, 0.0002)])
+@pytest.mark.parametrize("radius, d", [(1.0, 0.0002), (1.0, 0.001), (1.0, 0.002), (5.0, 0.0002)])
 def test_lying_cylinder_crest_is_a_closed_strip(radius, d):
     """A cylinder on its side, the plane d under its top line: the section is a 10 mm strip of
-    the chord's width 2 sqrt(2 r d - d^2) (0.04 to 0.09 mm: one to two cells), closed. The
-    narrowest is a band the tracer read as open; the wider ones it closed, with their border
-    cells holding both crossings (areas were 25% off)."""
+    the chord's width 2 sqrt(2 r d - d^2) (0.04 to 0.13 mm: one to three cells), closed and
+    simple. The narrowest is a band the tracer read as open; the wider ones it closed, with
+    their border cells holding both crossings, or as two lines joined at the ends (areas were
+    25% off)."""
     cyl = _Sliced(_lying_cylinder(radius, 10.0))
     z = cyl.top - d
     layer = cyl.layer(z)
     assert [c.closed for c in layer.contours] == [True]
     chord = 2 * np.sqrt(2 * radius * d - d * d)
-    assert layer_polygons(layer, EPS / 20).area == pytest.approx(10.0 * chord, rel=0.02)
+    assert shapely.Polygon(layer.contours[0].sample(spacing=EPS / 20)).is_valid  # simple
+    region = layer_polygons(layer, EPS / 20)
+    assert region.area == pytest.approx(10.0 * chord, rel=0.02)
     assert compare_layer(layer, exact_section(cyl.shape, z)).max <= EPS

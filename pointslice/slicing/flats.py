@@ -34,6 +34,8 @@ MIN_TWO_CROSSINGS = 0.8
 BAND_HALF_WIDTH = 2.5
 MIN_BAND_LENGTH = 8
 MAX_AREA_PER_BORDER_CELL = 2.0
+#: Distance (cells) from the line of its neighbours at which an end crossing is askew.
+OUTLIER = 0.3
 #: Strips read first, evenly along the band, before the band is read whole.
 PROBES = 12
 #: Half-length (cells) of the strip across the band in which each cell's points are read.
@@ -184,6 +186,33 @@ def _strip_crossings(g, h, sid, centre, t, n, reach=REACH):
     return np.sort([w, roots[0]]), side
 
 
+def _straight_ends(line, ends=2, look=5):
+    """Mask of the crossing points to keep: the first and last ``ends`` left out where they
+    stray more than OUTLIER cells from the line through the ``look`` points inside them.
+
+    A band's end cell is often a corner cell, its frame turned from the band's: its strip
+    reads the crossings askew, and the fitted curve swings out of the sliver there.
+    """
+    k = len(line)
+    keep = np.ones(k, bool)
+    if k < 2 * (ends + look):
+        return keep
+    for outer, inner in ((np.arange(ends), np.arange(ends, ends + look)),
+                         (np.arange(k - ends, k), np.arange(k - ends - look, k - ends))):
+        p = line[inner]
+        m = p.mean(axis=0)
+        d = np.linalg.svd(p - m, full_matrices=False)[2][0]
+        off = np.abs((line[outer] - m) @ np.array([-d[1], d[0]]))
+        keep[outer] = off <= OUTLIER
+    # only an outer run can go: a kept end cell beyond a dropped one is dropped too
+    first = np.argmax(keep[:ends + 1]) if not keep[:ends].all() else 0
+    last = k - 1 - np.argmax(keep[::-1][:ends + 1]) if not keep[k - ends:].all() else k - 1
+    keep[:first] = False
+    keep[last + 1:] = False
+    keep[first:last + 1] = True
+    return keep
+
+
 def _end_shift(g, h, centre, t, n, roots, side, longest=1.0):
     """How far (cells, along ``t``) the sliver's own points reach past its end cell's centre.
 
@@ -324,9 +353,20 @@ def sliver_loop(chain, closed, members, cells, cell_points):
     major = int(np.sign(votes))
     left = centres + two[:, :1] * n
     right = centres + two[:, 1:] * n
+    keep = _straight_ends(left) & _straight_ends(right)
+    if keep.sum() < 3:
+        return None
+    left, right, chain, strips = left[keep], right[keep], chain[keep], [x for x, y in zip(strips, keep) if y]
+    centres, t, n, two = centres[keep], t[keep], n[keep], two[keep]
+    k = len(chain)
     # the ends: as far as the sliver's points reach
-    for i, sign in ((0, -1.0), (k - 1, 1.0)):
-        shift = _end_shift(*strips[i], centres[i], sign * t[i], n[i], two[i], major, reach) * sign * t[i]
+    # (outwards along the band's last few cells: the end cell's own frame may be turned)
+    span = min(k - 1, 5)
+    for i, j in ((0, span), (k - 1, k - 1 - span)):
+        out = centres[i] - centres[j]
+        out /= max(np.linalg.norm(out), 1e-12)
+        g, h = strips[i]
+        shift = _end_shift(g, h, centres[i], out, n[i], two[i], major, reach + 1.0) * out
         left[i] += shift
         right[i] += shift
     xy = np.vstack([left, right[::-1]])

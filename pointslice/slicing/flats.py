@@ -13,7 +13,18 @@ ridge, the material in the middle), or the other way round (a groove's bottom, a
 Each crossing is found from the points of each surface alone (every point remembers its
 surface), fitted as a height field across the band, or, where a surface is a wall standing
 in the band, at the wall. Where most of the band shows two crossings, the band becomes one
-closed contour: out along one crossing and back along the other.
+closed contour: out along one crossing and back along the other, its ends where the sliver's
+own points end (a wall, or the two crossings meeting).
+
+A sliver a little wider (up to about five cells of BLACK band) the tracer does close, but
+its border cells then hold both crossings and the plane fits place them between the two
+(a lying cylinder's crest came out 25% too wide or too narrow); such a closed curve is read
+the same way when all its cells lie near one middle line (its longest path, or, where the two
+crossings were traced as two lines joined at the ends, its principal axis).
+
+Checked against exact answers in tests/test_flats.py. Not handled here: wider bands (their
+error is the plane fits' on a nearly flat surface) and the acute tips of a wide sliver (the
+screw's top layer).
 """
 
 from __future__ import annotations

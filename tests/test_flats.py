@@ -122,3 +122,44 @@ def test_lying_cylinder_crest_is_a_closed_strip(radius, d):
     region = layer_polygons(layer, EPS / 20)
     assert region.area == pytest.approx(10.0 * chord, rel=0.02)
     assert compare_layer(layer, exact_section(cyl.shape, z)).max <= EPS
+
+
+def _exact_region(lines, tol=1e-3):
+    """The region an exact section encloses: its edges' ends joined where they meet within
+    ``tol`` (the screw's meet only to within 1.5e-4 mm), then noded and polygonised."""
+    lines = [np.array(e, float) for e in lines if len(e) > 1]
+    ends = []
+    for e in lines:
+        for k in (0, -1):
+            near = [q for q in ends if np.linalg.norm(q - e[k]) <= tol]
+            if near:
+                e[k] = near[0]
+            else:
+                ends.append(e[k].copy())
+    merged = shapely.MultiLineString(lines)
+    return shapely.union_all(shapely.get_parts(shapely.polygonize([shapely.node(merged)])))
+
+
+def test_screw_top_layer_keeps_the_acute_tips():
+    """screw.step's top layer (z 42.25, 0.045 mm under the top of its domed head): two caps
+    between the slot's walls and the nearly flat dome, each ending in a 34-degree tip thinner
+    than a cell for its last 0.15 mm. The tips' samples, where the plane fits fail, are placed
+    on the crossings their strips show (they were dropped, the contour 3.1 eps short)."""
+    from pathlib import Path
+
+    from pointslice.model.occ import read_shape
+
+    screw = _Sliced.__new__(_Sliced)
+    params = SliceParams(layer_height=0.1, epsilon=EPS)
+    screw.model, screw.params, screw.plan, bbox, _, _ = prepare("../shared/models/screw.step", params)
+    screw.grid = Grid.around(bbox, EPS)
+    t = gp_Trsf()
+    t.SetTranslation(gp_Vec(*map(float, screw.model.translate)))
+    shape = _moved(read_shape(Path("../shared/models/screw.step")), t)
+    layer = screw.layer(42.25)
+    assert [c.closed for c in layer.contours] == [True, True]
+    exact = _exact_region(exact_section(shape, 42.25))
+    region = layer_polygons(layer, EPS / 20)
+    assert region.area == pytest.approx(exact.area, rel=0.02)
+    assert region.symmetric_difference(exact).area < 0.015
+    assert compare_layer(layer, exact_section(shape, 42.25)).max <= 1.5 * EPS

@@ -386,3 +386,43 @@ def sliver_loop(chain, closed, members, cells, cell_points):
     marks = np.zeros(2 * k, np.int8)
     marks[[0, k - 1, k, 2 * k - 1]] = CREASE
     return xy, np.vstack([chain, chain[::-1]]), marks
+
+
+def sliver_tips(xy, ok, chain, cells, cell_points):
+    """Samples the plane fits could not place (``~ok``), placed where their strip shows the
+    two crossings of a sliver: on the crossing on the curve's outer side (in place).
+
+    A closed curve's border runs out to the tip of a wedge thinner than a cell and back (the
+    screw's head, where a nearly flat dome meets a slot's wall). The border cells there hold
+    both crossings, the plane fit fails, and the samples would be dropped as a crease's,
+    cutting the tip off.
+
+    Parameters
+    ----------
+    xy : (k, 2) float64
+        The closed curve's samples, grid units.
+    ok : (k,) bool
+    chain : (k, 2) int64
+        The cell of each sample.
+    cells, cell_points :
+        As for :func:`sliver_loop`.
+    """
+    from .boundary import enclosed_area
+
+    idx = np.nonzero(~ok)[0]
+    k = len(xy)
+    if k < 5:
+        return
+    # the tangent from the cells two either side along the curve
+    t = (chain[(idx + 2) % k] - chain[(idx - 2) % k]).astype(float)
+    t /= np.maximum(np.linalg.norm(t, axis=1), 1e-12)[:, None]
+    n = np.column_stack([-t[:, 1], t[:, 0]])
+    # the outside lies to the right of a counter-clockwise curve
+    outer = 0 if enclosed_area(chain) > 0 else 1
+    for j, i in enumerate(idx):
+        g, h, sid = cell_points(cells.rows(chain[i] + _OFFSETS))
+        centre = chain[i] + 0.5
+        found = _strip_crossings(g, h, sid, centre, t[j], n[j]) if len(g) else None
+        if found is not None:
+            xy[i] = centre + found[0][outer] * n[j]
+            ok[i] = True

@@ -14,7 +14,7 @@ from ..fitting.bspline import find_corners
 from .boundary import enclosed_area, order_curve
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
-from .flats import sliver_loop, sliver_tips
+from .flats import sliver_loop
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -303,8 +303,6 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             xy, ok, spread = refine(keys, cells, moments, by_surface)
             if not ok.all():
                 _height_fallback(xy, ok, chain, cells, cell_points)
-            if closed and not ok.all():  # at the acute tip of a sliver (slicing/flats.py)
-                sliver_tips(xy, ok, chain, cells, cell_points)
             xy = bend(xy, spread, closed)
             # a spike turns back on itself at its tip: samples 3 either side within a cell
             # (about 5 cells apart on any other curve, 4 at a right-angled corner)

@@ -184,8 +184,10 @@ class Defect(enum.Enum):
     INVALID_REGION = "invalid-region"  # the nested regions are not a valid (Multi)Polygon
 
 
-#: a closed contour whose mean width (2 area / perimeter) is below this many eps is flat
-ZERO_WIDTH = 0.05
+#: a closed contour whose mean width (2 area / perimeter) is below this many eps is flat (a
+#: ring folded out and back has a mean width near 0; the sliver under a ridge that
+#: slicing/flats.py closes is a real strip, a few microns wide at 0.001 mm under the ridge)
+ZERO_WIDTH = 0.02
 
 
 @dataclass(frozen=True)

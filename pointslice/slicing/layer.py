@@ -332,7 +332,8 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
                     marks = mark_creases(xy, chain, closed, marks, cells, by_surface, corner_angle)
         else:
             xy = chain + 0.5
-        xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
+        if sliver is None:  # a sliver's two crossings enclose its (thin) strip: a ring, not a fold
+            xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
         pieces.append(Piece(grid.to_mm(xy), closed, marks, chain))
         tb += time.perf_counter() - ta
     times.boundary += tb

@@ -286,6 +286,12 @@ def cmd_figures(args):
     return 0
 
 
+def cmd_batch(args):
+    from .batch.cli import run_from_args
+
+    return run_from_args(args)
+
+
 def _slicing_options(p):
     """The model and slicing options that ``accuracy`` and ``figures`` share."""
     p.add_argument("model", nargs="?", default="teapot")
@@ -352,6 +358,9 @@ def build_parser():
     g.add_argument("-o", "--output", default="figures")
     g.add_argument("--layers", type=_layers, metavar="I,J,...", help="layers to draw (default three over the height)")
     g.set_defaults(func=cmd_figures)
+    from .batch.cli import add_batch_parser
+
+    add_batch_parser(sub, s).set_defaults(func=cmd_batch)
     return ap
 
 

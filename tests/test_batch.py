@@ -187,3 +187,68 @@ def test_folder_names_safe_and_unique(tmp_path):
     assert all(Path(p.model).is_absolute() for p in parts)
     assert safe_name("..hidden.bpt") == "hidden" and safe_name("/a/b/../...step") == "part"
     assert safe_name("Zahnrad ü 5.STEP") == "Zahnrad_5"
+
+
+def _has_distributed():
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    import distributed
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, memory_limit=0,
+                                  dashboard_address=None) as c:
+        yield c
+
+
+def _kill_a_busy_worker(scheduler, root, names, killed, done):
+    """SIGKILL the worker running one of ``names`` as soon as that part has started."""
+    import signal
+
+    import distributed
+
+    with distributed.Client(scheduler) as client:
+        pids = client.run(os.getpid)
+        while not done.is_set():
+            for addr, keys in client.processing().items():
+                started = [k for k in keys if any(k.endswith(f"-{n}") and (root / n / "slice.log").exists()
+                                                  for n in names)]
+                if started and addr in pids:
+                    os.kill(pids[addr], signal.SIGKILL)
+                    killed.append((addr, started[0]))
+                    return
+            time.sleep(0.1)
+
+
+@pytest.mark.skipif(not _has_distributed(), reason="needs the dask extra: pip install 'pointslice[dask]'")
+def test_dask_batch_equals_local_and_survives_a_killed_worker(batch, cluster, tmp_path):
+    import threading
+
+    from pointslice.batch import BatchSettings, run_batch
+
+    tmp, local_root, _, _ = batch
+    local = _rows(local_root)
+    parts = [p for p in read_parts(str(tmp / "parts.csv"), _slice_parser(), {"layer_height": "0.5", "epsilon": "0.2"})
+             if p.name not in ("bad", "torus")]  # three good parts and the one that times out
+    good = [p.name for p in parts if p.name != "teapot-2"]
+    root = tmp_path / "dask"
+    killed, done = [], threading.Event()
+    killer = threading.Thread(target=_kill_a_busy_worker, args=(cluster.scheduler_address, root, good, killed, done))
+    killer.start()
+    try:
+        rows = run_batch(parts, root, BatchSettings(scheduler=cluster.scheduler_address, use_cache=False))
+    finally:
+        done.set()
+        killer.join()
+    assert killed, "no worker was killed mid-part"
+    by_name = {r["folder"]: r for r in rows}
+    for name in good:  # the killed worker's part ran again elsewhere: nothing lost, nothing different
+        assert by_name[name]["status"] == "ok", by_name[name]
+        assert filecmp.cmp(root / name / "layers.json", local_root / name / "layers.json", shallow=False), name
+        assert by_name[name]["key"] == local[name]["key"]
+    assert by_name["teapot-2"]["status"] == "failed" and "timed out after 1.5 s" in by_name["teapot-2"]["error"]

@@ -252,3 +252,47 @@ def test_dask_batch_equals_local_and_survives_a_killed_worker(batch, cluster, tm
         assert filecmp.cmp(root / name / "layers.json", local_root / name / "layers.json", shallow=False), name
         assert by_name[name]["key"] == local[name]["key"]
     assert by_name["teapot-2"]["status"] == "failed" and "timed out after 1.5 s" in by_name["teapot-2"]["error"]
+
+
+def _slab_job():
+    from pointslice.batch.slabs import SlabJob
+    from pointslice.params import SliceParams
+
+    # small chunks, so that this small model has several: the slabs follow the chunks
+    params = SliceParams(layer_height=0.1, epsilon=0.05, chunk_points=20_000, jobs=1)
+    return SlabJob(str((MODELS / "teapot.bpt").resolve()), params)
+
+
+def _single_layers_json(job, path):
+    from pointslice import slice_model
+    from pointslice.export import write_layers_json
+
+    return write_layers_json(slice_model(job.model, params=job.params), path)
+
+
+def test_slabs_in_process_equal_the_single_run(tmp_path):
+    from pointslice.batch.slabs import slice_by_slabs
+    from pointslice.export import write_layers_json
+
+    job = _slab_job()
+    result, info = slice_by_slabs(job, 3)
+    assert len(info["slabs"]) == 3
+    assert info["slabs"][0][0] == 0 and info["slabs"][-1][1] == len(result.layers)
+    assert all(a[1] == b[0] for a, b in zip(info["slabs"], info["slabs"][1:]))  # they tile the layers
+    write_layers_json(result, tmp_path / "slabs.json")
+    assert filecmp.cmp(_single_layers_json(job, tmp_path / "single.json"), tmp_path / "slabs.json", shallow=False)
+
+
+@pytest.mark.skipif(not _has_distributed(), reason="needs the dask extra: pip install 'pointslice[dask]'")
+def test_slabs_on_dask_equal_the_single_run(cluster, tmp_path):
+    import distributed
+
+    from pointslice.batch.slabs import slice_by_slabs
+    from pointslice.export import write_layers_json
+
+    job = _slab_job()
+    with distributed.Client(cluster) as client:
+        result, info = slice_by_slabs(job, 2, client)
+    assert len(info["slabs"]) == 2
+    write_layers_json(result, tmp_path / "slabs.json")
+    assert filecmp.cmp(_single_layers_json(job, tmp_path / "single.json"), tmp_path / "slabs.json", shallow=False)

@@ -43,6 +43,9 @@ def add_batch_parser(sub, slice_parser: argparse.ArgumentParser) -> argparse.Arg
     b.add_argument("--no-cache", action="store_true", help="slice every part again, even those already done")
     b.add_argument("--dask", action="store_true", help="run the parts on a local Dask cluster of --jobs workers")
     b.add_argument("--scheduler", metavar="ADDRESS", help="run the parts on this Dask scheduler (tcp://host:8786)")
+    b.add_argument("--slabs", type=int, default=1, metavar="K",
+                   help="split each part by z-range into K slab tasks over the workers (layers.json only; "
+                        "no --timeout or --memory-mib then)")
     g = b.add_argument_group("slice options", "as for 'pointslice slice', for every part (a manifest's own values win)")
     for action in slice_parser._actions:
         if action.option_strings and action.dest not in RESERVED:
@@ -66,11 +69,16 @@ def slice_defaults(args) -> dict:
 def run_from_args(args) -> int:
     """``pointslice batch``: 0 when every part succeeded, 1 when some failed."""
     settings = BatchSettings(jobs=args.jobs, part_jobs=args.part_jobs, use_cache=not args.no_cache,
-                             dask=args.dask, scheduler=args.scheduler)
+                             dask=args.dask, scheduler=args.scheduler, slabs=args.slabs)
     if args.dask and args.scheduler:
         raise ParameterError("give --dask (a local cluster) or --scheduler ADDRESS, not both")
     parts = read_parts(args.manifest, args.slice_parser, slice_defaults(args), args.timeout, args.memory_mib)
-    rows, wall = timed_batch(parts, args.output, settings)
+    slab_jobs = None
+    if settings.slabs > 1:
+        from .slabs import job_from_part
+
+        slab_jobs = {p.index: job_from_part(p, args.slice_parser) for p in parts}
+    rows, wall = timed_batch(parts, args.output, settings, slab_jobs=slab_jobs)
     ok = [r for r in rows if r["status"] == Status.OK.value]
     cached = sum(bool(r["cached"]) for r in ok)
     for r in rows:

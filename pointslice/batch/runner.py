@@ -31,6 +31,9 @@ class BatchSettings:
     scheduler : str or None
         Address of a running Dask scheduler (``tcp://host:8786``); the workers must see the
         model files and the output root at the same paths.
+    slabs : int
+        Above 1: each part in turn is split by z-range into this many slab tasks (run on the
+        Dask workers, or on ``jobs`` local processes); no per-part timeout or memory cap then.
     """
 
     jobs: int = 1
@@ -38,10 +41,13 @@ class BatchSettings:
     use_cache: bool = True
     dask: bool = False
     scheduler: str | None = None
+    slabs: int = 1
 
     def __post_init__(self):
         if int(self.jobs) < 1:
             raise ParameterError(f"jobs must be 1 or more, got {self.jobs}")
+        if int(self.slabs) < 1:
+            raise ParameterError(f"slabs must be 1 or more, got {self.slabs}")
         if int(self.part_jobs) < 0:
             raise ParameterError(f"part-jobs must be 0 (all cores) or more, got {self.part_jobs}")
 
@@ -90,6 +96,28 @@ def _dask(parts, root, settings):
             cluster.close()
 
 
+def _slabs(parts, root, settings, slab_jobs):
+    """(index, row) of each part in turn, each split into slab tasks over the workers."""
+    from .slabs import slab_row
+
+    if settings.dask or settings.scheduler:
+        client, cluster = _dask_client(settings)
+        close = [client.close] + ([cluster.close] if cluster is not None else [])
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        # forkserver: the workers do not inherit this process's threads (a Dask client, tqdm)
+        client = ProcessPoolExecutor(settings.jobs, mp_context=mp.get_context("forkserver"))
+        close = [client.shutdown]
+    try:
+        for p in parts:
+            yield p.index, slab_row(p, slab_jobs[p.index], root, settings.slabs, client, settings.use_cache)
+    finally:
+        for fn in close:
+            fn()
+
+
 def _progress(total):
     """A tqdm bar (parts, failures, ETA) on a terminal; nothing when stderr is piped."""
     if not sys.stderr.isatty():
@@ -99,7 +127,7 @@ def _progress(total):
     return tqdm(total=total, unit="part", desc="batch", dynamic_ncols=True)
 
 
-def run_batch(parts, root, settings: BatchSettings | None = None, on_part=None):
+def run_batch(parts, root, settings: BatchSettings | None = None, on_part=None, slab_jobs=None):
     """Slice every part into ``root/<part.name>/`` and write ``root/summary.csv`` and ``.json``.
 
     Parameters
@@ -109,6 +137,8 @@ def run_batch(parts, root, settings: BatchSettings | None = None, on_part=None):
     settings : BatchSettings, optional
     on_part : callable(row), optional
         Called as each part finishes.
+    slab_jobs : dict, optional
+        Part index -> :class:`~pointslice.batch.slabs.SlabJob`, needed with ``settings.slabs > 1``.
 
     Returns
     -------
@@ -122,6 +152,9 @@ def run_batch(parts, root, settings: BatchSettings | None = None, on_part=None):
         raise ParameterError("batch: two parts share a folder name")
     root.mkdir(parents=True, exist_ok=True)
     run = _dask if (settings.dask or settings.scheduler) else _local
+    if settings.slabs > 1:
+        def run(parts, root, settings):
+            return _slabs(parts, root, settings, slab_jobs)
     rows: dict = {}
     bar = _progress(len(parts))
     failed = 0
@@ -143,8 +176,8 @@ def run_batch(parts, root, settings: BatchSettings | None = None, on_part=None):
     return ordered
 
 
-def timed_batch(parts, root, settings=None, on_part=None):
+def timed_batch(parts, root, settings=None, on_part=None, slab_jobs=None):
     """(rows, wall seconds) of :func:`run_batch`."""
     t0 = time.perf_counter()
-    rows = run_batch(parts, root, settings, on_part)
+    rows = run_batch(parts, root, settings, on_part, slab_jobs)
     return rows, time.perf_counter() - t0

@@ -156,6 +156,14 @@ def test_resume_skips_done_parts(batch):
     from pointslice.batch.cache import cached_row, part_key
 
     assert cached_row(root / parts[0].name, part_key(parts[0])) is None
+    # --no-cache slices again (a second batch in the same process), to the same file
+    teapot = tmp / "teapot.json"
+    teapot.write_text(json.dumps([good_parts()[1][0]]))
+    kept = (root / "teapot" / "layers.json").read_bytes()
+    assert main(["batch", str(teapot), "-o", str(root), "--no-cache", *COARSE]) == 0
+    (row,) = _rows(root).values()
+    assert row["status"] == "ok" and not row["cached"] and row["seconds"] > 0
+    assert (root / "teapot" / "layers.json").read_bytes() == kept
 
 
 def test_manifest_errors_name_the_part(tmp_path):
@@ -230,9 +238,9 @@ def test_dask_batch_equals_local_and_survives_a_killed_worker(batch, cluster, tm
     import threading
 
     from pointslice.batch import BatchSettings, run_batch
+    from pointslice.batch.cache import part_key
 
     tmp, local_root, _, _ = batch
-    local = _rows(local_root)
     parts = [p for p in read_parts(str(tmp / "parts.csv"), _slice_parser(), {"layer_height": "0.5", "epsilon": "0.2"})
              if p.name not in ("bad", "torus")]  # three good parts and the one that times out
     good = [p.name for p in parts if p.name != "teapot-2"]
@@ -250,7 +258,7 @@ def test_dask_batch_equals_local_and_survives_a_killed_worker(batch, cluster, tm
     for name in good:  # the killed worker's part ran again elsewhere: nothing lost, nothing different
         assert by_name[name]["status"] == "ok", by_name[name]
         assert filecmp.cmp(root / name / "layers.json", local_root / name / "layers.json", shallow=False), name
-        assert by_name[name]["key"] == local[name]["key"]
+        assert by_name[name]["key"] == part_key(next(p for p in parts if p.name == name))
     assert by_name["teapot-2"]["status"] == "failed" and "timed out after 1.5 s" in by_name["teapot-2"]["error"]
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..errors import ParameterError, PointsliceError, require
 from .summary import write_summary
-from .worker import Status, empty_row, kill_all, run_part
+from .worker import STOP, Status, empty_row, kill_all, run_part
 
 
 @dataclass(frozen=True)
@@ -54,13 +54,16 @@ class BatchSettings:
 
 def _local(parts, root, settings):
     """(index, row) as the parts finish, ``settings.jobs`` worker processes at a time."""
+    STOP.clear()
     pool = ThreadPoolExecutor(settings.jobs, thread_name_prefix="part")
     futures = {pool.submit(run_part, p, root, settings.part_jobs, settings.use_cache): p.index for p in parts}
     try:
         for f in as_completed(futures):
             yield futures[f], f.result()
+    except BaseException:  # interrupted (Ctrl-C, or the caller stopped early): no part left running
+        kill_all()
+        raise
     finally:
-        kill_all()  # only does something when the batch was interrupted
         pool.shutdown(wait=True, cancel_futures=True)
 
 

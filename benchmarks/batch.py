@@ -2,6 +2,7 @@
 
 Usage: python benchmarks/batch.py [--configs local1,local2,dask2] [--layer-height L] [--epsilon E]
                                   [--root DIR] [--models DIR] [--cores 64 --parts 10000]
+       python benchmarks/batch.py --slabs MODEL [--slab-epsilon 0.0125] [--slab-configs dask1,dask2]
 
 For each configuration the whole batch runs from scratch (``--no-cache``) through the CLI; the
 table gives wall time, parts per minute and the overhead per part: a part's wall time in its
@@ -66,6 +67,35 @@ def run_config(name, manifest, root, slice_opts):
             "overhead": sum(over) / max(len(over), 1), "peak": max(r["peak_mib"] for r in rows)}
 
 
+def slab_bench(model, eps, configs, root: Path, n_slabs=2):
+    """One model by slabs on Dask against the single run: wall times and whether the files match."""
+    import filecmp
+
+    opts = ["--layer-height", "0.1", "--epsilon", str(eps)]
+    single = root / "slab-single"
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "pointslice.cli", "slice", model, "-o", str(single), "--jobs", "1", *opts],
+                   check=True, stdout=subprocess.DEVNULL)
+    print(f"{model} at eps {eps}, lambda 0.1, {n_slabs} slabs")
+    print("| run | workers | wall s | layers.json equal to the single run's |")
+    print("|---|---|---|---|")
+    print(f"| slice --jobs 1 | 1 | {time.perf_counter() - t0:.1f} | |")
+    manifest = root / "slab.json"
+    manifest.write_text(json.dumps([model]))
+    for name in configs.split(","):
+        workers = int(re.sub(r"\D", "", name) or 1)
+        out = root / f"slab-{name}"
+        cmd = [sys.executable, "-m", "pointslice.cli", "batch", str(manifest), "-o", str(out), "--jobs", str(workers),
+               "--no-cache", "--slabs", str(n_slabs), *opts] + (["--dask"] if name.startswith("dask") else [])
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        (folder,) = [p for p in out.iterdir() if p.is_dir()]
+        same = filecmp.cmp(folder / "layers.json", single / "layers.json", shallow=False)
+        print(f"| batch --slabs {n_slabs} {'--dask ' if name.startswith('dask') else ''}--jobs {workers} | {workers} | "
+              f"{wall:.1f} | {'yes' if same else 'NO'} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--configs", default="local1,local2,dask2")
@@ -75,9 +105,14 @@ def main(argv=None):
     ap.add_argument("--models", default="../shared/models")
     ap.add_argument("--cores", type=int, default=64)
     ap.add_argument("--parts", type=int, default=10_000)
+    ap.add_argument("--slabs", metavar="MODEL", help="time slab splitting of this model instead")
+    ap.add_argument("--slab-epsilon", type=float, default=0.0125)
+    ap.add_argument("--slab-configs", default="dask1,dask2")
     args = ap.parse_args(argv)
     root = Path(args.root)
     root.mkdir(parents=True, exist_ok=True)
+    if args.slabs:
+        return slab_bench(args.slabs, args.slab_epsilon, args.slab_configs, root)
     manifest = root / "all_models.csv"
     n = write_manifest(Path(args.models), manifest)
     opts = ["--layer-height", args.layer_height, "--epsilon", args.epsilon]

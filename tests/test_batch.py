@@ -304,3 +304,37 @@ def test_slabs_on_dask_equal_the_single_run(cluster, tmp_path):
     assert len(info["slabs"]) == 2
     write_layers_json(result, tmp_path / "slabs.json")
     assert filecmp.cmp(_single_layers_json(job, tmp_path / "single.json"), tmp_path / "slabs.json", shallow=False)
+
+
+def test_interrupted_batch_leaves_no_process(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    (tmp_path / "parts.json").write_text('["teapot", "torus"]')
+    root = tmp_path / "out"
+    # SIGINT at its default (a shell's background job would have it ignored)
+    proc = subprocess.Popen([sys.executable, "-m", "pointslice.cli", "batch", str(tmp_path / "parts.json"), "-o", str(root),
+                             "--jobs", "2", "--part-jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+    def mine():
+        out = []
+        for pid in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                if str(root).encode() in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    out.append(pid)
+            except OSError:
+                pass
+        return out
+
+    deadline = time.monotonic() + 60
+    while not (root / "teapot" / "slice.log").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)  # the parts are importing or slicing
+    assert len(mine()) >= 3  # the batch and its two parts
+    proc.send_signal(signal.SIGINT)
+    out = proc.communicate(timeout=30)[0].decode()
+    assert proc.returncode == 130 and "interrupted" in out
+    time.sleep(0.5)
+    assert mine() == []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+import uuid
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -83,9 +84,10 @@ def _dask(parts, root, settings):
     """(index, row) as the parts finish, each part one Dask task (rescheduled if its worker dies)."""
     distributed = require("distributed", "dask")
     client, cluster = _dask_client(settings)
+    batch = uuid.uuid4().hex[:12]  # keys of their own: two batches may share a scheduler
     try:
         futures = {client.submit(run_part, p, str(root), settings.part_jobs, settings.use_cache,
-                                 key=f"pointslice-part-{p.index}-{p.name}", pure=False): p for p in parts}
+                                 key=f"pointslice-{batch}-{p.index}-{p.name}", pure=False): p for p in parts}
         for f in distributed.as_completed(futures):
             part = futures[f]
             try:

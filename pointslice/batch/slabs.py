@@ -10,6 +10,7 @@ name) and a frozen :class:`~pointslice.params.SliceParams`; each task reads the 
 from __future__ import annotations
 
 import resource
+import threading
 from dataclasses import dataclass
 from types import SimpleNamespace
 
@@ -17,6 +18,10 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..params import SliceParams
+
+#: The pipeline keeps a chunk's inputs in one module-level state per process: slab tasks that a
+#: many-threaded worker runs at once take turns.
+_STATE_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -90,17 +95,18 @@ def run_slab(job: SlabJob, spans):
     model, params, plan, bbox, z, warnings = job.prepare()
     grid = Grid.around(bbox, params.epsilon)
     api._warm_up()
-    api._init(model, plan, params, grid, z)
     layers, n_points, times = [], 0, StageTimes()
-    try:
-        with threadpool_limits(1):  # the serial path's arithmetic, bit for bit
-            for span in spans:
-                chunk_layers, _, n, t = api._run_chunk(tuple(span))
-                layers += chunk_layers
-                n_points += n
-                times.add(t)
-    finally:
-        api._STATE.clear()
+    with _STATE_LOCK:
+        api._init(model, plan, params, grid, z)
+        try:
+            with threadpool_limits(1):  # the serial path's arithmetic, bit for bit
+                for span in spans:
+                    chunk_layers, _, n, t = api._run_chunk(tuple(span))
+                    layers += chunk_layers
+                    n_points += n
+                    times.add(t)
+        finally:
+            api._STATE.clear()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {"layers": layers, "n_points": n_points, "times": times, "warnings": warnings, "peak_mib": peak}
 

@@ -90,8 +90,12 @@ def _counts(layers_json: Path):
 
 def _error_line(lines, code, part):
     errors = [ln[len(_ERROR_PREFIX):] for ln in lines if ln.startswith(_ERROR_PREFIX)]
-    if code == EXIT_MEMORY or any(ln.startswith("MemoryError") for ln in lines[-3:]):
-        return errors[-1] if errors else f"out of memory: the part's cap of {part.memory_mib:g} MiB was reached"
+    cap = f"the part's cap of {part.memory_mib:g} MiB (--memory-mib) was reached"
+    if code == EXIT_MEMORY or any(ln.startswith("MemoryError") for ln in lines[-3:]) or \
+            (errors and "out of memory" in errors[-1]):
+        # the slice's own message, or the worker's, made to name the cap
+        why = errors[-1] if errors else "out of memory"
+        return why if (cap in why or not part.memory_mib) else f"{why}: {cap}"
     if errors:
         return errors[-1]
     if code < 0:

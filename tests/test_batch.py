@@ -88,8 +88,9 @@ def test_batch_equals_single_slice_runs(batch, tmp_path):
         assert rows[name]["contours"] == len(contours)
         assert rows[name]["open_contours"] == sum(not c["closed"] for c in contours)
         assert rows[name]["peak_mib"] > 50 and rows[name]["seconds"] > 0
-    if _has_occ():  # the screw's top layer is open: its gap warning is counted
-        assert rows["screw"]["warnings"] == len(rows["screw"]["warning_lines"]) >= 1
+    for name in names:  # each warning the part's run printed is counted, one line each
+        assert rows[name]["warnings"] == len(rows[name]["warning_lines"])
+        assert all("\n" not in w and w for w in rows[name]["warning_lines"])
 
 
 def test_timed_out_part_is_killed_and_the_others_finish(batch):

@@ -63,7 +63,10 @@ def test_transitions_read_the_original_colours():
     cells = classify(ix, iy, above, w)
     colours = dict(zip(cells.keys.tolist(), cells.colour.tolist()))
     assert colours[2 * w + 2] == BLACK and colours[2 * w + 3] == BLACK and colours[3 * w + 2] == BLACK
-    assert RED != BLUE
+    # cells with no neighbour of the other colour keep their own: above only RED, below only BLUE
+    cells = classify(np.array([2, 7]), np.array([2, 7]), np.array([True, False]), w)
+    colours = dict(zip(cells.keys.tolist(), cells.colour.tolist()))
+    assert colours[2 * w + 2] == RED and colours[7 * w + 7] == BLUE
 
 
 @settings(max_examples=60, deadline=None)

@@ -42,7 +42,7 @@ def test_plane_trace_matches_lapack(azimuth, tilt, offset, seed):
 def test_height_crossing_finds_the_zero_set(c0, cx, cy, cxx, cxy, cyy, seed):
     # a surface nearly parallel to the plane (a dome's cap): its height over the 3 x 3 box is a
     # quadratic, and the crossing found lies on the quadratic's zero set, in the centre cell
-    from pointslice.slicing.refine import height_crossing
+    from pointslice.slicing.refine import MIN_GRADIENT, height_crossing
 
     rng = np.random.default_rng(seed)
     xy = rng.uniform(-1.5, 1.5, size=(80, 2))
@@ -53,7 +53,20 @@ def test_height_crossing_finds_the_zero_set(c0, cx, cy, cxx, cxy, cyy, seed):
 
     p = height_crossing(xy, h(x, y))
     if p is None:
-        return  # no crossing in the cell (the cap misses it, or is flat there)
+        # no crossing found: then the cap misses the centre cell, or only touches it where it is
+        # flat (no point of the cell's zero set where the surface clearly tilts). Known limit:
+        # Newton starts at the cell centre, so a cap whose apex is there (no slope to follow)
+        # is refused even when its zero set crosses the cell; that case is left out here.
+        if np.hypot(cx, cy) < 2 * MIN_GRADIENT:
+            return
+        g = np.linspace(-0.5, 0.5, 101)
+        gx, gy = np.meshgrid(g, g)
+        grad = np.hypot(cx - 2 * cxx * gx + cxy * gy, cy + cxy * gx - 2 * cyy * gy)
+        # (Newton follows the slope from the centre: a crossing elsewhere in the cell, off that
+        # path, may go unfound; one within 0.15 cells of the centre may not)
+        clear = (np.abs(h(gx, gy)) < 0.002) & (grad > 0.02) & (np.hypot(gx, gy) < 0.15)
+        assert not clear.any(), (gx[clear][:3], gy[clear][:3])
+        return
     assert np.abs(p).max() <= 0.6
     assert abs(h(*p)) < 1e-6
 

@@ -1,7 +1,7 @@
 """Layer file exporters, in a registry keyed by format name (``--format a,b,...``).
 
 One module per format (``cli_format``, ``svg``, ``dxf``, ``raster``, ``sl1``, ``gcode`` with
-``toolpath``, ``rhino``). Every exporter writes atomically (a temporary file, then a rename) and
+``toolpath``, ``rhino``, ``threemf``). Every exporter writes atomically (a temporary file, then a rename) and
 samples B-splines to polylines within ``eps / 20`` where the format has no splines.
 :func:`write_outputs` writes a whole consistent set (``layers.json``, the formats, then
 ``manifest.json``).
@@ -22,6 +22,7 @@ from .raster import rasterise, write_png
 from .rhino import write_3dm
 from .sl1 import display_fit, write_sl1
 from .svg import write_svg
+from .threemf import write_3mf
 
 __all__ = ["EXPORTERS", "ExportOptions", "check", "export", "parse_formats", "rasterise", "write_outputs"]
 
@@ -35,6 +36,7 @@ EXPORTERS = {
     "sl1": write_sl1,
     "gcode": write_gcode,
     "3dm": write_3dm,
+    "3mf": write_3mf,
 }
 
 

@@ -461,7 +461,7 @@ def build_parser():
     s.add_argument("--units", choices=UNIT_NAMES,
                    help="unit of the file's coordinates, overriding the file's own")
     s.add_argument("--format", metavar="A,B,...",
-                   help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm (or all)")
+                   help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm, 3mf (or all)")
     s.add_argument("--profile", help="printer profile: a built-in name (generic-fdm, prusa-mk3s, prusa-sl1, msla-192x120) or a TOML file")
     s.add_argument("--per-layer-svg", action="store_true", help="with --format svg, also one SVG per layer")
     s.add_argument("--no-center", action="store_true",

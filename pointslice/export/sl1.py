@@ -73,7 +73,7 @@ def write_sl1(result, outdir, options):
         with zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as z:
             for k, layer in enumerate(result.layers):
                 mask = rasterise(result, layer, pixel, origin, shape)
-                area += (mask > 127).sum() * pixel * pixel
+                area += mask.sum(dtype=np.float64) / 255.0 * pixel * pixel  # covered fractions
                 z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)))
             used_ml = area * lam / 1000.0
             print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n

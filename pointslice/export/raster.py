@@ -80,7 +80,21 @@ def coverage(rings_xy, pixel, origin, shape):
         return np.zeros((max(h, 0), max(w, 0)))
     # grid units: u along x (columns), v along y (rows counted from the bottom)
     a = np.concatenate([(r - origin) / pixel for r in rings_xy])
-    b = np.concatenate([np.roll((r - origin) / pixel, -1, axis=0) for r in rings_xy])
+    out = np.zeros((h, w))
+    # only the window the rings touch needs the running sums (a part is small on a display)
+    c0, r0 = np.clip(np.floor(a.min(axis=0)).astype(np.int64), 0, [w, h])
+    c1, r1 = np.clip(np.ceil(a.max(axis=0)).astype(np.int64), 0, [w, h])
+    if c1 > c0 and r1 > r0:
+        win = _coverage_window([(r - origin) / pixel - (c0, r0) for r in rings_xy], (r1 - r0, c1 - c0))
+        out[h - r1:h - r0, c0:c1] = win
+    return out
+
+
+def _coverage_window(rings_uv, shape):
+    """:func:`coverage` in grid units: rings (k, 2) with the grid's bottom-left at (0, 0)."""
+    h, w = shape
+    a = np.concatenate(rings_uv)
+    b = np.concatenate([np.roll(r, -1, axis=0) for r in rings_uv])
     t, edge = _grid_cuts(a, b)
     p = a[edge] + t[:, None] * (b - a)[edge]
     same = edge[1:] == edge[:-1]  # consecutive cuts of one edge bound a piece inside one cell

@@ -96,3 +96,38 @@ def test_sl1_masks_are_grey_and_material_exact(tmp_path):
     want = sum(layer_polygons(L, EPS / 20).area for L in r.layers) * 4.0 / 1000
     used = float(re.search(r"usedMaterial = (\S+)", cfg).group(1))
     assert used == pytest.approx(want, rel=1e-3)
+
+
+def test_binary_masks_on_request(tmp_path):
+    """antialias = false in a profile: masks only 0 or 255, lit where the pixel's centre is inside
+    (to a pixel at the edge)."""
+    from PIL import Image
+
+    from pointslice.cli import main
+
+    prof = tmp_path / "binary.toml"
+    prof.write_text("name = 'binary'\npixel_size = 0.2\nantialias = false\n")
+    main(["slice", "sphere", "-o", str(tmp_path / "out"), "--jobs", "1", "--layer-height", "4",
+          "--format", "png", "--profile", str(prof)])
+    r = slice_model("sphere", layer_height=4.0, epsilon=EPS, jobs=1)
+    b, pixel = r.bbox, 0.2
+    origin = (b[0, 0] - 2 * pixel, b[0, 1] - 2 * pixel)
+    for k, layer in enumerate(r.layers):
+        mask = np.asarray(Image.open(tmp_path / "out" / "png" / f"layer{k:05d}.png"))
+        assert set(np.unique(mask)) <= {0, 255}
+        rows, cols = np.indices(mask.shape)
+        cx = origin[0] + (cols + 0.5) * pixel
+        cy = origin[1] + (mask.shape[0] - rows - 0.5) * pixel
+        region = layer_polygons(layer, EPS / 20)
+        wrong = (mask == 255) != shapely.contains_xy(region, cx, cy)
+        # Pillow's fill rounds the edge to whole pixels: a centre it gets wrong is within a pixel
+        d = shapely.distance(region.boundary, shapely.points(cx[wrong], cy[wrong]))
+        assert np.all(d < pixel)
+
+def test_antialias_must_be_a_bool(tmp_path, capsys):
+    from pointslice.cli import main
+
+    prof = tmp_path / "bad.toml"
+    prof.write_text("antialias = 3\n")
+    assert main(["slice", "sphere", "-o", str(tmp_path / "bad"), "--jobs", "1", "--profile", str(prof)]) == 2
+    assert "antialias must be true or false" in capsys.readouterr().err

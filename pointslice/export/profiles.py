@@ -48,6 +48,8 @@ class Profile:
     display_orientation: str = "landscape"
     display_mirror_x: bool = False
     display_mirror_y: bool = False
+    # masks' edge pixels grey by covered fraction (False: binary, lit where the centre is inside)
+    antialias: bool = True
     # FDM (G-code)
     build_volume: tuple = (250.0, 210.0, 210.0)
     bed_center: tuple | None = None
@@ -105,6 +107,7 @@ RULES = {
     "display_orientation": (_TEXT, None, None),
     "display_mirror_x": (_BOOL, None, None),
     "display_mirror_y": (_BOOL, None, None),
+    "antialias": (_BOOL, None, None),
     "nozzle_diameter": (_POS, 0.05, 5.0),
     "extrusion_width": (_POS, None, 10.0),
     "filament_diameter": (_POS, 0.1, 10.0),

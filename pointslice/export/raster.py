@@ -171,6 +171,6 @@ def write_png(result, outdir, options):
     for k, layer in enumerate(result.layers):
         p = Path(outdir) / "png" / f"layer{k:05d}.png"
         with atomic_write(p, "wb") as fh:
-            fh.write(png_bytes(rasterise(result, layer, prof.pixel_size, origin, shape)))
+            fh.write(png_bytes(rasterise(result, layer, prof.pixel_size, origin, shape, prof.antialias)))
         paths.append(p)
     return paths

@@ -72,7 +72,7 @@ def write_sl1(result, outdir, options):
     with atomic_write(path, "wb") as fh:
         with zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as z:
             for k, layer in enumerate(result.layers):
-                mask = rasterise(result, layer, pixel, origin, shape)
+                mask = rasterise(result, layer, pixel, origin, shape, prof.antialias)
                 area += mask.sum(dtype=np.float64) / 255.0 * pixel * pixel  # covered fractions
                 z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)))
             used_ml = area * lam / 1000.0
@@ -93,7 +93,9 @@ def write_sl1(result, outdir, options):
                 f"initial_exposure_time = {prof.exposure_time_first:g}", "printer_technology = SLA",
                 f"display_orientation = {prof.display_orientation}",
                 f"display_mirror_x = {int(prof.display_mirror_x)}", f"display_mirror_y = {int(prof.display_mirror_y)}",
-                f"printer_model = {safe_text(prof.printer_model)}", "",
+                f"printer_model = {safe_text(prof.printer_model)}",
+                # PrusaSlicer's raster gamma: 1 keeps the covered fractions, 0 thresholds at half
+                f"gamma_correction = {int(prof.antialias)}", "",
             ]))
             thumb = _thumbnail(result, 400, 400)
             z.writestr("thumbnail/thumbnail400x400.png", thumb)

@@ -293,10 +293,13 @@ def test_cancel_kills_the_pool_at_once():
         calls.append(time.perf_counter())
         return True
 
+    # children from earlier tests (a multiprocessing forkserver or resource tracker, say) are
+    # not this run's workers
+    before = _children(os.getpid())
     with pytest.raises(Cancelled):
         slice_model("sphere", layer_height=0.5, epsilon=0.1, jobs=2, chunk_points=20_000, cancel=cancel)
     assert len(calls) == 1  # stopped at the first chunk, not after the rest ran
-    assert not [k for k in _children(os.getpid()) if _alive(k)]
+    assert not [k for k in _children(os.getpid()) - before if _alive(k)]
 
 
 @pytest.mark.parametrize("error", [

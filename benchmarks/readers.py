@@ -211,10 +211,21 @@ def compare_sl1(workdir):
     workdir.mkdir(parents=True, exist_ok=True)
     if shutil.which("prusa-slicer") is None:
         return "skipped: prusa-slicer is not installed"
+    from pointslice.export.profiles import BUILTIN
+
+    prof = BUILTIN["prusa-sl1"]
     step, stl = l_prism(workdir)
     ps = workdir / "ps.sl1"
     subprocess.run(["prusa-slicer", "--export-sla", "--layer-height", "0.1", "--initial-layer-height", "0.1",
-                    "--no-supports-enable", "--no-pad-enable", "-o", str(ps), str(stl)],
+                    "--no-supports-enable", "--no-pad-enable",
+                    # the prusa-sl1 profile's display (PrusaSlicer's default is 120 x 68 mm)
+                    "--display-width", f"{prof.display_size[0]:g}", "--display-height", f"{prof.display_size[1]:g}",
+                    "--display-pixels-x", str(prof.display_pixels[0]), "--display-pixels-y", str(prof.display_pixels[1]),
+                    "--bed-shape", f"0x0,{prof.display_size[0]:g}x0,{prof.display_size[0]:g}x{prof.display_size[1]:g},0x{prof.display_size[1]:g}",
+                    "--display-orientation", prof.display_orientation,
+                    "--display-mirror-x" if prof.display_mirror_x else "--no-display-mirror-x",
+                    "--display-mirror-y" if prof.display_mirror_y else "--no-display-mirror-y",
+                    "-o", str(ps), str(stl)],
                    check=True, capture_output=True, timeout=300)
     subprocess.run([sys.executable, "-m", "pointslice.cli", "slice", str(step), "-o", str(workdir / "pt"),
                     "--format", "sl1", "--profile", "prusa-sl1", "--layer-height", "0.1", "--jobs", "1"],

@@ -134,8 +134,9 @@ def _fan_check(m, st, prof):
 # ---------------------------------------------------------------------------- viewer
 
 
-def viewer_screenshot(gcode, png, wait=40):
-    """Open ``gcode`` in PrusaSlicer's G-code viewer under Xvfb and save the screen."""
+def viewer_screenshot(gcode, png, wait=40, keys=""):
+    """Open ``gcode`` in PrusaSlicer's G-code viewer under Xvfb and save the screen, after
+    pressing ``keys`` (xdotool names: ``1`` is the top view, ``z`` zooms to the bed)."""
     exe = shutil.which("prusa-gcodeviewer") or shutil.which("prusa-slicer")
     if exe is None or shutil.which("xvfb-run") is None or shutil.which("import") is None:
         return "skipped: needs prusa-slicer, xvfb and imagemagick"
@@ -144,6 +145,7 @@ def viewer_screenshot(gcode, png, wait=40):
     # fills the screen with it; the screen is saved as it is, dialogs included
     fit = ("w=$(xdotool search --onlyvisible --name 'G-code' | tail -1); "
            "[ -n \"$w\" ] && xdotool windowmove $w 0 0 windowsize $w 1600 1000; sleep 8; "
+           + (f"xdotool mousemove 700 500 click 1 key --delay 500 {keys}; sleep 5; " if keys else "")
            if shutil.which("xdotool") else "")
     script = (f"{args} & pid=$!; sleep {wait}; {fit}import -window root '{png}'; kill $pid; wait $pid 2>/dev/null; true")
     env = {**os.environ, "LANG": "en_US.UTF-8", "LC_ALL": "en_US.UTF-8"}  # else a 'language en failed' dialog
@@ -273,6 +275,7 @@ def main(argv=None):
     v.add_argument("file")
     v.add_argument("png")
     v.add_argument("--wait", type=int, default=40)
+    v.add_argument("--keys", default="", help="keys to press first, e.g. '1 z' (top view, zoom to the bed)")
     s = sub.add_parser("sl1")
     s.add_argument("workdir")
     a = ap.parse_args(argv)
@@ -283,7 +286,7 @@ def main(argv=None):
         print(_table([(k, "ok" if ok else "FAIL", d) for k, (ok, d) in res.items()], ("check", "result", "detail")))
         return 0 if all(ok for ok, _ in res.values()) else 1
     if a.what == "view":
-        print(viewer_screenshot(a.file, a.png, a.wait))
+        print(viewer_screenshot(a.file, a.png, a.wait, a.keys))
         return 0
     rows = compare_sl1(a.workdir)
     print(rows if isinstance(rows, str) else _table(rows))

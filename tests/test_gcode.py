@@ -188,12 +188,18 @@ def test_solid_bottom_top_and_under_the_step(printed):
     # covered by the narrow part above and stays sparse
     shift = np.array(PROFILE.bed_centre)
     under = layer(2.0)
-    solid_r = [np.hypot(*(m.end[:2] - shift)) for m in under if m.kind == "Solid infill"]
+    # PrusaSlicer's viewer names the surface with nothing over it "Top solid infill"
+    assert length(under, "Top solid infill") > 0
+    solid_r = [np.hypot(*(m.end[:2] - shift)) for m in under if m.kind in ("Solid infill", "Top solid infill")]
+    top_r = [np.hypot(*(m.end[:2] - shift)) for m in under if m.kind == "Top solid infill"]
+    assert min(top_r) > 5 - EPS / 10  # the region within eps/10 of the circle
     sparse_r = [np.hypot(*(m.end[:2] - shift)) for m in under if m.kind == "Internal infill"]
     assert solid_r and sparse_r
     assert min(solid_r) > 5 - 2 * w - 1e-6 and max(sparse_r) < 5 + 1e-6
     # the top layers of the narrow part are solid again
-    assert length(layer(4.0), "Internal infill") == 0 and length(layer(4.0), "Solid infill") > 0
+    assert length(layer(4.0), "Internal infill") == 0 and length(layer(4.0), "Solid infill") == 0
+    assert length(layer(4.0), "Top solid infill") * w == pytest.approx(np.pi * (5 - 2 * w) ** 2, rel=0.1)
+    assert length(layer(3.8), "Solid infill") > 0 and length(layer(3.8), "Top solid infill") == 0
 
 
 def test_moves_are_not_samples(printed):

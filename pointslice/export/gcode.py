@@ -24,7 +24,7 @@ from .atomic import atomic_write
 from .common import check_positive
 from .regions import layer_polygons
 from .text import safe_text
-from .toolpath import Kind, infill_lines, order_paths, perimeters, solid_part
+from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
 
 #: Within a layer, a gap shorter than this many infill spacings is bridged by extruding
 #: along it (when it stays inside the infill area) instead of travelling.
@@ -174,9 +174,12 @@ def _layer_paths(regions, i, prof, angle):
     above = [regions[j] if j < n else None for j in range(i + 1, i + 1 + prof.top_solid_layers)]
     solid = solid_part(core, below + above, w)
     sparse = core.difference(solid) if not solid.is_empty else core
-    solid_lines = infill_lines(solid, w, angle)
+    # the top surface (nothing of the next layer over it) is PrusaSlicer's "Top solid infill"
+    top = solid if i + 1 >= n or solid.is_empty else polygons_only(solid.difference(regions[i + 1]))
+    inner = polygons_only(solid.difference(top)) if not top.is_empty else solid
+    skins = [(Kind.TOP, top, infill_lines(top, w, angle)), (Kind.SOLID, inner, infill_lines(inner, w, angle))]
     sparse_lines = infill_lines(sparse, w / prof.infill_density, angle) if prof.infill_density > 0 else []
-    return walls, (solid, solid_lines), (sparse, sparse_lines, w / max(prof.infill_density, 1e-9))
+    return walls, skins, (sparse, sparse_lines, w / max(prof.infill_density, 1e-9))
 
 
 def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
@@ -229,7 +232,7 @@ def gcode_lines(result, prof, center_on_bed=True):
         if i == prof.disable_fan_first_layers and prof.fan_speed > 0:
             out.emit(f"M106 S{round(prof.fan_speed * 2.55)}")
         angle = 45 if i % 2 == 0 else -45
-        walls, (solid, solid_lines), (sparse, sparse_lines, spacing) = _layer_paths(regions, i, prof, angle)
+        walls, skins, (sparse, sparse_lines, spacing) = _layer_paths(regions, i, prof, angle)
         walls, _ = order_paths(walls, out.pos if out.pos is not None else prof.bed_centre)
         out.emit(f";WIDTH:{w:g}")
         kind = None
@@ -239,7 +242,8 @@ def gcode_lines(result, prof, center_on_bed=True):
                 kind = p.kind
             out.travel(p.points[0], z)
             out.extrude(np.vstack([p.points, p.points[:1]]), e_per_mm, _speed(prof, p.kind, first) * 60)
-        _infill(out, solid, solid_lines, w, Kind.SOLID, z, e_per_mm, _speed(prof, Kind.SOLID, first) * 60)
+        for kind, area, lines in skins:
+            _infill(out, area, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
         _infill(out, sparse, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
     if prof.retract_length > 0:
         out.emit(f"G1 E{-prof.retract_length:.5f} F{prof.retract_speed * 60:.0f}")

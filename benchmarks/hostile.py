@@ -31,24 +31,6 @@ COLUMNS = ("tried", "clean", "tracebacks", "hangs", "memory over", "files left",
            "peak MiB of a refusal")
 
 
-def _children(pid):
-    kids = set()
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            kids.update(int(k) for k in (task / "children").read_text().split())
-        except OSError:
-            pass
-    return kids
-
-
-def _alive(pid):
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.split(") ")[-1][0] != "Z"
-
-
 def fault_run(sig, folder: Path, timeout=60):
     """Slice the teapot with two workers, send ``sig`` mid-slice; what was left behind.
 
@@ -61,10 +43,10 @@ def fault_run(sig, folder: Path, timeout=60):
                             start_new_session=True)
     kids, t0 = set(), time.monotonic()
     while time.monotonic() - t0 < timeout and len(kids) < 2 and proc.poll() is None:
-        kids |= _children(proc.pid)
+        kids |= hostile.children(proc.pid)
         time.sleep(0.05)
     time.sleep(0.5)
-    kids |= _children(proc.pid)
+    kids |= hostile.children(proc.pid)
     if sig == signal.SIGINT:
         os.killpg(proc.pid, sig)  # Ctrl-C reaches the whole process group, workers too
     else:
@@ -75,9 +57,9 @@ def fault_run(sig, folder: Path, timeout=60):
         os.killpg(proc.pid, signal.SIGKILL)
         _, err = proc.communicate()
     deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(_alive(k) for k in kids):
+    while time.monotonic() < deadline and any(hostile.alive(k) for k in kids):
         time.sleep(0.05)
-    left_workers = [k for k in kids if _alive(k)]
+    left_workers = [k for k in kids if hostile.alive(k)]
     for k in left_workers:
         os.kill(k, signal.SIGKILL)
     files = [str(p.relative_to(out)) for p in out.rglob("*")] if out.exists() else []

@@ -193,28 +193,6 @@ def test_random_clouds_never_crash(seed, n, spread):
 
 # -- faults that need a real process --------------------------------------------------------
 
-def _children(pid):
-    """Child pids of ``pid``, from /proc (no psutil needed)."""
-    kids = set()
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            kids.update(int(k) for k in (task / "children").read_text().split())
-        except OSError:
-            pass
-    return kids
-
-
-def _alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:  # a zombie (dead, not yet reaped by init) is gone for our purpose
-        return Path(f"/proc/{pid}/stat").read_text().split(") ")[-1][0] != "Z"
-    except OSError:
-        return False
-
-
 def _start_slicing(out, *extra):
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen([sys.executable, "-m", "pointslice.cli", "slice", "teapot", "-o", str(out),
@@ -222,10 +200,10 @@ def _start_slicing(out, *extra):
                             stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        kids = _children(proc.pid)
+        kids = hostile.children(proc.pid)
         if len(kids) >= 2:
             time.sleep(0.5)  # the workers are slicing now
-            return proc, _children(proc.pid) | kids
+            return proc, hostile.children(proc.pid) | kids
         if proc.poll() is not None:
             break
         time.sleep(0.05)
@@ -242,9 +220,9 @@ def test_kill_9_leaves_no_worker(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait(10)
     deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(_alive(k) for k in kids):
+    while time.monotonic() < deadline and any(hostile.alive(k) for k in kids):
         time.sleep(0.05)
-    left = [k for k in kids if _alive(k)]
+    left = [k for k in kids if hostile.alive(k)]
     for k in left:
         os.kill(k, signal.SIGKILL)
     assert not left, f"workers {left} outlived the killed CLI"
@@ -260,9 +238,9 @@ def test_sigterm_stops_cleanly(tmp_path):
     assert proc.returncode == 143, err
     assert len(err.strip().splitlines()) == 1 and "SIGTERM" in err and "Traceback" not in err
     deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(_alive(k) for k in kids):
+    while time.monotonic() < deadline and any(hostile.alive(k) for k in kids):
         time.sleep(0.05)
-    assert not [k for k in kids if _alive(k)]
+    assert not [k for k in kids if hostile.alive(k)]
     assert not out.exists() or not any(out.iterdir())  # no temporary file, no half set
 
 
@@ -295,11 +273,11 @@ def test_cancel_kills_the_pool_at_once():
 
     # children from earlier tests (a multiprocessing forkserver or resource tracker, say) are
     # not this run's workers
-    before = _children(os.getpid())
+    before = hostile.children(os.getpid())
     with pytest.raises(Cancelled):
         slice_model("sphere", layer_height=0.5, epsilon=0.1, jobs=2, chunk_points=20_000, cancel=cancel)
     assert len(calls) == 1  # stopped at the first chunk, not after the rest ran
-    assert not [k for k in _children(os.getpid()) - before if _alive(k)]
+    assert not [k for k in hostile.children(os.getpid()) - before if hostile.alive(k)]
 
 
 @pytest.mark.parametrize("error", [

@@ -177,22 +177,15 @@ def job_from_part(part, slice_parser) -> SlabJob:
 def slab_row(part, job: SlabJob, root, n_slabs, executor, use_cache=True) -> dict:
     """Slice one part by slabs into ``root/part.name/layers.json``; its summary row."""
     import time
-    from pathlib import Path
 
     from ..errors import PointsliceError
     from ..export import write_layers_json
-    from .cache import cached_row, forget, part_key, remember
-    from .worker import Status, empty_row
+    from .cache import remember
+    from .worker import Status, empty_row, start_part
 
-    folder = Path(root) / part.name
-    folder.mkdir(parents=True, exist_ok=True)
-    try:
-        key = part_key(part)
-    except OSError as exc:
-        return empty_row(part, error=f"{part.model}: cannot read ({exc.strerror or exc})")
-    if use_cache and (row := cached_row(folder, key)) is not None:
-        return {**row, "cached": True}
-    forget(folder)
+    folder, key, row = start_part(part, root, use_cache)
+    if row is not None:
+        return row
     t0 = time.perf_counter()
     try:
         result, info = slice_by_slabs(job, n_slabs, executor)

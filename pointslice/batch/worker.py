@@ -112,6 +112,33 @@ def empty_row(part, status=Status.FAILED, error=""):
             "error": error, "cached": False, "warning_lines": [], "key": ""}
 
 
+def start_part(part, root, use_cache=True):
+    """The part's folder made and its cache key, or the row that ends it already.
+
+    Returns
+    -------
+    folder : Path
+    key : str
+    row : dict or None
+        The cached row (``use_cache`` and the folder's marker holds this key), or a failed row
+        (folder not writable, file not readable); None when the part is to run, its folder's
+        old marker then forgotten.
+    """
+    folder = Path(root) / part.name
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return folder, "", empty_row(part, error=f"{folder}: cannot write here ({exc.strerror or exc})")
+    try:
+        key = part_key(part)
+    except OSError as exc:
+        return folder, "", empty_row(part, error=f"{part.model}: cannot read ({exc.strerror or exc})")
+    if use_cache and (row := cached_row(folder, key)) is not None:
+        return folder, key, {**row, "cached": True}
+    forget(folder)
+    return folder, key, None
+
+
 def run_part(part, root, part_jobs=1, use_cache=True, python=None) -> dict:
     """Slice one part in a worker process; never raises for the part's own failures.
 
@@ -132,18 +159,9 @@ def run_part(part, root, part_jobs=1, use_cache=True, python=None) -> dict:
     dict
         The summary row (see :data:`pointslice.batch.summary.FIELDS`).
     """
-    folder = Path(root) / part.name
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return empty_row(part, error=f"{folder}: cannot write here ({exc.strerror or exc})")
-    try:
-        key = part_key(part)
-    except OSError as exc:
-        return empty_row(part, error=f"{part.model}: cannot read ({exc.strerror or exc})")
-    if use_cache and (row := cached_row(folder, key)) is not None:
-        return {**row, "cached": True}
-    forget(folder)
+    folder, key, row = start_part(part, root, use_cache)
+    if row is not None:
+        return row
     cmd = [python or sys.executable, "-m", "pointslice.batch.child", str(part.memory_mib), "slice", part.model,
            "-o", str(folder), "--jobs", str(part_jobs), *part.args]
     deadline = time.monotonic() + part.timeout if part.timeout > 0 else float("inf")

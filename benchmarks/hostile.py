@@ -56,12 +56,7 @@ def fault_run(sig, folder: Path, timeout=60):
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         _, err = proc.communicate()
-    deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(hostile.alive(k) for k in kids):
-        time.sleep(0.05)
-    left_workers = [k for k in kids if hostile.alive(k)]
-    for k in left_workers:
-        os.kill(k, signal.SIGKILL)
+    left_workers = hostile.survivors(kids)
     files = [str(p.relative_to(out)) for p in out.rglob("*")] if out.exists() else []
     err = err.decode("utf-8", "replace")
     tb = "Traceback" in err

@@ -219,12 +219,7 @@ def test_kill_9_leaves_no_worker(tmp_path):
     proc, kids = _start_slicing(tmp_path / "out")
     proc.send_signal(signal.SIGKILL)
     proc.wait(10)
-    deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(hostile.alive(k) for k in kids):
-        time.sleep(0.05)
-    left = [k for k in kids if hostile.alive(k)]
-    for k in left:
-        os.kill(k, signal.SIGKILL)
+    left = hostile.survivors(kids)
     assert not left, f"workers {left} outlived the killed CLI"
 
 
@@ -237,10 +232,7 @@ def test_sigterm_stops_cleanly(tmp_path):
     err = err.decode()
     assert proc.returncode == 143, err
     assert len(err.strip().splitlines()) == 1 and "SIGTERM" in err and "Traceback" not in err
-    deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(hostile.alive(k) for k in kids):
-        time.sleep(0.05)
-    assert not [k for k in kids if hostile.alive(k)]
+    assert not hostile.survivors(kids)
     assert not out.exists() or not any(out.iterdir())  # no temporary file, no half set
 
 

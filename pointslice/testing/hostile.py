@@ -80,6 +80,20 @@ def alive(pid):
         return False
 
 
+def survivors(pids, within=5.0):
+    """The pids still running after ``within`` seconds, each then killed so no test leaks one."""
+    import signal
+    import time
+
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline and any(alive(k) for k in pids):
+        time.sleep(0.05)
+    left = [k for k in pids if alive(k)]
+    for k in left:
+        os.kill(k, signal.SIGKILL)
+    return left
+
+
 def _rng(seed=0):
     return np.random.default_rng(seed)
 

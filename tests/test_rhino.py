@@ -315,16 +315,25 @@ def solid_model(tmp_path, name, faces, caps):
     return Model(surfaces, source=name), notes
 
 
+def assert_outer_loop_valid(surf, brep):
+    """The face's outer loop rebuilt from its trims is closed, simple and oriented."""
+    res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
+    assert_loops_valid([(0, True, res)])
+
+
+def sliced_trimmed_solid(tmp_path, name, face, brep, caps, layer_height):
+    """One trimmed face plus its caps as a .3dm solid: its outer loop checked, read back with
+    no trim note, and sliced."""
+    assert_outer_loop_valid(nurbs_to_surface(face), brep)
+    model, notes = solid_model(tmp_path, name, [(face, brep)], caps)
+    assert not notes
+    return slice_model(model, layer_height=layer_height, epsilon=EPS, jobs=1)
+
+
 @pytest.mark.parametrize("spin, offset", [(0.0, 0.0), (2.2, 0.0), (4.0, 0.6 * TOL)])
 def test_cylinder_cut_by_oblique_planes(tmp_path, spin, offset):
     side, brep, caps, area = cut_cylinder(1.5, spin, offset)
-    surf = nurbs_to_surface(side)
-    res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
-    assert_loops_valid([(0, True, res)])
-    model, notes = solid_model(tmp_path, f"cut{spin}", [(side, brep)], caps)
-    assert not notes
-    out = slice_model(model, layer_height=0.45, epsilon=EPS, jobs=1)
-    assert_sections(out, area)
+    assert_sections(sliced_trimmed_solid(tmp_path, f"cut{spin}", side, brep, caps, 0.45), area)
 
 
 def tilted_dome(rad, tilt, d, spin, collapsed=False):
@@ -365,13 +374,7 @@ def tilted_dome(rad, tilt, d, spin, collapsed=False):
 @pytest.mark.parametrize("tilt, spin, collapsed", [(0.4, 0.0, False), (0.4, 2.5, True), (1.1, 4.0, False)])
 def test_sphere_cut_by_a_tilted_plane(tmp_path, tilt, spin, collapsed):
     sphere, brep, caps, area = tilted_dome(1.6, tilt, 0.5, spin, collapsed)
-    surf = nurbs_to_surface(sphere)
-    res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
-    assert_loops_valid([(0, True, res)])
-    model, notes = solid_model(tmp_path, f"dome{spin}", [(sphere, brep)], caps)
-    assert not notes
-    out = slice_model(model, layer_height=0.5, epsilon=EPS, jobs=1)
-    assert_sections(out, area, max_rel=0.02)
+    assert_sections(sliced_trimmed_solid(tmp_path, f"dome{spin}", sphere, brep, caps, 0.5), area, max_rel=0.02)
 
 
 # -- what the checks report ------------------------------------------------------------------------
@@ -553,8 +556,7 @@ def test_cut_crossing_the_seam_twice(tmp_path):
     low, high = sphere.IsoCurve(1, u0).Trim(v0, va), sphere.IsoCurve(1, u0).Trim(vb, v1)
     brep = FakeBrep([(r.BrepLoopType.Outer, [(None, False), (low, False), at_u1, (high, False),
                                              (None, False), (high, True), at_u0, (low, True)])])
-    res = rebuild_loop(surf, surface_topology(surf, TOL), sample_trims(brep, brep.face.OuterLoop), True)
-    assert_loops_valid([(0, True, res)])
+    assert_outer_loop_valid(surf, brep)
     loops, notes = face_loops(brep, brep.face, surf, TOL)
     assert not notes
     region = trim_region(Surface(surf.degree, surf.knots_u, surf.knots_v, surf.control, surf.weights, tuple(loops)))

@@ -1,7 +1,42 @@
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from pointslice import slice_model
+
+# The shared models (../shared/models beside the checkout, or $POINTSLICE_MODELS). Tests take
+# them only through the ``shared_model`` fixture: where the folder or a file is missing the test
+# skips with the reason, and the run's summary says how many did; with
+# POINTSLICE_REQUIRE_MODELS=1 (set by .ci/run) a missing model fails the test instead.
+MODELS = Path(os.environ.get("POINTSLICE_MODELS") or Path(__file__).resolve().parents[2] / "shared" / "models")
+REQUIRE_MODELS = os.environ.get("POINTSLICE_REQUIRE_MODELS", "") not in ("", "0")
+_MISSING = []  # (test id, path) of each test that lacked a shared model
+
+
+@pytest.fixture(scope="session")
+def shared_model(request):
+    """``shared_model(name)``: the path of a shared model file; skips (fails under
+    POINTSLICE_REQUIRE_MODELS=1) with the reason when it is not there."""
+
+    def find(name):
+        path = MODELS / name
+        if path.is_file():
+            return path
+        why = f"shared model {path} not present (set POINTSLICE_MODELS to the folder of the shared models)"
+        _MISSING.append(why)
+        if REQUIRE_MODELS:
+            pytest.fail(f"{why}; POINTSLICE_REQUIRE_MODELS=1 makes this a failure", pytrace=False)
+        pytest.skip(why)
+
+    return find
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _MISSING:
+        terminalreporter.section("shared models missing", sep="!", red=True, bold=True)
+        terminalreporter.line(f"{len(_MISSING)} test(s) lacked a shared model; the first: {_MISSING[0]}", red=True)
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,6 @@ from pointslice.batch import read_parts
 from pointslice.cli import build_parser, main
 from pointslice.errors import ParameterError, PointsliceError
 
-MODELS = Path("../shared/models")
 COARSE = ["--layer-height", "0.5", "--epsilon", "0.2"]  # fast: tens of layers, a few 1e5 points
 
 
@@ -24,11 +23,11 @@ def _has_occ():
     return True
 
 
-def good_parts():
+def good_parts(shared_model):
     """(manifest row, the same part's ``slice`` arguments) for three quick parts."""
-    teapot = str((MODELS / "teapot.bpt").resolve())
+    teapot = str(shared_model("teapot.bpt").resolve())
     if _has_occ():
-        screw = str((MODELS / "screw.step").resolve())
+        screw = str(shared_model("screw.step").resolve())
         third = ({"file": screw}, [screw, *COARSE])  # its top layer stays open at this eps: a warning
     else:
         third = ({"file": "cylinder", "epsilon": "0.25"}, ["cylinder", "--layer-height", "0.5", "--epsilon", "0.25"])
@@ -56,12 +55,12 @@ def _rows(root):
 
 
 @pytest.fixture(scope="module")
-def batch(tmp_path_factory):
+def batch(tmp_path_factory, shared_model):
     """One batch: three good parts, one that times out, one bad file, one over its memory cap."""
     tmp = tmp_path_factory.mktemp("batch")
     bad = tmp / "bad.bpt"
     bad.write_text("garbage\n")
-    rows = [r for r, _ in good_parts()] + [
+    rows = [r for r, _ in good_parts(shared_model)] + [
         {"file": "teapot", "epsilon": "0.05", "layer_height": "0.1", "timeout": "1.5"},
         {"file": str(bad)},
         {"file": "torus", "memory_mib": "150"},
@@ -73,12 +72,12 @@ def batch(tmp_path_factory):
     return tmp, root, rc, time.perf_counter() - t0
 
 
-def test_batch_equals_single_slice_runs(batch, tmp_path):
+def test_batch_equals_single_slice_runs(batch, tmp_path, shared_model):
     _, root, rc, _ = batch
     assert rc == 1  # some parts failed, on purpose
     rows = _rows(root)
     names = ["sphere", "teapot", "screw" if _has_occ() else "cylinder"]
-    for name, (_, args) in zip(names, good_parts()):
+    for name, (_, args) in zip(names, good_parts(shared_model)):
         assert rows[name]["status"] == "ok", rows[name]
         assert main(["slice", *args, "-o", str(tmp_path / name), "--jobs", "1"]) == 0
         assert filecmp.cmp(root / name / "layers.json", tmp_path / name / "layers.json", shallow=False), name
@@ -139,11 +138,11 @@ def test_summary_csv_matches_json(batch):
         assert int(r["layers"]) == rows[r["folder"]]["layers"]
 
 
-def test_resume_skips_done_parts(batch):
+def test_resume_skips_done_parts(batch, shared_model):
     tmp, root, _, first_wall = batch
     before = _rows(root)
     manifest = tmp / "again.json"
-    manifest.write_text(json.dumps({"parts": [{"file": r.pop("file"), "params": r} for r, _ in good_parts()]}))
+    manifest.write_text(json.dumps({"parts": [{"file": r.pop("file"), "params": r} for r, _ in good_parts(shared_model)]}))
     t0 = time.perf_counter()
     assert main(["batch", str(manifest), "-o", str(root), "--jobs", "2", *COARSE]) == 0
     wall = time.perf_counter() - t0
@@ -159,7 +158,7 @@ def test_resume_skips_done_parts(batch):
     assert cached_row(root / parts[0].name, part_key(parts[0])) is None
     # --no-cache slices again (a second batch in the same process), to the same file
     teapot = tmp / "teapot.json"
-    teapot.write_text(json.dumps([good_parts()[1][0]]))
+    teapot.write_text(json.dumps([good_parts(shared_model)[1][0]]))
     kept = (root / "teapot" / "layers.json").read_bytes()
     assert main(["batch", str(teapot), "-o", str(root), "--no-cache", *COARSE]) == 0
     (row,) = _rows(root).values()
@@ -263,13 +262,13 @@ def test_dask_batch_equals_local_and_survives_a_killed_worker(batch, cluster, tm
     assert by_name["teapot-2"]["status"] == "failed" and "timed out after 1.5 s" in by_name["teapot-2"]["error"]
 
 
-def _slab_job():
+def _slab_job(shared_model):
     from pointslice.batch.slabs import SlabJob
     from pointslice.params import SliceParams
 
     # small chunks, so that this small model has several: the slabs follow the chunks
     params = SliceParams(layer_height=0.1, epsilon=0.05, chunk_points=20_000, jobs=1)
-    return SlabJob(str((MODELS / "teapot.bpt").resolve()), params)
+    return SlabJob(str(shared_model("teapot.bpt").resolve()), params)
 
 
 def _single_layers_json(job, path):
@@ -279,11 +278,11 @@ def _single_layers_json(job, path):
     return write_layers_json(slice_model(job.model, params=job.params), path)
 
 
-def test_slabs_in_process_equal_the_single_run(tmp_path):
+def test_slabs_in_process_equal_the_single_run(tmp_path, shared_model):
     from pointslice.batch.slabs import slice_by_slabs
     from pointslice.export import write_layers_json
 
-    job = _slab_job()
+    job = _slab_job(shared_model)
     result, info = slice_by_slabs(job, 3)
     assert len(info["slabs"]) == 3
     assert info["slabs"][0][0] == 0 and info["slabs"][-1][1] == len(result.layers)
@@ -293,13 +292,13 @@ def test_slabs_in_process_equal_the_single_run(tmp_path):
 
 
 @pytest.mark.skipif(not _has_distributed(), reason="needs the dask extra: pip install 'pointslice[dask]'")
-def test_slabs_on_dask_equal_the_single_run(cluster, tmp_path):
+def test_slabs_on_dask_equal_the_single_run(cluster, tmp_path, shared_model):
     import distributed
 
     from pointslice.batch.slabs import slice_by_slabs
     from pointslice.export import write_layers_json
 
-    job = _slab_job()
+    job = _slab_job(shared_model)
     with distributed.Client(cluster) as client:
         result, info = slice_by_slabs(job, 2, client)
     assert len(info["slabs"]) == 2

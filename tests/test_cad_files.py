@@ -1,15 +1,10 @@
 """Real CAD files from ../shared/models, against OpenCascade's exact sections."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from pointslice import slice_model
-
-MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
-if not MODELS.is_dir():
-    MODELS = Path("../shared/models").resolve()
 
 pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
 pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
@@ -25,13 +20,6 @@ def placed_shape(path, result):
     return placed_file_shape(result)
 
 
-def need(name):
-    path = MODELS / name
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return path
-
-
 @pytest.mark.parametrize(
     "name, scale, layer_height",
     [
@@ -41,8 +29,8 @@ def need(name):
         ("hammer.iges", 1 / 200, 2.0),
     ],
 )
-def test_brep_layers_match_exact_section(name, scale, layer_height):
-    path = need(name)
+def test_brep_layers_match_exact_section(name, scale, layer_height, shared_model):
+    path = shared_model(name)
     r = slice_model(str(path), layer_height=layer_height, epsilon=EPS, scale=scale, jobs=2)
     shape = placed_shape(path, r)
     assert len(r.layers) >= 10
@@ -72,22 +60,22 @@ def test_brep_layers_match_exact_section(name, scale, layer_height):
     "name, scale",
     [("occ_bottle.brep", 1.0), ("propeller.rle", 0.1), ("screw.step", 1.0)],
 )
-def test_closed_solids_give_closed_contours(name, scale):
-    path = need(name)
+def test_closed_solids_give_closed_contours(name, scale, shared_model):
+    path = shared_model(name)
     r = slice_model(str(path), layer_height=1.0, epsilon=EPS, scale=scale, jobs=2)
     opens = [layer.index for layer in r.layers for c in layer.contours if not c.closed]
     assert not opens, f"{name}: open contours in layers {opens}"
 
 
-def test_open_lens_gives_open_curves():
-    path = need("sunglasses_lens.igs")
+def test_open_lens_gives_open_curves(shared_model):
+    path = shared_model("sunglasses_lens.igs")
     r = slice_model(str(path), layer_height=1.0, epsilon=EPS, jobs=2)
     contours = [c for layer in r.layers for c in layer.contours]
     assert contours
     assert sum(not c.closed for c in contours) >= 0.9 * len(contours)
 
 
-def test_face_past_its_period_converts_whole():
+def test_face_past_its_period_converts_whole(shared_model):
     """The bottle's thread crest wraps twice around the neck: split at 2 pi, its second turn
     has u in [2 pi, 4 pi), which NurbsConvert folds into a sliver. It must come out whole."""
     from OCP.BRepGProp import BRepGProp
@@ -96,7 +84,7 @@ def test_face_past_its_period_converts_whole():
     from pointslice.model.occ import _faces, read_shape, shape_to_surfaces
     from pointslice.sampling.density import trim_region
 
-    shape = read_shape(need("occ_bottle.brep"))
+    shape = read_shape(shared_model("occ_bottle.brep"))
     surfaces, notes = shape_to_surfaces(shape)
     assert not notes
     for s in surfaces:

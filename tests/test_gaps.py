@@ -4,7 +4,6 @@ The models are built with known cracks, and every expected number comes from the
 built (the crack's chord, the circle's area) or from OpenCascade, never from the code's output.
 """
 
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -173,11 +172,6 @@ def test_close_gaps_narrower_than_the_crack_leaves_it_open(cracked):
 
 # -- bearing.iges (x1000): not sewn ----------------------------------------------------------
 
-MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
-if not MODELS.is_dir():
-    MODELS = Path("../shared/models").resolve()
-
-
 def prepared(path, scale):
     """A function slicing only the given layers of a model (all of the bearing's 314 take 30 s)."""
     from pointslice.api import prepare
@@ -220,12 +214,9 @@ def exact_free_ends(model, z):
 
 
 @pytest.fixture(scope="module")
-def bearing():
+def bearing(shared_model):
     pytest.importorskip("OCP", reason="needs the cad extra")
-    path = MODELS / "bearing.iges"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return prepared(path, 1000.0)
+    return prepared(shared_model("bearing.iges"), 1000.0)
 
 
 def test_bearing_gaps_are_its_holes(bearing):

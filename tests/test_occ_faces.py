@@ -18,17 +18,7 @@ from pointslice.model.occ_faces import FaceRoute, face_area, face_warnings  # no
 from pointslice.sampling import plan_sampling, sample  # noqa: E402
 from pointslice.sampling.density import trim_region  # noqa: E402
 
-MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
-if not MODELS.is_dir():
-    MODELS = Path("../shared/models").resolve()
 REPO = Path(__file__).resolve().parents[1]
-
-
-def need(name):
-    path = MODELS / name
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return path
 
 
 def grid_area(surf, n=300):
@@ -122,9 +112,9 @@ def test_fallback_of_an_offset_surface(no_conversion):
     assert np.abs(r - 12.5).max() < 1e-4
 
 
-def test_bearing_face_that_conversion_shrinks_is_kept():
+def test_bearing_face_that_conversion_shrinks_is_kept(shared_model):
     """bearing.iges face 65: NurbsConvert gives it 2.3% less area; its own B-spline is used."""
-    shape = occ.read_shape(need("bearing.iges"))
+    shape = occ.read_shape(shared_model("bearing.iges"))
     routes, issues = [], []
     surfaces, notes = occ.shape_to_surfaces(shape, "bearing", issues, routes)
     assert not issues and not notes
@@ -135,8 +125,8 @@ def test_bearing_face_that_conversion_shrinks_is_kept():
 
 
 @pytest.mark.parametrize("name", ["spring.igs", "screw.step", "linkrods.step"])
-def test_no_face_skipped(name):
-    shape = occ.read_shape(need(name))
+def test_no_face_skipped(name, shared_model):
+    shape = occ.read_shape(shared_model(name))
     issues = []
     surfaces, _ = occ.shape_to_surfaces(shape, name, issues)
     assert not issues
@@ -163,8 +153,8 @@ def test_face_warnings_name_the_layers():
 
 
 @pytest.mark.parametrize("fraction", [0.5, 0.95, 0.98, 0.99, 0.9999])
-def test_truncated_brep_fails_fast(tmp_path, fraction):
-    data = need("occ_bottle.brep").read_bytes()
+def test_truncated_brep_fails_fast(tmp_path, fraction, shared_model):
+    data = shared_model("occ_bottle.brep").read_bytes()
     path = tmp_path / "cut.brep"
     path.write_bytes(data[: int(len(data) * fraction)])
     t = time.perf_counter()
@@ -173,8 +163,8 @@ def test_truncated_brep_fails_fast(tmp_path, fraction):
     assert time.perf_counter() - t < 5
 
 
-def test_truncated_brep_cli_one_line(tmp_path):
-    data = need("occ_bottle.brep").read_bytes()
+def test_truncated_brep_cli_one_line(tmp_path, shared_model):
+    data = shared_model("occ_bottle.brep").read_bytes()
     path = tmp_path / "cut.brep"
     path.write_bytes(data[: int(len(data) * 0.98)])
     r = subprocess.run([sys.executable, "-m", "pointslice.cli", "info", str(path)], capture_output=True,

@@ -1,6 +1,5 @@
 """Readers for .3dm (rhino3dm), meshes (trimesh) and point clouds, on files written here."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +8,6 @@ from pointslice import slice_model
 from pointslice.model import load_model
 
 EPS = 0.05
-MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
 
 
 def test_3dm_sphere_in_inches(tmp_path):
@@ -53,11 +51,9 @@ def test_3dm_trimmed_face_is_sampled_inside_its_trim(tmp_path):
         assert all(not c.closed for c in layer.contours)  # an open sheet gives open curves
 
 
-def test_stl_mesh_with_defects_slices_closed():
+def test_stl_mesh_with_defects_slices_closed(shared_model):
     pytest.importorskip("trimesh", reason="needs the mesh extra: pip install 'pointslice[mesh]'")
-    path = MODELS / "propeller_defective.stl"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
+    path = shared_model("propeller_defective.stl")
     res = slice_model(str(path), scale=0.1, layer_height=1.0, epsilon=EPS, jobs=2)
     assert len(res.layers) == 20
     for layer in res.layers:
@@ -94,10 +90,8 @@ def test_point_cloud_text_and_sparse_warning(tmp_path):
 
 
 @pytest.mark.parametrize("name, count", [("milk_kinect.pcd", 13704), ("tum_rabbit.vtk", 10429)])
-def test_scan_files_read(name, count):
-    path = MODELS / name
-    if not path.exists():
-        pytest.skip(f"{path} not present")
+def test_scan_files_read(name, count, shared_model):
+    path = shared_model(name)
     m = load_model(path)
     assert m.kind == "cloud"
     assert len(m.points) <= count and len(m.points) > 0.9 * count  # NaN returns dropped
@@ -131,24 +125,20 @@ def test_corrupt_files_give_one_clear_line(tmp_path, capsys, name, content, word
     assert not (tmp_path / "out" / "layers.json").exists()
 
 
-def test_motor_mesh_with_defects_has_no_empty_layer():
+def test_motor_mesh_with_defects_has_no_empty_layer(shared_model):
     pytest.importorskip("trimesh", reason="needs the mesh extra")
-    path = MODELS / "motor_defective.stl"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
+    path = shared_model("motor_defective.stl")
     res = slice_model(str(path), layer_height=10.0, epsilon=0.25, jobs=2)
     assert len(res.layers) == 19
     for layer in res.layers:
         assert layer.contours, layer.index
 
 
-def test_scans_slice_at_the_epsilon_they_support():
+def test_scans_slice_at_the_epsilon_they_support(shared_model):
     from pointslice.api import cloud_epsilon
 
     for name, units in (("tum_rabbit.vtk", None), ("milk_kinect.pcd", "m")):
-        path = MODELS / name
-        if not path.exists():
-            pytest.skip(f"{path} not present")
+        path = shared_model(name)
         m = load_model(path, units=units)
         eps = cloud_epsilon(m.points)
         res = slice_model(str(path), units=units, layer_height=2 * eps, epsilon=eps, jobs=1)
@@ -156,5 +146,5 @@ def test_scans_slice_at_the_epsilon_they_support():
         inner = res.layers[2:-2]
         assert sum(bool(layer.contours) for layer in inner) >= 0.9 * len(inner), name
     # and the same scan at too fine an eps says so, with the measured spacing
-    res = slice_model(str(MODELS / "tum_rabbit.vtk"), layer_height=5.0, epsilon=0.05, jobs=1)
+    res = slice_model(str(shared_model("tum_rabbit.vtk")), layer_height=5.0, epsilon=0.05, jobs=1)
     assert any("too sparse" in w and "spacing" in w for w in res.warnings)

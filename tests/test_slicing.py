@@ -88,15 +88,11 @@ def test_teapot_layers(teapot_result):
     assert len(opens) < 0.05 * len(layers)
 
 
-def test_teapot_bpt_file_reads_like_builtin(tmp_path):
+def test_teapot_bpt_file_reads_like_builtin(shared_model):
     from pointslice.model import load_model, teapot
     from pointslice.model.builtin import TEAPOT_SCALE
 
-    path = "../shared/models/teapot.bpt"
-    import os
-
-    if not os.path.exists(path):
-        pytest.skip("shared models not present")
+    path = shared_model("teapot.bpt")
     a = load_model(path, scale=TEAPOT_SCALE)
     b = load_model(teapot())
     assert len(a.surfaces) == 32

@@ -33,6 +33,20 @@ def shared_model(request):
     return find
 
 
+# OpenCascade's exact answers (sections, distances) are kept between runs in $POINTSLICE_REF_CACHE,
+# by default .cache/pointslice-refs in the checkout (kept by .ci/run, ignored by git)
+REF_CACHE = Path(os.environ.get("POINTSLICE_REF_CACHE") or Path(__file__).resolve().parents[1] / ".cache" / "pointslice-refs")
+
+
+@pytest.fixture(scope="session")
+def exact_reference():
+    """``exact_reference(result)``: the cached exact answers of a result's source file
+    (:class:`pointslice.testing.references.ExactReference`)."""
+    from pointslice.testing.references import ExactReference
+
+    return lambda result: ExactReference(result, REF_CACHE)
+
+
 def pytest_terminal_summary(terminalreporter):
     if _MISSING:
         terminalreporter.section("shared models missing", sep="!", red=True, bold=True)

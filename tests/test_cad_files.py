@@ -1,6 +1,5 @@
 """Real CAD files from ../shared/models, against OpenCascade's exact sections."""
 
-
 import numpy as np
 import pytest
 
@@ -9,15 +8,9 @@ from pointslice import slice_model
 pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
 pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
-from pointslice.evaluation.accuracy import placed_file_shape  # noqa: E402
-from pointslice.evaluation.exact import compare_layer, exact_section, off_the_faces, unexplained  # noqa: E402
+from pointslice.evaluation.exact import compare_layer, off_the_faces, unexplained  # noqa: E402
 
 EPS = 0.05
-
-
-def placed_shape(path, result):
-    """The file's shape moved the way pointslice placed the model (scale, then translate)."""
-    return placed_file_shape(result)
 
 
 @pytest.mark.parametrize(
@@ -29,14 +22,14 @@ def placed_shape(path, result):
         ("hammer.iges", 1 / 200, 2.0),
     ],
 )
-def test_brep_layers_match_exact_section(name, scale, layer_height, shared_model):
+def test_brep_layers_match_exact_section(name, scale, layer_height, shared_model, exact_reference):
     path = shared_model(name)
     r = slice_model(str(path), layer_height=layer_height, epsilon=EPS, scale=scale, jobs=2)
-    shape = placed_shape(path, r)
+    ref = exact_reference(r)  # OpenCascade's sections and distances, cached between runs
     assert len(r.layers) >= 10
     checked = 0
     for layer in r.layers:
-        exact = exact_section(shape, layer.z)
+        exact = ref.section(layer.z)
         if not exact:
             continue
         assert layer.contours, f"{name}: layer {layer.index} is empty"
@@ -45,15 +38,37 @@ def test_brep_layers_match_exact_section(name, scale, layer_height, shared_model
         if c.to_contours_max >= EPS:
             # the section can bridge a region trimmed out of a face of an unsewn model
             # (hammer.iges): then the section points no contour comes near must lie off the faces
-            _, on = off_the_faces(layer, exact, shape, EPS)
+            _, on = off_the_faces(layer, exact, None, EPS, distance=ref.distance)
             assert not len(on), (name, layer.index, c, on[:3])
         if c.to_exact_max >= EPS:
             # BRepAlgoAPI_Section can miss part of a face of an unsewn model (hammer.iges):
             # then the contour point must at least lie on a face, by OpenCascade's own distance
-            _, off = unexplained(layer, exact, shape, EPS)
+            _, off = unexplained(layer, exact, None, EPS, distance=ref.distance)
             assert not len(off), (name, layer.index, c, off[:3])
         checked += 1
     assert checked >= 0.9 * len(r.layers)
+
+
+def test_cached_reference_is_occ_own_answer(shared_model, tmp_path):
+    """The cache gives back what OpenCascade computed, and a different placement is a new key."""
+    from pointslice.evaluation.exact import distance_to_shape, exact_section
+    from pointslice.testing.references import ExactReference
+
+    r = slice_model(str(shared_model("occ_bottle.brep")), layer_height=20.0, epsilon=0.2, jobs=1)
+    z = r.layers[0].z
+    first = ExactReference(r, tmp_path)
+    lines = first.section(z)
+    again = ExactReference(r, tmp_path)
+    cached = again.section(z)
+    assert first.computed == 1 and again.computed == 0  # the second read it from the folder
+    direct = exact_section(first.shape, z)
+    assert len(cached) == len(direct) > 0 and all(np.array_equal(a, b) for a, b in zip(cached, direct))
+    assert all(np.array_equal(a, b) for a, b in zip(lines, direct))
+    pts = np.array([[0.0, 0.0, z], [100.0, 0.0, z]])
+    assert np.array_equal(first.distance(pts), distance_to_shape(pts, first.shape))
+    assert np.array_equal(again.distance(pts), distance_to_shape(pts, first.shape)) and again.computed == 0
+    r2 = slice_model(str(shared_model("occ_bottle.brep")), layer_height=20.0, epsilon=0.2, scale=2.0, jobs=1)
+    assert ExactReference(r2, tmp_path).key != first.key
 
 
 @pytest.mark.parametrize(

@@ -119,8 +119,11 @@ def distance_to_shape(points, shape):
     return out
 
 
-def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
+def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400, distance=None):
     """Contour points farther than ``tol`` from the exact section and from every face of the shape.
+
+    ``distance`` (points -> (k,) distances to the shape) replaces :func:`distance_to_shape`
+    (a cached one, :class:`pointslice.testing.references.ExactReference`); ``shape`` is then unused.
 
     Returns
     -------
@@ -139,18 +142,19 @@ def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
     if len(far) > limit:
         far = far[np.linspace(0, len(far) - 1, limit).astype(int)]
     pts = np.column_stack([far, np.full(len(far), layer.z)])
-    off = distance_to_shape(pts, shape) >= tol if len(pts) else np.zeros(0, bool)
+    distance = distance or (lambda p: distance_to_shape(p, shape))
+    off = distance(pts) >= tol if len(pts) else np.zeros(0, bool)
     return int((d >= tol).sum()), pts[off]
 
 
-def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400):
+def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400, distance=None):
     """Exact-section points farther than ``tol`` from the contours, and whether any lies on a face.
 
     The mirror of :func:`unexplained`: ``BRepAlgoAPI_Section`` on an unsewn model can also
     bridge a region the trims cut out of a face (hammer.iges: a straight section edge across
     the mouth of the claw's V-slot, which no single face's section has). Such section points
     lie off every face of the shape; a section point on a face that no contour comes near is
-    a real miss.
+    a real miss. ``distance``: as in :func:`unexplained`.
 
     Returns
     -------
@@ -166,7 +170,8 @@ def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400):
     if len(far) > limit:
         far = far[np.linspace(0, len(far) - 1, limit).astype(int)]
     pts = np.column_stack([far, np.full(len(far), layer.z)])
-    on = distance_to_shape(pts, shape) < tol if len(pts) else np.zeros(0, bool)
+    distance = distance or (lambda p: distance_to_shape(p, shape))
+    on = distance(pts) < tol if len(pts) else np.zeros(0, bool)
     return int((d >= tol).sum()), pts[on]
 
 

@@ -1,0 +1,113 @@
+"""OpenCascade's exact answers for a placed model file, cached on disk between test runs.
+
+An exact plane section of a large unsewn model (hammer.iges) takes seconds per plane; tests
+ask the same planes each run. :class:`ExactReference` keeps each answer in a folder, keyed by
+the file's bytes, the scale and translation pointslice placed it with, the plane (or the query
+points), the discretisation and the OCP version, so that a changed file, placement or OCP
+computes it afresh. The answers are OpenCascade's own; only the computing is skipped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = 1  # bump when what is stored changes
+
+
+def _ocp_version():
+    import OCP
+
+    return getattr(OCP, "__version__", "unknown")
+
+
+class ExactReference:
+    """Exact sections of, and distances to, the source file of a :class:`SliceResult`.
+
+    Parameters
+    ----------
+    result : SliceResult
+        A result sliced from a STEP, IGES or BRep file; its model's scale and translation
+        place the file's shape as pointslice placed the model.
+    folder : path
+        The cache folder (made when first written).
+    deflection : float
+        Section edges are discretised within this, mm (:func:`exact_section`).
+    """
+
+    def __init__(self, result, folder, deflection=0.001):
+        self._result = result
+        self._shape = None
+        self.folder = Path(folder)
+        self.deflection = float(deflection)
+        model = result.model
+        h = hashlib.sha256(Path(model.source).read_bytes())
+        placement = np.asarray([model.scale, *np.asarray(model.translate, float)], np.float64)
+        h.update(placement.tobytes())
+        h.update(f"{FORMAT}|{self.deflection!r}|{_ocp_version()}".encode())
+        self.key = h.hexdigest()  # the file, its placement, the discretisation and OCP
+        self.computed = 0  # answers OpenCascade computed (not found in the folder)
+
+    @property
+    def shape(self):
+        """The placed OpenCascade shape (read on first use only)."""
+        if self._shape is None:
+            from ..evaluation.accuracy import placed_file_shape
+
+            self._shape = placed_file_shape(self._result)
+        return self._shape
+
+    def _path(self, kind, data):
+        digest = hashlib.sha256(self.key.encode() + kind.encode() + data).hexdigest()
+        return self.folder / f"{kind}-{digest[:32]}.npz"
+
+    def _store(self, path, arrays):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    @staticmethod
+    def _load(path):
+        try:
+            with np.load(path) as data:
+                return {k: data[k] for k in data.files}
+        except (OSError, ValueError):  # absent, or a torn file from an interrupted run
+            return None
+
+    def section(self, z):
+        """The exact section polylines at ``z`` (:func:`~pointslice.evaluation.exact.exact_section`)."""
+        path = self._path("section", np.float64(z).tobytes())
+        data = self._load(path)
+        if data is None:
+            from ..evaluation.exact import exact_section
+
+            lines = exact_section(self.shape, z, self.deflection)
+            self.computed += 1
+            self._store(path, {f"line{i}": line for i, line in enumerate(lines)})
+            return lines
+        return [data[f"line{i}"] for i in range(len(data))]
+
+    def distance(self, points):
+        """(k,) float64: 3-D distance of each point to the shape's faces
+        (:func:`~pointslice.evaluation.exact.distance_to_shape`)."""
+        points = np.ascontiguousarray(points, np.float64)
+        path = self._path("distance", points.tobytes())
+        data = self._load(path)
+        if data is None:
+            from ..evaluation.exact import distance_to_shape
+
+            d = distance_to_shape(points, self.shape)
+            self.computed += 1
+            self._store(path, {"d": d})
+            return d
+        return data["d"]

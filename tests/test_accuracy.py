@@ -22,6 +22,31 @@ def two_sided(layer, exact_curves):
     return max(d1.max(), d2.max()), 0.5 * (d1.mean() + d2.mean())
 
 
+def about_axis(layer, radii, spacing=0.005):
+    """Max and mean distance, both ways, between a layer's contours and circles about the z
+    axis of the given radii, from the circles' own equation.
+
+    Each contour is closed and goes all the way round the axis (no gap in angle wider than
+    ``spacing`` at its radius): every point of its circle then has a contour point at its own
+    angle, so the distance from the circle is at most the largest radial error |‖p‖ - r| of
+    the contour's points plus half a gap's chord, and the distance from the contour is that
+    radial error exactly.
+    """
+    assert len(layer.contours) == len(radii), (layer.index, len(layer.contours))
+    worst, means = 0.0, []
+    by_size = sorted(layer.contours, key=lambda c: np.linalg.norm(c.sample(64), axis=1).mean())
+    for c, r in zip(by_size, sorted(radii)):
+        assert c.closed, layer.index
+        pts = c.sample(spacing=spacing)
+        err = np.abs(np.linalg.norm(pts, axis=1) - r)
+        ang = np.sort(np.arctan2(pts[:, 1], pts[:, 0]))
+        gap = np.diff(np.r_[ang, ang[0] + 2 * np.pi]).max() * r
+        assert gap < 2 * spacing, (layer.index, gap)
+        worst = max(worst, err.max() + gap / 2)
+        means.append(err.mean())
+    return worst, float(np.mean(means))
+
+
 def circle(cx, cy, r, n=20000):
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     return np.c_[cx + r * np.cos(t), cy + r * np.sin(t)]
@@ -35,7 +60,7 @@ def check_bounds(maxes, means):
 
 
 def test_sphere_bounds(sphere_result):
-    rows = [two_sided(layer, [circle(0, 0, np.sqrt(400 - (layer.z - 20) ** 2))]) for layer in sphere_result.layers]
+    rows = [about_axis(layer, [np.sqrt(400 - (layer.z - 20) ** 2)]) for layer in sphere_result.layers]
     check_bounds(*zip(*rows))
 
 
@@ -43,7 +68,7 @@ def test_torus_bounds(torus_result):
     rows = []
     for layer in torus_result.layers:
         h = np.sqrt(100 - (layer.z - 10) ** 2)
-        rows.append(two_sided(layer, [circle(0, 0, 30 - h), circle(0, 0, 30 + h)]))
+        rows.append(about_axis(layer, [30 - h, 30 + h]))
     check_bounds(*zip(*rows))
 
 

@@ -29,6 +29,7 @@ from numba import njit
 from scipy.sparse.linalg import spsolve
 
 from ..model.surface import basis_rows
+from .codes import FitMode, Mark
 
 MAX_ROUNDS = 30
 DENSE_MAX = 300  # control points up to which the normal equations are solved dense
@@ -404,8 +405,8 @@ def _between_error(t, c, degree, mode, u, q, total, corners=()):
     the way next to a corner (a knot of full multiplicity), where it can swing out past the
     corner and back between two samples with the middle near the chord.
     """
-    ctrl = np.vstack([c, c[:degree]]) if mode == "periodic" else (np.vstack([c, c[:1]]) if mode == "loop" else c)
-    if mode == "periodic":
+    ctrl = np.vstack([c, c[:degree]]) if mode == FitMode.PERIODIC else (np.vstack([c, c[:1]]) if mode == FitMode.LOOP else c)
+    if mode == FitMode.PERIODIC:
         u2 = np.r_[u, total]
         q2 = np.vstack([q, q[:1]])
     else:
@@ -413,10 +414,10 @@ def _between_error(t, c, degree, mode, u, q, total, corners=()):
     k = len(u2) - 1
     start = np.arange(k)
     frac = np.full(k, 0.5)
-    if len(corners) or mode == "loop":
+    if len(corners) or mode == FitMode.LOOP:
         # the chords either side of each corner (a loop's ends are a corner too)
         near = (np.asarray(corners, np.int64)[:, None] + np.arange(-2, 2)).ravel()
-        if mode == "loop":
+        if mode == FitMode.LOOP:
             near = np.r_[near, 0, 1, k - 2, k - 1]
         near = np.unique(np.clip(near, 0, k - 1))
         start = np.r_[start, near, near]
@@ -452,8 +453,8 @@ def _chord_deviation(vals, first, ctrl, q2, start, n_out):
 def _design(u, base, degree, mode, corner_u=()):
     """Design matrix rows and full knot vector for base knots ``base``.
 
-    ``mode``: "periodic" (closed, smooth), "open" (clamped), or "loop" (clamped, starting and
-    ending at a corner, first and last control points shared so that it closes). Interior
+    ``mode``: a :class:`FitMode`: PERIODIC (closed, smooth), OPEN (clamped), or LOOP (clamped,
+    starting and ending at a corner, first and last control points shared so that it closes). Interior
     corners get knots of multiplicity ``degree``: the curve keeps them sharp (C0).
 
     Returns
@@ -466,7 +467,7 @@ def _design(u, base, degree, mode, corner_u=()):
         Knots.
     """
     span = np.arange(degree + 1)
-    if mode == "periodic":
+    if mode == FitMode.PERIODIC:
         n = len(base) - 1
         total = base[-1]
         t = np.r_[base[n - degree : n] - total, base, base[1 : degree + 1] + total]
@@ -476,7 +477,7 @@ def _design(u, base, degree, mode, corner_u=()):
     vals, first = basis_rows(np.clip(u, base[0], base[-1]), t, degree)
     n = len(t) - degree - 1
     cols = first[:, None] + span
-    if mode == "loop":
+    if mode == FitMode.LOOP:
         return vals, np.where(cols == n - 1, 0, cols), n - 1, t
     return vals, cols, n, t
 
@@ -728,10 +729,11 @@ def fit_chain_unchecked(points, closed, tolerance, degree=3, hard_tolerance=None
         Degrees; turns sharper than this are kept as corners (knots of full multiplicity)
         instead of being rounded off. None: no corner detection.
     marks : (m,) int8, optional
-        What the slicing knows of the faces (see :mod:`pointslice.slicing.corners`): 1 on a
-        fillet's arc, where no corner is made; 2 at its ends (the tangent points) and at the
-        feet of a step, corners left where they are; 3 where two faces meet at an angle too
-        small for ``corner_angle``, a corner all the same.
+        :class:`Mark` per sample, what the slicing knows of the faces (see
+        :mod:`pointslice.slicing.corners`): ARC on a fillet's arc, where no corner is made;
+        FIXED at its ends (the tangent points) and at the feet of a step, corners left where
+        they are; CREASE where two faces meet at an angle too small for ``corner_angle``, a
+        corner all the same.
     min_span : float, optional
         Knot spans are not halved below this length (mm): a span holding no sample only
         lets the curve swing.
@@ -740,13 +742,13 @@ def fit_chain_unchecked(points, closed, tolerance, degree=3, hard_tolerance=None
     -------
     Contour
     """
-    if marks is not None and np.any(np.asarray(marks) == 3):
+    if marks is not None and np.any(np.asarray(marks) == Mark.CREASE):
         # a crease's corner can leave a neighbouring corner's spans unable to settle (they
         # swing out further as knots are added): then the fit without the creases' corners
         first = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks, min_span)
         if first.degree > 1 and first.max_error <= tolerance:
             return first
-        plain = np.where(np.asarray(marks) == 3, 0, marks).astype(np.int8)
+        plain = np.where(np.asarray(marks) == Mark.CREASE, Mark.NONE, marks).astype(np.int8)
         second = _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, plain, min_span)
         if first.degree > 1 and (second.degree == 1 or first.max_error <= second.max_error):
             return first
@@ -768,38 +770,38 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
     corners = find_corners(q, closed, corner_angle) if degree > 1 else np.zeros(0, np.int64)
     if marks is not None and marks.any():
         m = len(q)
-        placed = (marks == 1) | (marks == 2)
+        placed = (marks == Mark.ARC) | (marks == Mark.FIXED)
         corners = corners[~(placed[corners] | placed[(corners - 1) % m] | placed[(corners + 1) % m])]
-        crease = np.nonzero(marks == 3)[0]
+        crease = np.nonzero(marks == Mark.CREASE)[0]
         if not closed:
             crease = crease[(crease > 0) & (crease < m - 1)]
         corners = np.unique(np.r_[corners, crease if degree > 1 else []]).astype(np.int64)
     if len(corners):
         q = _sharpen(q, corners, closed)
-    if marks is not None and (marks == 2).any():
-        ends = np.nonzero(marks == 2)[0]
+    if marks is not None and (marks == Mark.FIXED).any():
+        ends = np.nonzero(marks == Mark.FIXED)[0]
         if not closed:
             ends = ends[(ends > 0) & (ends < len(q) - 1)]
         corners = np.unique(np.r_[corners, ends]).astype(np.int64)
-    mode = "periodic" if closed else "open"
+    mode = FitMode.PERIODIC if closed else FitMode.OPEN
     if closed and len(corners):
         # start at a corner and come back to it: the ends meet there, sharp
         q = np.vstack([np.roll(q, -corners[0], axis=0), q[corners[0] : corners[0] + 1]])
         corners = (corners - corners[0])[1:]
-        mode = "loop"
-    if mode != "periodic" and len(corners) + (mode == "loop"):
-        q, corners = _densify_at_corners(q, corners, mode == "loop")
-    u, total = _chord_params(q, mode == "periodic")
+        mode = FitMode.LOOP
+    if mode != FitMode.PERIODIC and len(corners) + (mode == FitMode.LOOP):
+        q, corners = _densify_at_corners(q, corners, mode == FitMode.LOOP)
+    u, total = _chord_params(q, mode == FitMode.PERIODIC)
     if total <= 0:
         return _polyline(q[:1], closed, n_in)
     corner_u = u[corners]
-    base = np.unique(np.r_[_complexity_knots(q, u, total, mode == "periodic", None), corner_u])
+    base = np.unique(np.r_[_complexity_knots(q, u, total, mode == FitMode.PERIODIC, None), corner_u])
     if min_span > 0:
         base = _spread_knots(base, np.r_[corner_u, 0.0, total], min_span)
     best = None
     for _ in range(MAX_ROUNDS):
         vals, cols, n, t = _design(u, base, degree, mode, corner_u)
-        c = _solve(vals, cols, n, q, mode == "periodic")
+        c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC)
         err = np.linalg.norm(_apply(vals, cols, c) - q, axis=1)
         # between samples too: the curve at mid-parameters against the chord between them
         # (catches a swing out of a span that its samples alone would not show)
@@ -821,9 +823,9 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
             break
     worst, t, c = best
     if worst <= max(tolerance, hard_tolerance or 0.0):
-        if mode == "periodic":
+        if mode == FitMode.PERIODIC:
             c = np.vstack([c, c[:degree]])
-        elif mode == "loop":
+        elif mode == FitMode.LOOP:
             c = np.vstack([c, c[:1]])
         return Contour(closed, degree, t, c, worst, n_in)
-    return _polyline(q[:-1] if mode == "loop" else q, closed, n_in)
+    return _polyline(q[:-1] if mode == FitMode.LOOP else q, closed, n_in)

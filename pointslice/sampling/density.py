@@ -20,6 +20,7 @@ much denser than it must be; collapsed edges only make M small, never infinite.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 from math import comb
 
 import numpy as np
@@ -32,6 +33,14 @@ NODES_PER_SUBPATCH = 32
 MAX_SPLIT = 512
 PRESPLIT = 4
 BEZIER_BLOCK = 4096  # rectangles per evaluation block
+
+
+class TrimState(IntEnum):
+    """Where a sub-patch rectangle lies against its surface's trim loops (an ``int8`` per rect)."""
+
+    OUTSIDE = 0  #: wholly outside the trimmed region: never sampled
+    INSIDE = 1  #: wholly inside: every grid node is kept
+    CROSSED = 2  #: a trim loop crosses it: its nodes are tested against the region
 
 
 def bernstein(s, degree):
@@ -159,7 +168,7 @@ class PatchSet:
     nodes: np.ndarray
     zrange: np.ndarray
     edge_points: np.ndarray = None
-    trim_state: np.ndarray = None  # per rect: 0 outside the trims, 1 inside, 2 crossed (None: untrimmed)
+    trim_state: np.ndarray = None  # per rect, a TrimState (None: untrimmed)
     region: object = None  # prepared shapely polygon of the trims, for the crossed rects
 
     @property
@@ -450,7 +459,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         p, q = surf.degree
         reach = (ps.zrange[:, 1] >= zlo) & (ps.zrange[:, 0] <= zhi)
         if ps.trim_state is not None:
-            reach &= ps.trim_state > 0
+            reach &= ps.trim_state != TrimState.OUTSIDE
         sel = np.nonzero(reach)[0]
         if ps.edge_points is not None and len(ps.edge_points):
             ez = ps.edge_points[:, 2]
@@ -470,7 +479,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
             h = np.matmul(h.reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
             pts = (h[:, :, :3] / h[:, :, 3:]).transpose(0, 1, 3, 2).reshape(len(rs), a * b, 3)
             if ps.trim_state is not None:
-                cut = ps.trim_state[rs] == 2
+                cut = ps.trim_state[rs] == TrimState.CROSSED
                 if cut.any():
                     keep = np.ones((len(rs), a * b), bool)
                     for j in np.nonzero(cut)[0]:
@@ -558,7 +567,8 @@ def _classify_rects(surf: Surface, rects):
 
     region = trim_region(surf)
     boxes = shapely.box(rects[:, 0], rects[:, 2], rects[:, 1], rects[:, 3])
-    state = np.where(shapely.contains(region, boxes), 1, np.where(shapely.intersects(region, boxes), 2, 0))
+    state = np.where(shapely.contains(region, boxes), TrimState.INSIDE,
+                     np.where(shapely.intersects(region, boxes), TrimState.CROSSED, TrimState.OUTSIDE))
     return {"trim_state": state.astype(np.int8), "region": region}
 
 

@@ -28,8 +28,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..fitting.codes import Mark
 from .cells import LayerCells
-from .refine import MIN_POINTS, MIN_SLOPE
+from .refine import ABOVE, COUNT, MIN_POINTS, MIN_SLOPE
 
 SIDE = (2, 6)  # samples this far before and after a corner carry its sides
 MAX_RADIUS = 3.0  # cells
@@ -48,7 +49,7 @@ def _crossing_surfaces(rows, start, surface, acc):
         if i < 0:
             continue
         for p in range(start[i], start[i + 1]):
-            if 0 < acc[p, 10] < acc[p, 0]:
+            if 0 < acc[p, ABOVE] < acc[p, COUNT]:
                 out.add(int(surface[p]))
     return out
 
@@ -199,7 +200,8 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
     xy : (n', 2) float64
     chain : (n', 2) int64
     marks : (n',) int8
-        1 on an arc, 2 at its ends (the tangent points), 0 elsewhere.
+        :class:`~pointslice.fitting.codes.Mark`: ARC on an arc, FIXED at its ends (the
+        tangent points), NONE elsewhere.
     """
     n = len(xy)
     lookup = cells.rows
@@ -215,7 +217,7 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
         taken[np.arange(first, last + 1) % n] = True
     if taken.all():
         return xy, chain, np.zeros(n, np.int8)
-    runs = [(first % n, np.arange(first, last + 1) % n, arc, np.r_[2, np.ones(len(arc) - 2), 2])
+    runs = [(first % n, np.arange(first, last + 1) % n, arc, np.r_[Mark.FIXED, np.full(len(arc) - 2, Mark.ARC), Mark.FIXED])
             for first, last, arc in found]
     # a closed chain is walked from a sample outside every replaced run
     return splice(xy, chain, np.zeros(n, np.int8), runs, int(np.argmin(taken)) if closed else 0)
@@ -313,7 +315,7 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
             last = c
     if not found:
         return xy, chain, marks
-    return splice(xy, chain, marks, [(w, rep % n, feet, [2, 2]) for w, rep, feet in found.values()])
+    return splice(xy, chain, marks, [(w, rep % n, feet, [Mark.FIXED, Mark.FIXED]) for w, rep, feet in found.values()])
 
 
 def _step(xy, c, n, locate=None):
@@ -358,7 +360,7 @@ CREASE_BEND = 0.04  # of the spacing: samples closer to one circle are a tangent
 
 
 def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angle):
-    """Mark (3) the turns sharper than CREASE_ANGLE, but not ``corner_angle``, where the
+    """Mark (CREASE) the turns sharper than CREASE_ANGLE, but not ``corner_angle``, where the
     samples on either side lie on different faces: a crease at an obtuse angle, which the fit
     would otherwise round off. Where faces meet tangentially the chain does not turn.
     ``pairs`` is a callable, as for :func:`square_steps`.
@@ -380,7 +382,7 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
     lo, hi = SIDE
     for c in hits:
         near = np.arange(c - hi, c + hi + 1) % n
-        if np.any(marks[near] != 0):
+        if np.any(marks[near] != Mark.NONE):
             continue
         before, after = np.arange(c - hi, c - lo + 1), np.arange(c + lo, c + hi + 1)
         if closed:
@@ -389,5 +391,5 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
             continue
         sides = [_crossing_surfaces(cells.rows(chain[idx]), start, surface, acc) for idx in (before, after)]
         if sides[0] and sides[1] and not sides[0] & sides[1]:
-            marks[c] = 3
+            marks[c] = Mark.CREASE
     return marks

@@ -31,13 +31,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..fitting.codes import Mark
 from .refine import _OFFSETS
 
 #: The 5 x 5 neighbourhood of a cell, for bands up to five cells wide.
 _OFFSETS5 = np.array([(dx, dy) for dy in range(-2, 3) for dx in range(-2, 3)], dtype=np.int64)
 
-#: The fit's mark for a corner kept whatever its angle (see :func:`pointslice.fitting.fit_chain`).
-CREASE = 3
 #: Fraction of the band's cells that must show two crossings for it to be a sliver.
 MIN_TWO_CROSSINGS = 0.8
 #: A closed curve is tried as a sliver where all its cells lie within this (cells) of its
@@ -384,5 +383,5 @@ def sliver_loop(chain, closed, members, cells, cell_points):
     # the four ends of the two crossings are corners whatever their angle (a fitted spline
     # rounding a turn across a sliver's width swings out of it)
     marks = np.zeros(2 * k, np.int8)
-    marks[[0, k - 1, k, 2 * k - 1]] = CREASE
+    marks[[0, k - 1, k, 2 * k - 1]] = Mark.CREASE
     return xy, np.vstack([chain, chain[::-1]]), marks

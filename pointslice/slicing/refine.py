@@ -25,6 +25,11 @@ MIN_SLOPE = 0.02  # |n_xy| of the fitted plane's unit normal: below, the trace i
 MAX_FLATNESS = 0.05  # smallest / middle eigenvalue
 MAX_SHIFT = 1.5  # cells
 
+#: Columns of a moment row (:func:`cell_moments`): the count, then the sums of x, y, z, xx,
+#: xy, xz, yy, yz, zz; MOMENTS of them. A by-surface row (:func:`_surface_moments`) has one
+#: more, ABOVE: how many of its points lie on or above the plane.
+COUNT, MOMENTS, ABOVE = 0, 10, 10
+
 
 @njit(cache=True)
 def _add_point(a, x, y, z):
@@ -44,7 +49,7 @@ def _add_point(a, x, y, z):
 @njit(cache=True)
 def _moments(inv, lx, ly, lz, m):
     # one pass instead of ten bincounts over the slab
-    acc = np.zeros((m, 10))
+    acc = np.zeros((m, MOMENTS))
     for k in range(len(inv)):
         _add_point(acc[inv[k]], lx[k], ly[k], lz[k])
     return acc
@@ -146,8 +151,8 @@ def _moved(m, dx, dy, out):
 @njit(cache=True)
 def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=None):
     k = idx.shape[0]
-    local = np.zeros((9, 10))
-    acc = np.zeros(10)
+    local = np.zeros((9, MOMENTS))
+    acc = np.zeros(MOMENTS)
     for c in range(k):
         # the neighbours' moments moved into the centre cell's frame
         for j in range(9):
@@ -156,7 +161,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
                 local[j, :] = 0.0
                 continue
             _moved(moments[i], offsets[j, 0], offsets[j, 1], local[j])
-        for t in range(10):
+        for t in range(MOMENTS):
             acc[t] = local[:, t].sum()
         sx, sy, good, _, sp = _crossing(acc)
         if whole is not None:
@@ -167,7 +172,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
             # the four 2 x 2 blocks, then the cell alone (a sliver thinner than the blocks)
             best = np.inf
             for b in range(blocks.shape[0] + 1):
-                for t in range(10):
+                for t in range(MOMENTS):
                     if b < blocks.shape[0]:
                         acc[t] = local[blocks[b, 0], t] + local[blocks[b, 1], t] + local[blocks[b, 2], t] + local[blocks[b, 3], t]
                     else:
@@ -187,8 +192,8 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
     start : (m + 1,) int64
         Cell c's pairs are ``start[c]:start[c + 1]``.
     surface : (p,) int64
-    acc : (p, 11) float64
-        The ten moments of :func:`cell_moments`, then the count of points with z >= 0.
+    acc : (p, MOMENTS + 1) float64
+        The moments of :func:`cell_moments`, then (column ABOVE) the count of points with z >= 0.
     """
     n = len(inv)
     count = np.zeros(m + 1, np.int64)
@@ -202,7 +207,7 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
         fill[inv[k]] += 1
     start = np.zeros(m + 1, np.int64)
     surface = np.empty(n, np.int64)
-    acc = np.zeros((n, 11))
+    acc = np.zeros((n, MOMENTS + 1))
     p = 0
     for c in range(m):
         lo = p
@@ -219,7 +224,7 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
                 p += 1
             _add_point(acc[q], lx[k], ly[k], lz[k])
             if lz[k] >= 0:
-                acc[q, 10] += 1.0
+                acc[q, ABOVE] += 1.0
         start[c + 1] = p
     return start, surface[:p], acc[:p]
 
@@ -232,10 +237,10 @@ def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
     # for the cells whose combined fit failed: each surface's own plane over the 3 x 3 box,
     # where exactly one surface crosses the plane there (points above and below)
     sids = np.empty(MAX_SURFACES, np.int64)
-    sums = np.zeros((MAX_SURFACES, 11))
+    sums = np.zeros((MAX_SURFACES, MOMENTS + 1))
     above = np.zeros(MAX_SURFACES, np.int64)  # bit j: the surface has points above in cell j
     below = np.zeros(MAX_SURFACES, np.int64)
-    moved = np.zeros(10)
+    moved = np.zeros(MOMENTS)
     for c in rows:
         used = 0
         sums[:, :] = 0.0
@@ -258,19 +263,19 @@ def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
                     sids[slot] = surface[p]
                     used += 1
                 _moved(acc[p], offsets[j, 0], offsets[j, 1], moved)
-                for t in range(10):
+                for t in range(MOMENTS):
                     sums[slot, t] += moved[t]
-                sums[slot, 10] += acc[p, 10]
-                if acc[p, 10] > 0:
+                sums[slot, ABOVE] += acc[p, ABOVE]
+                if acc[p, ABOVE] > 0:
                     above[slot] |= 1 << j
-                if acc[p, 10] < acc[p, 0]:
+                if acc[p, ABOVE] < acc[p, COUNT]:
                     below[slot] |= 1 << j
         found = 0
         fx = fy = 0.0
         for r in range(used):
             if above[r] == 0 or below[r] == 0:
                 continue  # all above or all below: the surface does not cross the plane here
-            sx, sy, good, _, _ = _crossing(sums[r, :10])
+            sx, sy, good, _, _ = _crossing(sums[r, :MOMENTS])
             # the surface must have points above and below within half a cell of its trace:
             # beyond the end of a trimmed face (the tip of a thread) its plane's trace runs
             # on, the face not

@@ -6,6 +6,7 @@ import weakref
 from dataclasses import dataclass
 
 from ..errors import ParameterError
+from ..tol import polyline_tolerance
 from .profiles import Profile
 from .regions import layer_rings
 
@@ -35,7 +36,7 @@ _RINGS = weakref.WeakKeyDictionary()
 
 def rings(result, layer):
     """The layer's rings sampled within eps / 20 (for the formats that have no splines)."""
-    tol = result.params.epsilon / 20
+    tol = polyline_tolerance(result.params.epsilon)
     try:
         per_layer = _RINGS.setdefault(layer, {})
     except TypeError:  # a layer that cannot be weakly referenced: no cache

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError, require
+from ..tol import polyline_tolerance
 from .atomic import atomic_write
 from .common import check_positive
 from .regions import layer_polygons
@@ -156,7 +157,7 @@ def _regions(result, plan, shift, tol):
 
     out = []
     for k, _, _ in plan:
-        region = layer_polygons(result.layers[k], result.params.epsilon / 20)
+        region = layer_polygons(result.layers[k], polyline_tolerance(result.params.epsilon))
         region = shapely.affinity.translate(region, shift[0], shift[1])
         # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
         # that one only where the fast one made rings cross

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 
+from ..tol import polyline_tolerance
 from .atomic import atomic_write
 
 FORMAT_VERSION = 1
@@ -49,7 +50,7 @@ def result_to_dict(result) -> dict:
                         "max_error": float(c.max_error),
                         "samples": int(c.n_samples),
                     }
-                    for c, role in zip(layer.contours, layer.roles or roles(layer, p.epsilon / 20))
+                    for c, role in zip(layer.contours, layer.roles or roles(layer, polyline_tolerance(p.epsilon)))
                 ],
             }
             for layer in result.layers

@@ -21,6 +21,7 @@ import numpy as np
 import shapely
 
 from ..fitting.bspline import check_points
+from ..tol import polyline_tolerance, tol
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,10 +185,7 @@ class Defect(enum.Enum):
     INVALID_REGION = "invalid-region"  # the nested regions are not a valid (Multi)Polygon
 
 
-#: a closed contour whose mean width (2 area / perimeter) is below this many eps is flat (a
-#: ring folded out and back has a mean width near 0; the sliver under a ridge that
-#: slicing/flats.py closes is a real strip, a few microns wide at 0.001 mm under the ridge)
-ZERO_WIDTH = 0.02
+ZERO_WIDTH = tol.export.zero_width
 
 
 @dataclass(frozen=True)
@@ -210,9 +208,7 @@ class Problem:
     detail: str = ""
 
 
-#: spacing of the polyline a contour is checked on, in eps (and CHECK_PER_SPAN points in
-#: each of its knot spans)
-CHECK_SPACING = 0.1
+CHECK_SPACING = tol.export.check_spacing
 
 
 def _where(geom):
@@ -250,7 +246,7 @@ def validate_layer(layer, eps):
     list of Problem
         Empty when the layer is valid.
     """
-    tol = eps / 20
+    tol = polyline_tolerance(eps)
     problems = []
     lines = []
     for i, c in enumerate(layer.contours):

@@ -29,15 +29,16 @@ from numba import njit
 from scipy.sparse.linalg import spsolve
 
 from ..model.surface import basis_rows
+from ..tol import tol
 from .codes import FitMode, Mark
 
 MAX_ROUNDS = 30
 DENSE_MAX = 300  # control points up to which the normal equations are solved dense
-SMOOTH = 4  # cells over which the chain is smoothed to measure turning
-TURN_PER_SPAN = np.pi / 8
-MAX_SAMPLES_PER_SPAN = 400
-CORNER_WINDOW = 4
-LONG_WINDOW = 16  # samples back from an acute corner whose lines place its tip
+SMOOTH = tol.fit.smooth
+TURN_PER_SPAN = tol.fit.turn_per_span
+MAX_SAMPLES_PER_SPAN = tol.fit.max_samples_per_span
+CORNER_WINDOW = tol.fit.corner_window
+LONG_WINDOW = tol.fit.long_window
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,9 +187,7 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_r
     return hits
 
 
-#: rms of a smooth bend's samples off their circle, as a fraction of the sample spacing (a
-#: crease of 40 degrees between straight sides is 0.13 off its best circle, 90 degrees 0.31)
-BEND_RESIDUAL = 0.1
+BEND_RESIDUAL = tol.fit.bend_residual
 
 
 def _on_circle(q, idx, closed, window, residual):
@@ -598,13 +597,9 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     return plain if is_simple(plain, check) else first
 
 
-#: loops of a chain's samples enclosing less than this (in hard_tolerance^2) are defects
-LOOP_AREA = 1.0
-#: a curve is checked for self-crossings on points this far apart (in hard_tolerance), and
-#: on CHECK_PER_SPAN points in every knot span however short (a loop smaller than the
-#: spacing lies in a short span)
-CHECK_SPACING = 0.5
-CHECK_PER_SPAN = 16
+LOOP_AREA = tol.fit.loop_area
+CHECK_SPACING = tol.fit.check_spacing
+CHECK_PER_SPAN = tol.fit.check_per_span
 
 
 def check_points(contour, spacing):
@@ -627,8 +622,7 @@ def check_points(contour, spacing):
     return _distinct(pts, contour.closed)
 
 
-#: points closer than this (mm) are one: a clamped closed curve ends within rounding of its start
-SAME_POINT = 1e-9
+SAME_POINT = tol.fit.same_point
 
 
 def _distinct(pts, closed):

@@ -25,29 +25,18 @@ import numpy as np
 
 from ..export.regions import layer_polygons, polyline, roles
 from ..fitting import fit_chain
+from ..tol import polyline_tolerance, tol
 from .gaps import contour_ends, true_gaps
 from .layer import Layer, _short_runs, slice_layer
 
-#: bodies whose points come this close (eps) share cells or their neighbours: sliced apart
-NEAR = 3.0
-#: a ring of the union is a body's own contour, kept as fitted, when within this (eps) of it
-SAME_RING = 0.25
-#: gaps and notches narrower than twice this (eps) where bodies touch are closed
-CLOSE = 0.5
-#: slivers thinner than twice this (eps) sticking out of the union are cut off
-OPEN = 0.1
-#: spacing of the samples a refitted ring is fitted to (eps)
-SPACING = 0.5
-#: where two bodies' outlines come within this (eps) of each other, the union's ring runs
-#: through a junction: each body's corner there is a little off (cut or rounded, as corners
-#: of a layer are), and together they leave a notch that is neither body's shape
-JUNCTION = 0.5
-#: a ring's run of samples in a junction at most this long (eps) is left out of its fit, which
-#: bridges it (a corner there is put back where the sides either side of it cross); a longer
-#: run is where two outlines run together, and is kept
-BRIDGE = 4.0
-#: mitre limit of the closing's offsets: corners down to about 11 degrees stay sharp
-MITRE_LIMIT = 10.0
+NEAR = tol.bodies.near
+SAME_RING = tol.bodies.same_ring
+CLOSE = tol.bodies.close
+OPEN = tol.bodies.open
+SPACING = tol.bodies.spacing
+JUNCTION = tol.bodies.junction
+BRIDGE = tol.bodies.bridge
+MITRE_LIMIT = tol.bodies.mitre_limit
 
 
 def body_index(model):
@@ -163,7 +152,7 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     """
     import shapely
 
-    tol = eps / 20
+    tol = polyline_tolerance(eps)
     regions = [_polygonal(layer_polygons(p, tol)) for p in parts]
     union = shapely.union_all(regions)
     # touching walls, each within the fit tolerance of the true face, leave slits and notches

@@ -21,6 +21,8 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csgraph
 
+from ..tol import tol
+
 # clockwise in (row, col) with rows growing downwards: W, NW, N, NE, E, SE, S, SW
 _DY = np.array([0, -1, -1, -1, 0, 1, 1, 1], np.int64)
 _DX = np.array([-1, -1, 0, 1, 1, 1, 0, -1], np.int64)
@@ -183,10 +185,8 @@ def longest_path(graph, nodes):
     return np.asarray(nodes)[np.array(path[::-1])]
 
 
-#: A traced border enclosing less area than this many cells per border cell is an open band.
-OPEN_AREA_PER_CELL = 1.0
-#: Curves no wider than this (cells) are always closed: too small to tell a band from a ring.
-SMALL_EXTENT = 6
+OPEN_AREA_PER_CELL = tol.boundary.open_area_per_cell
+SMALL_EXTENT = tol.boundary.small_extent
 
 
 def order_curve(cells):
@@ -220,8 +220,7 @@ def order_curve(cells):
     return cells[srt[longest_path(graph, np.arange(len(cells)))]], False
 
 
-#: a closed chain whose mean width (2 area / perimeter) is below this (cells) is flat
-FLAT_WIDTH = 0.05
+FLAT_WIDTH = tol.boundary.flat_width
 
 
 def unfold_flat(xy, chain, marks, closed):

@@ -29,17 +29,16 @@ from __future__ import annotations
 import numpy as np
 
 from ..fitting.codes import Mark
+from ..tol import tol
 from .cells import LayerCells
 from .refine import ABOVE, COUNT, MIN_POINTS, MIN_SLOPE
 
-SIDE = (2, 6)  # samples this far before and after a corner carry its sides
-MAX_RADIUS = 3.0  # cells
-MIN_RADIUS = 0.1  # cells: below, the sharp corner is as good
-MAX_RESIDUAL = 0.15  # cells, rms of the fillet's points off the circle
-#: cells: only points this close to the plane are moved onto it (the cell's plane of a
-#: curved fillet is only good near its centre)
-NEAR = 0.5
-ARC_STEP = 0.25  # cells between samples on the arc
+SIDE = tol.corners.side
+MAX_RADIUS = tol.corners.max_radius
+MIN_RADIUS = tol.corners.min_radius
+MAX_RESIDUAL = tol.corners.max_residual
+NEAR = tol.corners.near
+ARC_STEP = tol.corners.arc_step
 
 
 def _crossing_surfaces(rows, start, surface, acc):
@@ -148,7 +147,7 @@ def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
     half = 0.5 * np.arccos(np.clip(np.dot(u1, u2), -1, 1))
     bis = (u1 + u2) / np.linalg.norm(u1 + u2)
     # the circle tangent to both sides: centre on the bisector, r / sin(half) from the apex
-    r = np.linspace(MIN_RADIUS, MAX_RADIUS, 291)
+    r = np.linspace(MIN_RADIUS, MAX_RADIUS, tol.corners.fillet_radii)
     centres = x + (r / np.sin(half))[:, None] * bis
     off = np.linalg.norm(pts[None, :, :] - centres[:, None, :], axis=2) - r[:, None]
     cost = (off**2).mean(axis=1)
@@ -252,8 +251,8 @@ def splice(xy, chain, marks, runs, start=0):
     return np.array(out_xy), np.array(out_chain), np.array(out_marks, np.int8)
 
 
-STEP_OFFSET = (0.2, 1.5)  # cells between the two parallel sides of a step
-STEP_TURN = 15.0  # degrees between the chords into and out of a sample next to a step
+STEP_OFFSET = tol.corners.step_offset
+STEP_TURN = tol.corners.step_turn
 
 
 def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None, pairs=None, cell_points=None):
@@ -355,8 +354,8 @@ def _step(xy, c, n, locate=None):
     return where, between, feet
 
 
-CREASE_ANGLE = 20.0  # degrees: a turn this sharp between two faces is a crease
-CREASE_BEND = 0.04  # of the spacing: samples closer to one circle are a tangent join, bending
+CREASE_ANGLE = tol.corners.crease_angle
+CREASE_BEND = tol.corners.crease_bend
 
 
 def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angle):

@@ -32,39 +32,26 @@ from __future__ import annotations
 import numpy as np
 
 from ..fitting.codes import Mark
+from ..tol import tol
 from .refine import _OFFSETS
 
 #: The 5 x 5 neighbourhood of a cell, for bands up to five cells wide.
 _OFFSETS5 = np.array([(dx, dy) for dy in range(-2, 3) for dx in range(-2, 3)], dtype=np.int64)
 
-#: Fraction of the band's cells that must show two crossings for it to be a sliver.
-MIN_TWO_CROSSINGS = 0.8
-#: A closed curve is tried as a sliver where all its cells lie within this (cells) of its
-#: longest path, and that path is at least MIN_BAND_LENGTH cells long.
-BAND_HALF_WIDTH = 2.5
-MIN_BAND_LENGTH = 8
-MAX_AREA_PER_BORDER_CELL = 2.0
-#: Distance (cells) from the line of its neighbours at which an end crossing is askew.
-OUTLIER = 0.3
-#: Strips read first, evenly along the band, before the band is read whole.
-PROBES = 12
-#: Half-length (cells) of the strip across the band in which each cell's points are read.
-STRIP_HALF = 1.0
-#: Crossings farther than this (cells) from the band's cell centre are another curve's.
-REACH = 1.6
-#: A surface whose points in a strip span less than this across the band (cells) while they lie
-#: on both sides of the plane stands in it: a wall, crossing where it stands.
-WALL_SPREAD = 0.25
-#: Points of one surface a strip needs for a fit.
-MIN_POINTS = 4
-#: Crossings closer than this (cells) are one (two patches meeting on the same line).
-SAME_CROSSING = 0.15
-#: Spread across the band (cells) from which a surface is fitted with curvature.
-QUAD_SPREAD = 0.6
-#: How far (cells) beyond its outermost point in the strip a surface's crossing may lie.
-BEYOND = 0.25
-#: RMS residual (cells) above which a height-field fit of one surface is not trusted.
-MAX_RESIDUAL = 0.05
+MIN_TWO_CROSSINGS = tol.flats.min_two_crossings
+BAND_HALF_WIDTH = tol.flats.band_half_width
+MIN_BAND_LENGTH = tol.flats.min_band_length
+MAX_AREA_PER_BORDER_CELL = tol.flats.max_area_per_border_cell
+OUTLIER = tol.flats.outlier
+PROBES = tol.flats.probes
+STRIP_HALF = tol.flats.strip_half
+REACH = tol.flats.reach
+WALL_SPREAD = tol.flats.wall_spread
+MIN_POINTS = tol.flats.min_points
+SAME_CROSSING = tol.flats.same_crossing
+QUAD_SPREAD = tol.flats.quad_spread
+BEYOND = tol.flats.beyond
+MAX_RESIDUAL = tol.flats.max_residual
 
 
 def _frames(chain):

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.distance import pdist
 
-#: Ends no further apart than this many eps belong to faces that meet at the printer's
-#: resolution: joined without being asked.
-SAME_SURFACE = 1.0
+from ..tol import tol
+
+SAME_SURFACE = tol.gaps.same_surface
 #: Ends are two per piece: end 2 i is piece i's first sample, end 2 i + 1 its last.
 START, END = 0, 1
 
@@ -123,14 +123,9 @@ def true_gaps(curves):
     return tuple((float(x), float(y), float(w)) for (x, y), w in zip(mid, distance[first]))
 
 
-#: How far past an open curve's last sample its face is looked for (eps): the chain stops at the
-#: last BLACK cell, up to a cell or so before the face itself ends.
-END_REACH = 2.0
-#: Points this far from the curve's tangent line (eps) are off it (another stretch of the face).
-END_LATERAL = 0.5
-#: Where a face's points lie all above (or all below) the plane, those within this height
-#: (eps) still say where it ends.
-END_DZ = 0.25
+END_REACH = tol.gaps.end_reach
+END_LATERAL = tol.gaps.end_lateral
+END_DZ = tol.gaps.end_dz
 
 
 def _end_at_plane(along, dz, eps):

@@ -11,6 +11,7 @@ import numpy as np
 from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
+from ..tol import polyline_tolerance, tol
 from .boundary import enclosed_area, order_curve, unfold_flat
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
@@ -18,16 +19,11 @@ from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
-MAX_DROPPED_RUN = 8
-#: samples closer than this (cells) but far apart along the chain: the chain folds back on itself
-FOLD_RADIUS = 0.3
-#: a folded stretch enclosing less than this area per sample (cells^2) is a zero-width spike
-SPIKE_WIDTH = 0.25
-#: |dz| below this (in cells) is on the plane
-ON_PLANE = 1e-7
-#: an open curve whose ends are closer than this share of its length is a loop with a gap
-#: (the teapot's tube ends inside the body: 0.69 and more; a wall with a face missing: 0.01)
-NEARLY_CLOSED = 0.1
+MAX_DROPPED_RUN = tol.layer.max_dropped_run
+FOLD_RADIUS = tol.layer.fold_radius
+SPIKE_WIDTH = tol.layer.spike_width
+ON_PLANE = tol.layer.on_plane
+NEARLY_CLOSED = tol.layer.nearly_closed
 
 
 def _short_runs(mask, closed, longest):
@@ -345,7 +341,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
     # nesting here, in the workers, rather than serially at export
     layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes)
-    return replace(layer, roles=tuple(roles(layer, eps / 20))), dbg
+    return replace(layer, roles=tuple(roles(layer, polyline_tolerance(eps)))), dbg
 
 
 def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
@@ -418,7 +414,7 @@ def _outside_material(contours, eps):
 
     keep = np.ones(len(contours), bool)
     try:
-        region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
+        region = layer_polygons(Layer(0, 0.0, tuple(contours)), polyline_tolerance(eps)).buffer(-eps)
         for i, c in enumerate(contours):
             if not c.closed and not region.is_empty:
                 pts = c.sample(spacing=eps)

@@ -18,12 +18,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..tol import tol
 from .cells import LayerCells, _lookup
 
-MIN_POINTS = 6
-MIN_SLOPE = 0.02  # |n_xy| of the fitted plane's unit normal: below, the trace is ill-defined
-MAX_FLATNESS = 0.05  # smallest / middle eigenvalue
-MAX_SHIFT = 1.5  # cells
+MIN_POINTS = tol.refine.min_points
+MIN_SLOPE = tol.refine.min_slope
+MAX_FLATNESS = tol.refine.max_flatness
+MAX_SHIFT = tol.refine.max_shift
 
 #: Columns of a moment row (:func:`cell_moments`): the count, then the sums of x, y, z, xx,
 #: xy, xz, yy, yz, zz; MOMENTS of them. A by-surface row (:func:`_surface_moments`) has one
@@ -229,7 +230,7 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
     return start, surface[:p], acc[:p]
 
 
-MAX_SURFACES = 8  # per 3 x 3 neighbourhood; more are ignored
+MAX_SURFACES = tol.refine.max_surfaces
 
 
 @njit(cache=True)
@@ -348,9 +349,8 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     return xy, ok, spread
 
 
-#: curvature (1 / cells) above which the chain's own estimate is too rough to correct by
-MAX_BEND_CURVATURE = 1 / 1.5
-MAX_BEND = 0.25  # cells
+MAX_BEND_CURVATURE = tol.refine.max_bend_curvature
+MAX_BEND = tol.refine.max_bend
 
 
 def bend(xy, spread, closed, k=2):
@@ -395,12 +395,9 @@ def bend(xy, spread, closed, k=2):
     return xy - np.where(use, step, 0.0)[:, None] * normal
 
 
-#: cells, rms of the points off the fitted height field
-MAX_HEIGHT_RESIDUAL = 0.03
-MIN_GRADIENT = 1e-3  # cells per cell: flatter, and the zero set is not a curve
-#: cells: the crossing must lie in the sample's own cell, give or take this (the cell is BLACK
-#: because the surface crosses there)
-CELL_MARGIN = 0.1
+MAX_HEIGHT_RESIDUAL = tol.refine.max_height_residual
+MIN_GRADIENT = tol.refine.min_gradient
+CELL_MARGIN = tol.refine.cell_margin
 
 
 def height_crossing(pts, dz):

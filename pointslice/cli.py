@@ -13,6 +13,7 @@ import numpy as np
 
 from .errors import ParameterError, PointsliceError
 from .model import UNITS
+from .params import Refine, SliceParams
 
 EXIT_BAD_INPUT = 2
 UNIT_NAMES = list(UNITS)
@@ -419,15 +420,20 @@ def cmd_batch(args):
     return run_from_args(args)
 
 
+#: The slicing defaults the options show and fall back to: those of :class:`SliceParams`.
+DEFAULTS = SliceParams()
+REFINE_CHOICES = [r.value for r in Refine]
+
+
 def _slicing_options(p):
     """The model and slicing options that ``accuracy`` and ``figures`` share."""
     p.add_argument("model", nargs="?", default="teapot")
-    p.add_argument("--layer-height", type=_positive("--layer-height"), default=0.1)
-    p.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05)
-    p.add_argument("--refine", default="plane", choices=["plane", "none"])
+    p.add_argument("--layer-height", type=_positive("--layer-height"), default=DEFAULTS.layer_height)
+    p.add_argument("--epsilon", type=_positive("--epsilon"), default=DEFAULTS.epsilon)
+    p.add_argument("--refine", default=DEFAULTS.refine.value, choices=REFINE_CHOICES)
     p.add_argument("--scale", type=_positive("--scale"), default=1.0)
     p.add_argument("--units", choices=UNIT_NAMES)
-    p.add_argument("--jobs", type=int, default=0)
+    p.add_argument("--jobs", type=int, default=DEFAULTS.jobs)
 
 
 def build_parser():
@@ -444,18 +450,18 @@ def build_parser():
                    help="lambda, mm (default: the profile's, 0.1 for generic-fdm)")
     s.add_argument("--epsilon", type=_epsilon, default=None,
                    help="eps, the printer's addressability, mm (default: the profile's, 0.05); 'auto' for a point cloud")
-    s.add_argument("--density", type=_positive("--density"), default=0.7,
-                   help="sample spacing as a fraction of eps, below 1 (default 0.7)")
-    s.add_argument("--refine", default="plane", choices=["plane", "none"],
+    s.add_argument("--density", type=_positive("--density"), default=DEFAULTS.density,
+                   help=f"sample spacing as a fraction of eps, below 1 (default {DEFAULTS.density:g})")
+    s.add_argument("--refine", default=DEFAULTS.refine.value, choices=REFINE_CHOICES,
                    help="boundary samples: plane crossing from the points (default) or cell centres (the paper)")
     s.add_argument("--fit-tolerance", type=_positive("--fit-tolerance"), default=None,
                    help="max fit error, mm (default eps/5, or eps with --refine none)")
-    s.add_argument("--degree", type=int, default=3, help="degree of the fitted curves (default 3)")
-    s.add_argument("--corner-angle", type=_number("--corner-angle", 0.0, 180.0, low_open=False), default=40.0,
-                   help="keep turns sharper than this many degrees as corners (default 40, 0: off)")
-    s.add_argument("--close-gaps", type=_number("--close-gaps", 0.0, low_open=False), default=0.0, metavar="W",
+    s.add_argument("--degree", type=int, default=DEFAULTS.degree, help=f"degree of the fitted curves (default {DEFAULTS.degree})")
+    s.add_argument("--corner-angle", type=_number("--corner-angle", 0.0, 180.0, low_open=False), default=DEFAULTS.corner_angle,
+                   help=f"keep turns sharper than this many degrees as corners (default {DEFAULTS.corner_angle:g}, 0: off)")
+    s.add_argument("--close-gaps", type=_number("--close-gaps", 0.0, low_open=False), default=DEFAULTS.close_gaps, metavar="W",
                    help="close open curves whose ends are at most W mm apart, and say which layers")
-    s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
+    s.add_argument("--jobs", type=int, default=DEFAULTS.jobs, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")
     s.add_argument("--units", choices=UNIT_NAMES,
@@ -473,7 +479,7 @@ def build_parser():
     s.set_defaults(func=cmd_slice)
     i = sub.add_parser("info", help="what a model holds: faces, trims, units, size, points needed")
     i.add_argument("model", nargs="?", default="teapot")
-    i.add_argument("--epsilon", type=_positive("--epsilon"), default=0.05, help="eps for the point estimate")
+    i.add_argument("--epsilon", type=_positive("--epsilon"), default=DEFAULTS.epsilon, help="eps for the point estimate")
     i.add_argument("--scale", type=_positive("--scale"), default=1.0)
     i.add_argument("--units", choices=UNIT_NAMES)
     i.set_defaults(func=cmd_info)

@@ -198,8 +198,3 @@ def outline_loops(exact_lines, step=0.0005, exterior_only=False):
             loops.append(np.asarray(shapely.segmentize(ring, step).coords))
     return loops
 
-
-def exact_outline(exact_lines, step=0.0005, exterior_only=False):
-    """(k, 2) points on the outline of the union (:func:`outline_loops`, all loops at once)."""
-    loops = outline_loops(exact_lines, step, exterior_only)
-    return np.vstack(loops) if loops else np.zeros((0, 2))

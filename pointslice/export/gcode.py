@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError, require
+from ..errors import ParameterError
 from ..tol import polyline_tolerance
 from .atomic import atomic_write
 from .common import check_positive
@@ -207,7 +207,6 @@ def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
 
 def gcode_lines(result, prof, center_on_bed=True):
     """The G-code of a sliced model, as a list of lines, and the number of moves."""
-    require("shapely", "export")
     w = prof.extrusion_width
     shift = placement(result.bbox, prof, center_on_bed)
     plan = print_layers(result, prof.first_layer_height)

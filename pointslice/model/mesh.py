@@ -19,10 +19,6 @@ from numba import njit
 from ..errors import MissingExtraError, ModelError, require
 from .model import Model
 
-MESH_EXTS = (".stl", ".obj", ".ply", ".3mf", ".off", ".glb", ".gltf")
-CLOUD_EXTS = (".xyz", ".csv", ".txt", ".pts", ".pcd", ".vtk", ".las", ".laz")
-
-
 #: Bytes of memory per byte of a mesh file while trimesh reads it and the triangles are kept.
 MESH_MEMORY_FACTOR = 8
 #: Bytes of memory per point of a cloud while it is read, sorted and its spacing measured.

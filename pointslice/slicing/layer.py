@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -215,7 +215,6 @@ class StageTimes:
     curves: float = 0.0
     boundary: float = 0.0
     fit: float = 0.0
-    extra: dict = field(default_factory=dict)
 
     def add(self, other: StageTimes):
         for k in ("sampling", "layers", "curves", "boundary", "fit"):

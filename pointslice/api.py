@@ -93,7 +93,7 @@ def available_memory():
         return None
 
 
-def _chunks(plan: SamplingPlan, z, eps, budget):
+def layer_chunks(plan: SamplingPlan, z, eps, budget):
     """Consecutive layer ranges whose slabs hold about ``budget`` points each."""
     edges = np.r_[z - eps, z[-1] + eps]
     per_layer = plan.points_in_z(edges)
@@ -211,22 +211,13 @@ def _run_chunk(span):
 
 def _warm_up():
     """Compile (or load from cache) the numba kernels, and import what the workers use, before
-    they fork (or each worker would do it again)."""
-    import shapely  # noqa: F401  (contour nesting)
+    they fork (or each worker would do it again): each module warms up its own."""
+    from .fitting import bspline
+    from .slicing import boundary, cells, refine
 
-    from .fitting import fit_chain
-    from .slicing.boundary import trace_outer
-    from .slicing.cells import separate
-    from .slicing.refine import _moments, _refine_kernel
-
-    trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
-    _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, 10)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
-                   np.zeros((0, 2)), np.zeros(0, bool))
-    _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
+    for module in (boundary, refine, cells, bspline):
+        module.warm_up()
     _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
-    separate(np.array([0, 1], np.int64), 4)
-    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
-    fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)
 
 
 def cloud_epsilon(points):
@@ -408,7 +399,7 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
         params = SliceParams(layer_height=layer_height, epsilon=epsilon, **options)
     model, params, plan, bbox, z, warnings = prepare(model, params, scale, center, units)
     grid = Grid.around(bbox, params.epsilon)
-    spans, _ = _chunks(plan, z, params.epsilon, params.chunk_points)
+    spans, _ = layer_chunks(plan, z, params.epsilon, params.chunk_points)
     _warm_up()
     times = StageTimes()
     results = {}

@@ -1,6 +1,6 @@
 """One large part split by z-range into slab tasks (on Dask workers or local processes).
 
-The slabs follow the single run's own chunks (:func:`pointslice.api._chunks`: consecutive layer
+The slabs follow the single run's own chunks (:func:`pointslice.api.layer_chunks`: consecutive layer
 ranges of about ``chunk_points`` points), and each slab task runs exactly the chunks the
 single run would, with the same arithmetic (one BLAS thread), so the merged ``layers.json`` is
 the single run's, byte for byte. The model and parameters travel as a path (or a built-in's
@@ -60,12 +60,12 @@ def plan_slabs(job: SlabJob, n_slabs: int):
     meta : dict
         ``source``, ``scale``, ``translate`` and ``bbox`` of the placed model (for layers.json).
     """
-    from ..api import _chunks
+    from ..api import layer_chunks
 
     if int(n_slabs) < 1:
         raise ParameterError(f"slabs must be 1 or more, got {n_slabs}")
     model, params, plan, bbox, z, _ = job.prepare()
-    spans, per_layer = _chunks(plan, z, params.epsilon, params.chunk_points)
+    spans, per_layer = layer_chunks(plan, z, params.epsilon, params.chunk_points)
     weights = np.array([np.sum(per_layer[a:b]) for a, b in spans], float)
     cum = np.cumsum(weights)
     # cut after the chunk at which each share of the points is reached

@@ -183,13 +183,13 @@ def paper_statistics(result, spacing=None) -> PaperStatistics:
 def candidate_region(layer, tolerance=1e-4):
     """The layer's regions (shapely), closed contours nested even-odd, made valid."""
     from ..export.regions import layer_polygons
-    from .reference import _polygonal
+    from .reference import polygons_of
 
     if not any(c.closed for c in layer.contours):
         import shapely
 
         return shapely.GeometryCollection()
-    return _polygonal(layer_polygons(layer, tolerance))
+    return polygons_of(layer_polygons(layer, tolerance))
 
 
 def check_layer(layer, reference, step) -> LayerCheck:

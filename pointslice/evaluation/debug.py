@@ -13,7 +13,7 @@ from ..slicing.layer import Layer, LayerDebug
 _COLOURS = {RED: (0.85, 0.15, 0.15), BLUE: (0.15, 0.3, 0.85), BLACK: (0.0, 0.0, 0.0)}
 
 
-def _cell_image(dbg: LayerDebug, values, pad=2):
+def cell_image(dbg: LayerDebug, values, pad=2):
     """An RGB image over the layer's cell bounding box; ``values`` maps key -> rgb."""
     xy = dbg.cells.xy(dbg.cells.keys)
     lo = xy.min(axis=0) - pad
@@ -61,7 +61,7 @@ def write_layer_figures(layer: Layer, dbg: LayerDebug, outdir, prefix=None):
     red = cells.keys[cells.colour == RED]
     blue = cells.keys[cells.colour == BLUE]
     black = cells.keys[cells.colour == BLACK]
-    img, ext = _cell_image(dbg, [(red, _COLOURS[RED]), (blue, _COLOURS[BLUE]), (black, (0.5, 0.5, 0.5)), (first, (0, 0, 0))])
+    img, ext = cell_image(dbg, [(red, _COLOURS[RED]), (blue, _COLOURS[BLUE]), (black, (0.5, 0.5, 0.5)), (first, (0, 0, 0))])
     fig, ax = axes("RED / BLUE cells, BLACK (black: points above and below, grey: transitions)")
     ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
     save(fig, "1_cells")
@@ -70,7 +70,7 @@ def write_layer_figures(layer: Layer, dbg: LayerDebug, outdir, prefix=None):
     cmap = plt.get_cmap("tab10")
     vals = [(dbg.cells.black_keys[dbg.labels == k], cmap(k % 10)[:3]) for k in range(int(dbg.labels.max(initial=-1)) + 1)]
     if vals:
-        img, ext = _cell_image(dbg, vals)
+        img, ext = cell_image(dbg, vals)
         fig, ax = axes(f"{len(vals)} separated curve(s)")
         ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
         save(fig, "2_curves")
@@ -78,13 +78,13 @@ def write_layer_figures(layer: Layer, dbg: LayerDebug, outdir, prefix=None):
         # Fig. 8: boundary cells kept (black) and removed (red)
         kept = np.concatenate([c[:, 1] * cells.width + c[:, 0] for c in dbg.chains]) if dbg.chains else np.zeros(0, int)
         removed = np.setdiff1d(black, kept)
-        img, ext = _cell_image(dbg, [(removed, (0.9, 0.3, 0.3)), (kept, (0, 0, 0))])
+        img, ext = cell_image(dbg, [(removed, (0.9, 0.3, 0.3)), (kept, (0, 0, 0))])
         fig, ax = axes("boundary cells kept (black) and removed (red)")
         ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
         save(fig, "3_boundary")
 
         # Fig. 9: fitted curves over the cells
-        img, ext = _cell_image(dbg, [(black, (0.75, 0.75, 0.75)), (kept, (0.4, 0.4, 0.4))])
+        img, ext = cell_image(dbg, [(black, (0.75, 0.75, 0.75)), (kept, (0.4, 0.4, 0.4))])
         fig, ax = axes("fitted B-spline curves over the boundary cells")
         ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
         for k, (c, s) in enumerate(zip(layer.contours, dbg.samples)):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..slicing.cells import BLACK, BLUE, RED
-from .debug import _cell_image, write_layer_figures
+from .debug import cell_image, write_layer_figures
 
 WINDOW = 40  # cells shown in the steps figure
 
@@ -58,7 +58,7 @@ def steps_figure(layer, dbg, path):
         if layers is None:
             layers = [(dbg.cells.black_keys[dbg.labels == k], cmap(k % 10)[:3]) for k in range(int(dbg.labels.max(initial=-1)) + 1)]
         if layers:
-            img, ext = _cell_image(dbg, layers)
+            img, ext = cell_image(dbg, layers)
             ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
     ax = axes.ravel()[-1]
     for k, c in enumerate(layer.contours):

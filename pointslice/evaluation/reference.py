@@ -619,7 +619,7 @@ def build_reference(z, pieces, join, accept=None, reach=np.inf):
         else:
             signs, flip = loop_signs(mine)
         regions.append(_winding_region([c.points for c in mine], signs))
-    region = _polygonal(shapely.union_all(regions)) if regions else shapely.GeometryCollection()
+    region = polygons_of(shapely.union_all(regions)) if regions else shapely.GeometryCollection()
     opened = [c for c in chains if not c.closed]
     region = _tube_ends(region, opened, flip)
     outline = region_rings(region)
@@ -634,7 +634,7 @@ def build_reference(z, pieces, join, accept=None, reach=np.inf):
     return Reference(float(z), region, outline, len(closed), len(opened), max_gap, solid_open)
 
 
-def _polygonal(geom):
+def polygons_of(geom):
     """The polygons of a geometry, made valid (lines and points left by make_valid dropped)."""
     import shapely
 
@@ -663,8 +663,8 @@ def _tube_ends(region, opened, flip):
             continue
         loop = np.vstack([c.points, c.points[:1]])
         if flip * np.sign(c.vote) * np.sign(_signed_area(loop)) > 0:
-            add.append(_polygonal(shapely.Polygon(loop)))
-    return _polygonal(shapely.union_all([region, *add])) if add else region
+            add.append(polygons_of(shapely.Polygon(loop)))
+    return polygons_of(shapely.union_all([region, *add])) if add else region
 
 
 def region_rings(region):

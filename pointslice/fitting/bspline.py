@@ -823,3 +823,9 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
             c = np.vstack([c, c[:1]])
         return Contour(closed, degree, t, c, worst, n_in)
     return _polyline(q[:-1] if mode == FitMode.LOOP else q, closed, n_in)
+
+
+def warm_up():
+    """Compile (or load from numba's cache) the fit's kernels by fitting a small circle."""
+    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)

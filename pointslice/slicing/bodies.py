@@ -27,7 +27,7 @@ from ..export.regions import layer_polygons, polyline, roles
 from ..fitting import fit_chain
 from ..tol import polyline_tolerance, tol
 from .gaps import contour_ends, true_gaps
-from .layer import Layer, _short_runs, slice_layer
+from .layer import Layer, short_runs, slice_layer
 
 NEAR = tol.bodies.near
 SAME_RING = tol.bodies.same_ring
@@ -246,7 +246,7 @@ def _refit(xy, junction, eps, tolerance, degree, corner_angle):
         np.linalg.norm(d_in, axis=1) * np.linalg.norm(d_out, axis=1), 1e-300)
     samples = _resample(xy, cos < np.cos(np.radians(corner_angle or 180.0)), SPACING * eps)
     inside = shapely.contains_xy(junction, samples[:, 0], samples[:, 1])
-    drop = _short_runs(inside, True, int(BRIDGE / SPACING))
+    drop = short_runs(inside, True, int(BRIDGE / SPACING))
     if (~drop).sum() >= 8:
         samples = samples[~drop]
     return fit_chain(samples, True, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle)

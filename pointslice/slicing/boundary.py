@@ -262,3 +262,8 @@ def unfold_flat(xy, chain, marks, closed):
     _, first = np.unique(np.round(xy[walk], 9), axis=0, return_index=True)
     idx = walk[np.sort(first)]
     return xy[idx], chain[idx], None if marks is None else marks[idx], False
+
+
+def warm_up():
+    """Compile (or load from numba's cache) this module's kernels on a tiny input."""
+    trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))

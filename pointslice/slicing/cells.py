@@ -23,7 +23,7 @@ from numba import njit
 GRAY, RED, BLUE, BLACK = 0, 1, 2, 3
 
 
-def _lookup(sorted_keys, query):
+def lookup(sorted_keys, query):
     """Index of each query key in ``sorted_keys``, or -1 where absent."""
     pos = np.searchsorted(sorted_keys, query)
     pos = np.minimum(pos, len(sorted_keys) - 1)
@@ -66,7 +66,7 @@ class LayerCells:
     def rows(self, cxy):
         """Index into ``keys`` of each cell (ix, iy) of ``cxy`` ((k, 2) int), -1 where empty."""
         cxy = np.asarray(cxy)
-        return _lookup(self.keys, (cxy[:, 1] * self.width + cxy[:, 0]).astype(np.int64))
+        return lookup(self.keys, (cxy[:, 1] * self.width + cxy[:, 0]).astype(np.int64))
 
 
 def classify(ix, iy, above, width) -> LayerCells:
@@ -90,7 +90,7 @@ def classify(ix, iy, above, width) -> LayerCells:
     # (both directions read the colours before any transition was marked)
     marked = colour.copy()
     for step in (1, width):
-        nb = _lookup(uk, uk + step)
+        nb = lookup(uk, uk + step)
         ok = nb >= 0
         a = np.nonzero(ok)[0]
         b = nb[ok]
@@ -110,7 +110,7 @@ def neighbour_graph(keys, width):
     """
     rows, cols = [], []
     for step in (1, width - 1, width, width + 1):
-        nb = _lookup(keys, keys + step)
+        nb = lookup(keys, keys + step)
         ok = nb >= 0
         rows.append(np.nonzero(ok)[0])
         cols.append(nb[ok])
@@ -169,3 +169,8 @@ def separate(black_keys, width):
         Component of each cell, 0 .. count - 1, numbered in order of each one's first cell.
     """
     return _label8(np.ascontiguousarray(black_keys, np.int64), int(width))
+
+
+def warm_up():
+    """Compile (or load from numba's cache) this module's kernels on a tiny input."""
+    separate(np.array([0, 1], np.int64), 4)

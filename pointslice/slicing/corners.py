@@ -188,7 +188,7 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
         Indices of the chain's corners.
     cells : LayerCells
     pairs : tuple
-        :func:`pointslice.slicing.refine._surface_moments` of the layer.
+        :func:`pointslice.slicing.refine.surface_moments` of the layer.
     cell_points : callable
         ``cell_points(rows)``: the points of those cells (indices into ``cells.keys``) as
         ((k, 2) float64 grid positions, (k,) float64 heights over the plane in cells,

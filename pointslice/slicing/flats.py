@@ -33,7 +33,7 @@ import numpy as np
 
 from ..fitting.codes import Mark
 from ..tol import tol
-from .refine import _OFFSETS
+from .refine import OFFSETS
 
 #: The 5 x 5 neighbourhood of a cell, for bands up to five cells wide.
 _OFFSETS5 = np.array([(dx, dy) for dy in range(-2, 3) for dx in range(-2, 3)], dtype=np.int64)
@@ -318,7 +318,7 @@ def sliver_loop(chain, closed, members, cells, cell_points):
         offsets, reach = _OFFSETS5, REACH + 1.0
     else:
         centres = chain + 0.5
-        offsets, reach = _OFFSETS, REACH
+        offsets, reach = OFFSETS, REACH
     t, n = _frames(centres)
     two = np.full((k, 2), np.nan)
     side = np.zeros(k, np.int8)

@@ -17,7 +17,7 @@ from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
-from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
+from .refine import OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
 
 MAX_DROPPED_RUN = tol.layer.max_dropped_run
 FOLD_RADIUS = tol.layer.fold_radius
@@ -26,7 +26,7 @@ ON_PLANE = tol.layer.on_plane
 NEARLY_CLOSED = tol.layer.nearly_closed
 
 
-def _short_runs(mask, closed, longest):
+def short_runs(mask, closed, longest):
     """Elements of ``mask`` in runs of at most ``longest`` consecutive True values."""
     n = len(mask)
     if not mask.any() or mask.all():
@@ -285,7 +285,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         if surface_ids is not None:
             f = np.ascontiguousarray
             # computed once, and only if some chain needs it
-            by_surface = functools.cache(lambda: _surface_moments(
+            by_surface = functools.cache(lambda: surface_moments(
                 f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx), f(ly), f(dz), len(cells.keys)))
     pieces, chains, samples, closeds = [], [], [], []
     tb = 0.0
@@ -314,7 +314,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             # where the plane fit failed at a crease the cell centre is half a cell off: drop
             # it when it is one of a few between refined neighbours (a long run of failures,
             # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
-            drop = _short_runs(~ok, closed, MAX_DROPPED_RUN)
+            drop = short_runs(~ok, closed, MAX_DROPPED_RUN)
             if drop.any() and (~drop).sum() >= 8:
                 xy, chain = _bridge(xy, chain, drop, closed, cells)
             if by_surface is not None and corner_angle:
@@ -347,7 +347,7 @@ def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
     """Samples the plane fits left at their cell centres, placed by :func:`height_crossing`
     where the surface is a height field over the cell's 3 x 3 box (in place)."""
     for k in np.nonzero(~ok)[0]:
-        g, h, _ = cell_points(cells.rows(chain[k] + _OFFSETS))
+        g, h, _ = cell_points(cells.rows(chain[k] + OFFSETS))
         centre = chain[k] + 0.5
         shift = height_crossing(g - centre, h)
         if shift is not None:

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from ..tol import tol
-from .cells import LayerCells, _lookup
+from .cells import LayerCells, lookup
 
 MIN_POINTS = tol.refine.min_points
 MIN_SLOPE = tol.refine.min_slope
@@ -27,7 +27,7 @@ MAX_FLATNESS = tol.refine.max_flatness
 MAX_SHIFT = tol.refine.max_shift
 
 #: Columns of a moment row (:func:`cell_moments`): the count, then the sums of x, y, z, xx,
-#: xy, xz, yy, yz, zz; MOMENTS of them. A by-surface row (:func:`_surface_moments`) has one
+#: xy, xz, yy, yz, zz; MOMENTS of them. A by-surface row (:func:`surface_moments`) has one
 #: more, ABOVE: how many of its points lie on or above the plane.
 COUNT, MOMENTS, ABOVE = 0, 10, 10
 
@@ -62,7 +62,7 @@ def cell_moments(cells: LayerCells, lx, ly, lz):
     return _moments(f(cells.point_cell, np.int64), f(lx, float), f(ly, float), f(lz, float), len(cells.keys))
 
 
-_OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
+OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
 
 
 # the four 2 x 2 blocks of the 3 x 3 neighbourhood that contain the centre cell (index 4)
@@ -185,7 +185,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
 
 
 @njit(cache=True)
-def _surface_moments(inv, sid, lx, ly, lz, m):
+def surface_moments(inv, sid, lx, ly, lz, m):
     """Moment sums per (cell, surface) pair, and how many of each pair's points lie above.
 
     Returns
@@ -317,7 +317,7 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     moments : (m, 10) float64
         From :func:`cell_moments`.
     by_surface : callable, optional
-        Returns :func:`_surface_moments` of the layer (called at most when needed).
+        Returns :func:`surface_moments` of the layer (called at most when needed).
 
     Returns
     -------
@@ -330,13 +330,13 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         sample's offset from their mean (cells^2; NaN elsewhere): see :func:`bend`.
     """
     w = cells.width
-    nb = chain_keys[:, None] + _OFFSETS[:, 1] * w + _OFFSETS[:, 0]  # (k, 9)
-    idx = _lookup(cells.keys, nb.ravel()).reshape(nb.shape)
+    nb = chain_keys[:, None] + OFFSETS[:, 1] * w + OFFSETS[:, 0]  # (k, 9)
+    idx = lookup(cells.keys, nb.ravel()).reshape(nb.shape)
     shift = np.zeros((len(chain_keys), 2))
     ok = np.zeros(len(chain_keys), bool)
     whole = np.zeros(len(chain_keys), bool)
     spread = np.full(len(chain_keys), np.nan)
-    offsets = _OFFSETS.astype(np.float64)
+    offsets = OFFSETS.astype(np.float64)
     _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole, spread)
     if by_surface is not None and not whole.all():
         rows = np.nonzero(~whole)[0]
@@ -444,3 +444,10 @@ def height_crossing(pts, dz):
     if abs(f) > 1e-6 or np.abs(p).max() > 0.5 + CELL_MARGIN:
         return None
     return p
+
+
+def warm_up():
+    """Compile (or load from numba's cache) this module's kernels on empty input."""
+    _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
+                   np.zeros((0, 2)), np.zeros(0, bool))
+    _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)

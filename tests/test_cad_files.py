@@ -97,7 +97,7 @@ def test_face_past_its_period_converts_whole(shared_model):
     from OCP.GProp import GProp_GProps
 
     from pointslice.model.occ import _faces, read_shape, shape_to_surfaces
-    from pointslice.sampling.density import trim_region
+    from pointslice.model.trims import trim_region
 
     shape = read_shape(shared_model("occ_bottle.brep"))
     surfaces, notes = shape_to_surfaces(shape)

@@ -15,8 +15,8 @@ shapely = pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 from pointslice.errors import ModelError  # noqa: E402
 from pointslice.model import Model, occ  # noqa: E402
 from pointslice.model.occ_faces import FaceRoute, face_area, face_warnings  # noqa: E402
+from pointslice.model.trims import trim_region  # noqa: E402
 from pointslice.sampling import plan_sampling, sample  # noqa: E402
-from pointslice.sampling.density import trim_region  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 

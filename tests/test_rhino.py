@@ -28,7 +28,7 @@ from pointslice.model.rhino import (
     signed_area,
     surface_topology,
 )
-from pointslice.sampling.density import trim_region
+from pointslice.model.trims import trim_region
 
 r = pytest.importorskip("rhino3dm", reason="needs the rhino extra: pip install 'pointslice[rhino]'")
 

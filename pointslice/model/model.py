@@ -8,6 +8,7 @@ import numpy as np
 
 from ..errors import ModelError
 from .surface import Surface
+from .trims import trim_region
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,8 +102,6 @@ class Model:
             if s.trims:
                 # only the trimmed part counts: grid points inside the loops, and the loops
                 import shapely
-
-                from ..sampling.density import trim_region
 
                 uu, vv = np.meshgrid(u, v, indexing="ij")
                 inside = shapely.contains_xy(trim_region(s), uu.ravel(), vv.ravel())

@@ -116,7 +116,7 @@ def trimmed_area(surf: Surface, cells=AREA_CELLS):
     """
     import shapely
 
-    from ..sampling.density import trim_region
+    from .trims import trim_region
 
     (u0, u1), (v0, v1) = surf.domain
     domain = shapely.box(u0, v0, u1, v1)

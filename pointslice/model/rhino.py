@@ -602,7 +602,7 @@ def mesh_problem(face, surf: Surface, loops):
     import rhino3dm as r
     import shapely
 
-    from ..sampling.density import trim_region
+    from .trims import trim_region
 
     try:
         mesh = face.GetMesh(r.MeshType.Any)

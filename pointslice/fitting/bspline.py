@@ -28,7 +28,7 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.sparse.linalg import spsolve
 
-from ..model.surface import basis_rows
+from ..basis import basis_rows
 from ..tol import tol
 from .codes import FitMode, Mark
 

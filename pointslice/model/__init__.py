@@ -6,10 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..basis import basis_matrix
 from ..errors import ModelError, ParameterError
 from .builtin import BUILTINS, cylinder, read_bpt, read_bpt_file, revolve, sphere, teapot, torus
 from .model import Model
-from .surface import Surface, basis_matrix
+from .surface import Surface
 
 
 def _read_bpt_file(path: Path) -> Model:

@@ -18,54 +18,8 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from ..basis import basis_matrix, basis_rows
 from ..errors import ModelError
-
-
-@njit(cache=True)
-def basis_rows(u, t, k, span=None):
-    """Nonzero B-spline basis values at each parameter (Cox-de Boor, The NURBS Book A2.2).
-
-    Parameters
-    ----------
-    u : (m,) float64
-    t : float64 array
-        Knots.
-    k : int
-        Degree.
-    span : (m,) int64, optional
-        The knot span (t[s] <= u < t[s + 1]) whose polynomial piece to evaluate; by default
-        the one containing u, with u outside the knots on the first or last span (as scipy's
-        ``design_matrix``). Forcing it evaluates a span's piece at its own end knot.
-
-    Returns
-    -------
-    vals : (m, k + 1) float64
-    first : (m,) int64
-        Index of each row's first basis function.
-    """
-    m, nt = len(u), len(t)
-    vals = np.empty((m, k + 1))
-    first = np.empty(m, np.int64)
-    left = np.empty(k + 1)
-    right = np.empty(k + 1)
-    for r in range(m):
-        x = u[r]
-        if span is None:
-            s = min(max(np.searchsorted(t, x, side="right") - 1, k), nt - k - 2)
-        else:
-            s = span[r]
-        vals[r, 0] = 1.0
-        for j in range(1, k + 1):
-            left[j] = x - t[s + 1 - j]
-            right[j] = t[s + j] - x
-            saved = 0.0
-            for i in range(j):
-                temp = vals[r, i] / (right[i + 1] + left[j - i])
-                vals[r, i] = saved + right[i + 1] * temp
-                saved = left[j - i] * temp
-            vals[r, j] = saved
-        first[r] = s - k
-    return vals, first
 
 
 @njit(cache=True)
@@ -79,43 +33,6 @@ def _tensor_points(vu, fu, vv, fv, pw):
                 for c in range(pw.shape[2]):
                     out[r, c] += w * pw[fu[r] + i, fv[r] + j, c]
     return out
-
-
-def basis_matrix(x, knots, degree, deriv=0):
-    """Sparse B-spline basis values (or first derivatives) at parameters ``x``.
-
-    Parameters
-    ----------
-    x : (m,) float64
-        Parameters, clipped into the base interval.
-    knots : (n + degree + 1,) float64
-        Clamped knot vector.
-    degree : int
-    deriv : {0, 1}
-
-    Returns
-    -------
-    (m, n) scipy.sparse.csr_array
-    """
-    from scipy.interpolate import BSpline  # 0.2 s to import: only where it is used
-
-    t = np.asarray(knots, dtype=np.float64)
-    x = np.clip(np.asarray(x, dtype=np.float64), t[degree], t[-degree - 1])
-    if deriv == 0:
-        return BSpline.design_matrix(x, t, degree)
-    # N'_{i,p} = p/(t_{i+p}-t_i) N_{i,p-1} - p/(t_{i+p+1}-t_{i+1}) N_{i+1,p-1}: the basis of
-    # the hodograph on t[1:-1] times a difference matrix.
-    n = len(t) - degree - 1
-    if degree == 0:
-        return sp.csr_array((len(x), n))
-    low = BSpline.design_matrix(x, t[1:-1], degree - 1)
-    span = t[degree + 1 : n + degree] - t[1:n]
-    scale = np.divide(degree, span, out=np.zeros_like(span), where=span > 0)
-    rows = np.repeat(np.arange(n - 1), 2)
-    cols = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1).ravel()
-    vals = np.stack([-scale, scale], axis=1).ravel()
-    diff = sp.csr_array((vals, (rows, cols)), shape=(n - 1, n))
-    return (low @ diff).tocsr()
 
 
 def _rowwise_kron(a, b):

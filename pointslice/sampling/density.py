@@ -25,8 +25,8 @@ from math import comb
 
 import numpy as np
 
+from ..basis import basis_rows
 from ..model import Model, Surface
-from ..model.surface import basis_rows
 from ..model.trims import trim_region
 
 #: Target count of grid nodes along each direction of a sub-patch.

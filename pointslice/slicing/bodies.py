@@ -23,11 +23,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..export.regions import layer_polygons, polyline, roles
 from ..fitting import fit_chain
 from ..tol import polyline_tolerance, tol
 from .gaps import contour_ends, true_gaps
 from .layer import Layer, short_runs, slice_layer
+from .nesting import layer_polygons, polyline, roles
 
 NEAR = tol.bodies.near
 SAME_RING = tol.bodies.same_ring

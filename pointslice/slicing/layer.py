@@ -8,7 +8,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
 from ..tol import polyline_tolerance, tol
@@ -17,6 +16,7 @@ from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
+from .nesting import layer_polygons, roles
 from .refine import OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
 
 MAX_DROPPED_RUN = tol.layer.max_dropped_run

@@ -59,6 +59,9 @@ class SliceResult:
         Layer index -> LayerDebug, for the layers asked for.
     warnings : tuple of str
         What the user should know: faces skipped, a cloud too sparse for eps, ...
+    layer_plan : LayerPlan or None
+        Each layer's plane and slab (:mod:`pointslice.slicing.adaptive`); None: uniform
+        layers of ``params.layer_height``, each plane in the middle of its slab.
     """
 
     params: SliceParams
@@ -69,6 +72,7 @@ class SliceResult:
     times: dict
     debug: dict
     warnings: tuple = ()
+    layer_plan: object = None
 
 
 def plane_heights(zmin, zmax, layer_height):
@@ -128,6 +132,31 @@ def _init(model, plan, params, grid, z, single_thread=False, parent_pid=None):
 
 
 @njit(cache=True)
+def _slab_kernel_sorted(z, lo, hi, zmin, zmax):
+    # as _slab_kernel, for planes at any increasing heights: a point's slabs are the run of
+    # planes j with lo[j] <= z < hi[j], found by bisection
+    k = len(lo)
+    counts = np.zeros(k + 1, np.int64)
+    n_in = 0
+    first = np.searchsorted(hi, z, side="right")
+    last = np.searchsorted(lo, z, side="right")
+    for p in range(len(z)):
+        zp = z[p]
+        if zp >= zmin and zp <= zmax:
+            n_in += 1
+        for j in range(first[p], last[p]):
+            counts[j + 1] += 1
+    starts = np.cumsum(counts)
+    fill = starts[:-1].copy()
+    index = np.empty(starts[-1], np.int64)
+    for p in range(len(z)):
+        for j in range(first[p], last[p]):
+            index[fill[j]] = p
+            fill[j] += 1
+    return index, starts, n_in
+
+
+@njit(cache=True)
 def _slab_kernel(z, lo, hi, base, lam, reach, zmin, zmax):
     # a counting sort: count each slab's points, then scatter them (in sampling order)
     k = len(lo)
@@ -154,12 +183,13 @@ def _slab_kernel(z, lo, hi, base, lam, reach, zmin, zmax):
     return index, starts, n_in
 
 
-def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None):
+def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None, uniform=True):
     """Each plane's slab of points, [z_i - eps, z_i + eps), grouped plane by plane.
 
     A point in two slabs (eps > lambda / 2) is in both groups; within a group the points keep
     their sampling order. The slab test is the same comparison a mask would make, so rounding
-    at a slab's edge cannot move a point.
+    at a slab's edge cannot move a point. ``uniform``: the planes are ``lam`` apart (bucketed);
+    otherwise at any increasing heights (bisected).
 
     Returns
     -------
@@ -170,10 +200,13 @@ def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None):
         Points within [zmin, zmax].
     """
     lo, hi = planes - eps, planes + eps
-    # planes a point's nearest bucket can reach, with one to spare for rounding
-    reach = int(np.ceil(eps / lam - 1e-9)) + 1
     z = np.ascontiguousarray(pts[:, 2])
-    index, starts, n_in = _slab_kernel(z, lo, hi, planes[0] - lam / 2, lam, reach, zmin, zmax)
+    if uniform:
+        # planes a point's nearest bucket can reach, with one to spare for rounding
+        reach = int(np.ceil(eps / lam - 1e-9)) + 1
+        index, starts, n_in = _slab_kernel(z, lo, hi, planes[0] - lam / 2, lam, reach, zmin, zmax)
+    else:
+        index, starts, n_in = _slab_kernel_sorted(z, lo, hi, zmin, zmax)
     if ids is not None:
         return pts[index], starts, int(n_in), ids[index]
     return pts[index], starts, int(n_in)
@@ -193,7 +226,8 @@ def _run_chunk(span):
     t0 = time.perf_counter()
     zlo, zhi = z[lo] - eps, z[hi - 1] + eps
     pts, ids = sample(st["model"], st["plan"], zlo, zhi, clip=False, with_ids=True)
-    pts, starts, n_in, ids = _slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi, ids)
+    uniform = params.adaptive is None and not params.snap_flats
+    pts, starts, n_in, ids = _slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi, ids, uniform)
     times.sampling += time.perf_counter() - t0
     layers, debug = [], {}
     for i in range(lo, hi):
@@ -224,6 +258,7 @@ def _warm_up():
                    np.zeros((0, 2)), np.zeros(0, bool))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
     _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
+    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)
     separate(np.array([0, 1], np.int64), 4)
     t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
     fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)
@@ -270,12 +305,13 @@ class WorkEstimate:
 
 def _refuse_size(model, params, size):
     """Refuse, from the box alone, sizes whose planes or grid keys could not even be allocated."""
-    lam, eps = params.layer_height, params.epsilon
+    lam, eps = params.thinnest, params.epsilon
+    option = "min-layer-height" if params.adaptive is not None else "layer-height"
     name = model.source or "this model"
     n_layers = size[2] / lam
     if n_layers > MAX_LAYERS:
         raise MemoryEstimateError(
-            f"layer-height {lam:g} mm gives {n_layers:.3g} layers over {name}'s height of {size[2]:.3g} mm "
+            f"{option} {lam:g} mm gives {n_layers:.3g} layers over {name}'s height of {size[2]:.3g} mm "
             f"(at most {MAX_LAYERS:,}; the planes alone {n_layers * 8 / 2**30:.3g} GiB): use a larger "
             f"layer height, or check --scale and --units"
         )
@@ -288,9 +324,9 @@ def _refuse_size(model, params, size):
     overlap = 2 * eps / lam
     if overlap > MAX_OVERLAP:
         raise ParameterError(
-            f"layer-height {lam:g} mm is below epsilon/{MAX_OVERLAP // 2} ({eps:g} mm): every point would "
+            f"{option} {lam:g} mm is below epsilon/{MAX_OVERLAP // 2} ({eps:g} mm): every point would "
             f"be processed in {overlap:.0f} overlapping slabs over {int(n_layers):,} layers; use "
-            f"--layer-height {2 * eps / MAX_OVERLAP:g} or more, or a smaller epsilon"
+            f"--{option} {2 * eps / MAX_OVERLAP:g} or more, or a smaller epsilon"
         )
     if model.triangles is not None:
         # the mesh plan splits large triangles: refuse before the split when it could not be held
@@ -315,7 +351,7 @@ def estimate_work(model, params: SliceParams, bbox=None) -> WorkEstimate:
     """
     bbox = model.bbox() if bbox is None else bbox
     size = bbox[1] - bbox[0]
-    lam, eps = params.layer_height, params.epsilon
+    lam, eps = params.thinnest, params.epsilon  # adaptive: at most this many layers
     _refuse_size(model, params, size)
     estimate = plan_sampling(model, params.spacing, estimate_only=True)
     n_points = estimate.n_points
@@ -342,6 +378,18 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
     Returns
     -------
     model, params, plan, bbox, z, warnings
+        ``z``: the planes (uniform, snapped or adaptive, :func:`prepare_layers` gives the
+        whole layer plan).
+    """
+    return prepare_layers(model, params, scale, center, units)[:6]
+
+
+def prepare_layers(model=None, params: SliceParams | None = None, scale=1.0, center=False, units=None):
+    """As :func:`prepare`, with the :class:`~pointslice.slicing.adaptive.LayerPlan` last.
+
+    Returns
+    -------
+    model, params, plan, bbox, z, warnings, layer_plan
     """
     params = params or SliceParams()
     model = load_model(model, scale=scale, center=center, units=units)
@@ -365,7 +413,10 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
             )
     # refused from the sizes alone, before the planes, the grid or any sample is allocated
     estimate_work(model, params, bbox)
-    z = plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height)
+    from .slicing.adaptive import plan_layers
+
+    layer_plan = plan_layers(model, params, bbox)
+    z = layer_plan.z
     if model.face_issues:  # faces of a CAD file skipped or approximate, with the layers they touch
         from .model.occ_faces import face_warnings
 
@@ -376,7 +427,7 @@ def prepare(model=None, params: SliceParams | None = None, scale=1.0, center=Fal
             f"{size[2]:.3g} mm: no layer to slice"
         )
     plan = plan_sampling(model, params.spacing)
-    return model, params, plan, bbox, z, tuple(warnings)
+    return model, params, plan, bbox, z, tuple(warnings), layer_plan
 
 
 def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SliceParams | None = None,
@@ -406,7 +457,7 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
     """
     if params is None:
         params = SliceParams(layer_height=layer_height, epsilon=epsilon, **options)
-    model, params, plan, bbox, z, warnings = prepare(model, params, scale, center, units)
+    model, params, plan, bbox, z, warnings, layer_plan = prepare_layers(model, params, scale, center, units)
     grid = Grid.around(bbox, params.epsilon)
     spans, _ = _chunks(plan, z, params.epsilon, params.chunk_points)
     _warm_up()
@@ -466,7 +517,10 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
     layers = tuple(results[i] for i in range(len(z)))
-    return SliceResult(params, model, bbox, layers, n_points, times.as_dict(), debug, warnings)
+    uniform = params.adaptive is None and not params.snap_flats
+    return SliceResult(params, model, bbox, layers, n_points, times.as_dict(), debug, warnings,
+                       None if uniform else layer_plan)
 
 
-__all__ = ["Cancelled", "Layer", "Refine", "SliceParams", "SliceResult", "plane_heights", "prepare", "slice_model"]
+__all__ = ["Cancelled", "Layer", "Refine", "SliceParams", "SliceResult", "plane_heights", "prepare", "prepare_layers",
+           "slice_model"]

@@ -181,6 +181,10 @@ def _slice_params(args, epsilon, debug_layers):
         close_gaps=args.close_gaps,
         jobs=args.jobs,
         debug_layers=debug_layers,
+        adaptive=args.adaptive,
+        min_layer_height=args.min_layer_height,
+        max_layer_height=args.max_layer_height,
+        snap_flats=args.snap_flats,
     )
 
 
@@ -217,9 +221,9 @@ def _slice(args, made):
 
     options = ExportOptions(profile, args.per_layer_svg, center_on_bed=not args.no_center)
     # every output check needs only the model's box: refuse before the slicing, not after it
-    check(bbox, formats, options, params.layer_height)
+    check(bbox, formats, options, params.thickest, params.adaptive is not None)
     size = bbox[1] - bbox[0]
-    if params.epsilon <= max(size[0], size[1]) and size[2] >= params.layer_height:
+    if params.epsilon <= max(size[0], size[1]) and size[2] >= params.thinnest:
         work = estimate_work(model, params, bbox)
         if work.seconds > LONG_RUN_S:
             print(f"note: {_one_line(model.source)}: {work.describe()}", file=sys.stderr, flush=True)
@@ -263,6 +267,10 @@ def _slice(args, made):
         f"{_one_line(result.model.source)}: {len(result.layers)} layers, {n_contours} contours "
         f"({n_open} open), {result.n_points:,} points, {elapsed:.2f} s -> {path}"
     )
+    if result.layer_plan is not None:
+        t = result.layer_plan.thickness
+        print(f"{'adaptive' if params.adaptive is not None else 'snapped'} layers: {len(t)}, {t.min():.3g} to "
+              f"{t.max():.3g} mm thick; {len(result.layer_plan.flats)} flat face(s) with a plane beside them")
     if empty:
         shown = ", ".join(map(str, empty[:10])) + (" ..." if len(empty) > 10 else "")
         print(f"warning: {len(empty)} layer(s) without contours: {shown}", file=sys.stderr)
@@ -455,6 +463,16 @@ def build_parser():
                    help="keep turns sharper than this many degrees as corners (default 40, 0: off)")
     s.add_argument("--close-gaps", type=_number("--close-gaps", 0.0, low_open=False), default=0.0, metavar="W",
                    help="close open curves whose ends are at most W mm apart, and say which layers")
+    s.add_argument("--adaptive", type=_positive("--adaptive"), default=None, metavar="CUSP",
+                   help="adaptive layer heights: each layer as thick as keeps its cusp (stair-step) height "
+                        "t |cos theta| within CUSP mm, between --min-layer-height and --max-layer-height; "
+                        "flat faces become layer boundaries (not with --format sl1: one layer height per archive)")
+    s.add_argument("--min-layer-height", type=_positive("--min-layer-height"), default=0.05, metavar="MM",
+                   help="thinnest adaptive layer (default 0.05)")
+    s.add_argument("--max-layer-height", type=_positive("--max-layer-height"), default=0.3, metavar="MM",
+                   help="thickest adaptive layer (default 0.3)")
+    s.add_argument("--snap-flats", action="store_true",
+                   help="uniform layers, with a plane just below each horizontal face (always so with --adaptive)")
     s.add_argument("--jobs", type=int, default=0, help="worker processes (default 0: all cores)")
     s.add_argument("--scale", type=_positive("--scale"), default=1.0, help="scale the model's coordinates")
     s.add_argument("--center", action="store_true", help="centre the model on x = y = 0")

@@ -90,6 +90,14 @@ class SliceParams:
         Points sampled at once: peak memory is set by this, not by the model.
     debug_layers : tuple of int
         Layers whose intermediate cells are kept for pictures.
+    adaptive : float or None
+        Largest cusp (stair-step) height, mm: the layers are as thick as the surface's slope
+        allows, between ``min_layer_height`` and ``max_layer_height``
+        (:mod:`pointslice.slicing.adaptive`); None: uniform layers of ``layer_height``.
+    min_layer_height, max_layer_height : float
+        Thickness bounds of adaptive layers, mm.
+    snap_flats : bool
+        Uniform layers, with a plane just below each horizontal face (always so when adaptive).
     """
 
     layer_height: float = 0.1
@@ -103,6 +111,10 @@ class SliceParams:
     jobs: int = 0
     chunk_points: int = 500_000
     debug_layers: tuple = ()
+    adaptive: float | None = None
+    min_layer_height: float = 0.05
+    max_layer_height: float = 0.3
+    snap_flats: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "refine", parse_enum(Refine, self.refine, "refine"))
@@ -122,6 +134,16 @@ class SliceParams:
             raise ParameterError(f"debug-layers must be a sequence of layer numbers, got {self.debug_layers!r}")
         object.__setattr__(self, "debug_layers",
                            tuple(integer("debug_layers", i, 0, 10**9) for i in self.debug_layers))
+        if self.adaptive is not None:
+            object.__setattr__(self, "adaptive", real("adaptive", self.adaptive, low=0.0))
+        for name in ("min_layer_height", "max_layer_height"):
+            object.__setattr__(self, name, real(name, getattr(self, name), low=0.0))
+        if self.min_layer_height > self.max_layer_height:
+            raise ParameterError(f"min-layer-height {self.min_layer_height:g} mm is above max-layer-height "
+                                 f"{self.max_layer_height:g} mm")
+        if not isinstance(self.snap_flats, (bool, np.bool_)):
+            raise ParameterError(f"snap-flats must be true or false, got {self.snap_flats!r}")
+        object.__setattr__(self, "snap_flats", bool(self.snap_flats))
 
     @property
     def spacing(self) -> float:
@@ -133,6 +155,16 @@ class SliceParams:
         if self.fit_tolerance is not None:
             return self.fit_tolerance
         return self.epsilon if self.refine is Refine.NONE else self.epsilon / 5
+
+    @property
+    def thinnest(self) -> float:
+        """The thinnest layer, mm: ``min_layer_height`` when adaptive, else ``layer_height``."""
+        return self.min_layer_height if self.adaptive is not None else self.layer_height
+
+    @property
+    def thickest(self) -> float:
+        """The thickest layer, mm: ``max_layer_height`` when adaptive, else ``layer_height``."""
+        return self.max_layer_height if self.adaptive is not None else self.layer_height
 
     @property
     def workers(self) -> int:

@@ -20,7 +20,7 @@ from .gcode import check_build_volume, write_gcode
 from .layers_json import write_layers_json
 from .raster import rasterise, write_png
 from .rhino import write_3dm
-from .sl1 import display_fit, write_sl1
+from .sl1 import display_fit, refuse_variable, write_sl1
 from .svg import write_svg
 from .threemf import write_3mf
 
@@ -53,17 +53,22 @@ def parse_formats(text):
     return list(dict.fromkeys(n for n in names if n != "json"))
 
 
-def check(bbox, formats, options, layer_height=None):
+def check(bbox, formats, options, layer_height=None, variable=False):
     """Refuse, before anything is written (and before slicing: only the model's box is
     needed), what an exporter would refuse half-way.
 
     Parameters
     ----------
     bbox : (2, 3) array or SliceResult
+    layer_height : float, optional
+        The thickest layer (G-code: at most the extrusion width).
+    variable : bool
+        The layers vary in thickness (``--adaptive``): SL1 refuses them.
     """
     bbox = getattr(bbox, "bbox", bbox)
     prof = options.profile
     if "sl1" in formats:
+        refuse_variable(variable)
         display_fit(bbox, prof, prof.display_size[0] / prof.display_pixels[0])
     if "png" in formats:
         check_positive("pixel-size", prof.pixel_size)
@@ -71,9 +76,17 @@ def check(bbox, formats, options, layer_height=None):
         check_build_volume(bbox, prof, options.center_on_bed, layer_height)
 
 
+def _layers_of(result):
+    """(thickest layer, whether they vary) of a result."""
+    plan = getattr(result, "layer_plan", None)
+    if plan is None:
+        return result.params.layer_height, False
+    return float(plan.thickness.max(initial=0)), bool(plan.variable)
+
+
 def export(result, outdir, formats, options):
     """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing."""
-    check(result.bbox, formats, options, result.params.layer_height)
+    check(result.bbox, formats, options, *_layers_of(result))
     out = {}
     for name in formats:
         out[name] = EXPORTERS[name](result, outdir, options)
@@ -92,7 +105,7 @@ def write_outputs(result, outdir, formats, options, parameters=None):
         Stale files removed (relative to ``outdir``).
     """
     outdir = Path(outdir)
-    check(result.bbox, formats, options, result.params.layer_height)
+    check(result.bbox, formats, options, *_layers_of(result))
     previous = outputs.begin(outdir)
     written = {"json": [write_layers_json(result, outdir / "layers.json")]}
     written.update(export(result, outdir, formats, options))

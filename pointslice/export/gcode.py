@@ -85,11 +85,13 @@ def print_layers(result, first_height):
     n = len(result.layers)
     if n == 0:
         return []
-    tops = (np.arange(n) + 1) * lam  # slab tops, above the bed
+    plan = getattr(result, "layer_plan", None)  # adaptive or snapped layers: their own tops
+    tops = (np.arange(n) + 1) * lam if plan is None else plan.top - base  # slab tops, above the bed
+    half = lam / 2 if plan is None else plan.thickness / 2
     mids = np.array([layer.z for layer in result.layers]) - base
     out = [(int(np.argmin(np.abs(mids - first_height / 2))), first_height, first_height)]
     prev = first_height
-    for k in np.flatnonzero(tops >= first_height + lam / 2):
+    for k in np.flatnonzero(tops >= first_height + half):
         out.append((int(k), float(tops[k]), float(tops[k] - prev)))
         prev = float(tops[k])
     return out
@@ -255,7 +257,9 @@ def gcode_lines(result, prof, center_on_bed=True):
 
 def write_gcode(result, outdir, options):
     prof = options.profile
-    check_build_volume(result.bbox, prof, options.center_on_bed, result.params.layer_height)
+    plan = getattr(result, "layer_plan", None)
+    thickest = result.params.layer_height if plan is None else float(plan.thickness.max(initial=0))
+    check_build_volume(result.bbox, prof, options.center_on_bed, thickest)
     lines, _ = gcode_lines(result, prof, options.center_on_bed)
     out = Path(outdir) / "layers.gcode"
     with atomic_write(out) as fh:

@@ -17,7 +17,17 @@ def result_to_dict(result) -> dict:
 
     p = result.params
     m = result.model
-    return {
+    plan = getattr(result, "layer_plan", None)  # None: uniform layers (no per-layer thickness written)
+    extra = {}
+    if plan is not None:
+        extra["layer_plan"] = {
+            "mode": "adaptive" if p.adaptive is not None else "snapped",
+            "cusp": p.adaptive,
+            "min_layer_height": p.min_layer_height if p.adaptive is not None else p.layer_height,
+            "max_layer_height": p.max_layer_height if p.adaptive is not None else p.layer_height,
+            "flats": [float(f) for f in plan.flats],
+        }
+    out = {
         "format": "pointslice-layers",
         "version": FORMAT_VERSION,
         "units": "mm",
@@ -25,6 +35,7 @@ def result_to_dict(result) -> dict:
         "epsilon": p.epsilon,
         "refine": p.refine.value,
         "fit_tolerance": p.tolerance,
+        **extra,
         "model": {
             "source": m.source,
             "transform": {"scale": m.scale, "translate": [float(t) for t in m.translate]},
@@ -35,6 +46,8 @@ def result_to_dict(result) -> dict:
             {
                 "index": layer.index,
                 "z": layer.z,
+                **({} if plan is None else {"thickness": float(plan.top[layer.index] - plan.bottom[layer.index]),
+                                            "top": float(plan.top[layer.index])}),
                 "gaps": [{"x": x, "y": y, "width": w} for x, y, w in layer.gaps],
                 "closed_gaps": layer.closed_gaps,
                 "dropped_inside": layer.dropped,
@@ -55,6 +68,7 @@ def result_to_dict(result) -> dict:
             for layer in result.layers
         ],
     }
+    return out
 
 
 def write_layers_json(result, path):

@@ -60,7 +60,18 @@ def job_name(result):
     return re.sub(r"[^A-Za-z0-9_-]+", "_", Path(result.model.source).stem).strip("_")[:64] or "part"
 
 
+def refuse_variable(variable):
+    """An SL1 archive has one ``layerHeight``: refuse layers of varying thickness."""
+    if variable:
+        raise ParameterError(
+            "--format sl1: an SL1 archive has one layer height for every layer, and --adaptive gives layers of "
+            "varying thickness: slice for SL1 without --adaptive (--snap-flats keeps one layer height)"
+        )
+
+
 def write_sl1(result, outdir, options):
+    plan = getattr(result, "layer_plan", None)
+    refuse_variable(plan is not None and plan.variable)
     prof = options.profile
     pixel = prof.display_size[0] / prof.display_pixels[0]
     origin, shape = display_fit(result.bbox, prof, pixel)

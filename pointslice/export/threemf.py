@@ -64,7 +64,8 @@ def _num(v):
 
 
 def slice_tops(result):
-    """(n,) float64: the top of each layer's slab, ``z + h / 2``.
+    """(n,) float64: the top of each layer's slab, ``z + h / 2`` (with adaptive or snapped
+    layers, each layer's own top: ``zbottom`` plus the thicknesses below).
 
     Raises
     ------
@@ -72,7 +73,8 @@ def slice_tops(result):
         If the tops do not increase strictly (the spec requires it).
     """
     z = np.array([layer.z for layer in result.layers], float)
-    tops = z + result.params.layer_height / 2
+    plan = getattr(result, "layer_plan", None)  # adaptive or snapped: each layer's own slab top
+    tops = z + result.params.layer_height / 2 if plan is None else np.asarray(plan.top, float)[[layer.index for layer in result.layers]]
     if len(tops) and (not np.all(np.isfinite(tops)) or np.any(np.diff(tops) <= 0)):
         raise PointsliceError("3mf: layer tops do not increase strictly; cannot write a slice stack")
     return tops

@@ -1,0 +1,479 @@
+"""Layer heights: uniform, snapped to flat faces, or adaptive to the surface's slope.
+
+The paper's method slices each plane on its own, so any increasing sequence of planes works.
+A :class:`LayerPlan` says, per layer, its plane ``z`` (where the section is taken) and the slab
+``[bottom, top]`` it is printed as; ``top - bottom`` is the layer's thickness.
+
+- Uniform (the default): layers ``[z0 + k lambda, z0 + (k + 1) lambda]``, the plane in the
+  middle (:func:`pointslice.api.plane_heights`).
+- Snapped flats (``snap_flats``): the same layers, but a layer holding a horizontal face gets
+  its plane just below the face (``SNAP_FRACTION`` x min(eps, lambda)), so that a flange or a
+  top thinner than a layer is not lost between two planes.
+- Adaptive (``adaptive = c``): the stair-step (cusp) height of a layer of thickness t where the
+  surface normal makes the angle theta with z is about ``t |cos theta|`` (Dolenc and Makela,
+  1994); each layer is the thickest in ``[min_layer_height, max_layer_height]`` whose worst
+  point (largest ``|n_z|`` over the layer's z range) keeps it within c. Horizontal faces are
+  layer boundaries, and the layers either side of one have their plane just beside it.
+
+The slope comes from the model itself: the exact derivatives of the B-spline surfaces on a
+coarse sampling grid (each grid quad stands for the z range of its four corners with the
+largest ``|n_z|`` of them), the facet normals of a mesh, or the principal axes of each point's
+neighbours in a point cloud.
+
+Examples
+--------
+A sphere of radius 20 mm: thin layers near the poles, thick ones at the equator.
+
+>>> from pointslice.model import load_model
+>>> from pointslice.slicing.adaptive import slope_profile, adaptive_plan
+>>> model = load_model("sphere")
+>>> prof = slope_profile(model, spacing=0.5, step=0.01)
+>>> plan = adaptive_plan(prof, cusp=0.02, thinnest=0.05, thickest=0.3)
+>>> bool(plan.thickness[0] == 0.05), bool(abs(plan.thickness[len(plan) // 2] - 0.3) < 1e-9)
+(True, True)
+>>> bool(plan.top[-1] == prof.zmax)
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numba import njit
+
+#: A plane beside a flat face lies this fraction of min(eps, thinnest layer) from it.
+SNAP_FRACTION = 0.1
+#: A quad or facet within this angle of horizontal (degrees), with no z extent, is a flat face.
+FLAT_DEGREES = 1.0
+#: ... "no z extent": within this fraction of the model's size.
+FLAT_ZTOL = 1e-7
+#: Bins of the slope profile per thinnest layer.
+BINS_PER_LAYER = 8
+#: Neighbours of a cloud point whose principal axes give its normal.
+CLOUD_NEIGHBOURS = 12
+#: Cloud points at one z (within a tenth of the spacing) that make a flat face.
+CLOUD_FLAT_POINTS = 50
+
+
+@dataclass(frozen=True, eq=False)
+class LayerPlan:
+    """Where each layer's plane lies and which slab it is printed as.
+
+    Attributes
+    ----------
+    z : (n,) float64
+        Plane heights, strictly increasing.
+    bottom, top : (n,) float64
+        Each layer's slab, ``bottom <= z < top``.
+    variable : bool
+        The layers differ in thickness (adaptive): a format with one layer height (SL1) cannot
+        carry them.
+    flats : (f,) float64
+        Heights of the horizontal faces found (empty where none was looked for).
+    """
+
+    z: np.ndarray
+    bottom: np.ndarray
+    top: np.ndarray
+    variable: bool = False
+    flats: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def thickness(self):
+        """(n,) float64: ``top - bottom``."""
+        return self.top - self.bottom
+
+    def __len__(self):
+        return len(self.z)
+
+
+@dataclass(frozen=True, eq=False)
+class SlopeProfile:
+    """The steepest-to-z surface normal, bin by bin over the model's height.
+
+    Attributes
+    ----------
+    zmin, zmax : float
+        The model's height range.
+    step : float
+        Bin height, mm: bin i is ``[zmin + i step, zmin + (i + 1) step)``.
+    worst : (b,) float64
+        Largest ``|n_z|`` of the surface reaching each bin, flat faces left out (they become
+        layer boundaries); 0 where no surface reaches.
+    flats : (f,) float64
+        Heights of horizontal faces, increasing.
+    """
+
+    zmin: float
+    zmax: float
+    step: float
+    worst: np.ndarray
+    flats: np.ndarray
+
+    def bins(self, z):
+        """Bin index of each height (clipped to the profile)."""
+        i = np.floor((np.asarray(z, float) - self.zmin) / self.step).astype(np.int64)
+        return np.clip(i, 0, len(self.worst) - 1)
+
+    def worst_between(self, lo, hi):
+        """(k,) float64: largest ``|n_z|`` over each range ``[lo_k, hi_k]`` (the bins it touches)."""
+        a, b = self.bins(lo), self.bins(hi)
+        # a sparse table would be faster; layers are few and short, so a cumulative max per row is enough
+        width = int((b - a).max(initial=0)) + 1
+        idx = np.minimum(a[:, None] + np.arange(width)[None, :], len(self.worst) - 1)
+        vals = np.where(idx <= b[:, None], self.worst[idx], 0.0)
+        return vals.max(axis=1) if len(a) else np.zeros(0)
+
+
+@njit(cache=True)
+def _range_max(lo, hi, val, n):
+    """out[b] = max of val over the intervals [lo, hi] (bins) holding b; each bin written once
+    (intervals in decreasing value, skipping filled bins by a path-compressed pointer)."""
+    out = np.zeros(n)
+    nxt = np.arange(n + 1)
+    order = np.argsort(-val)
+    for k in order:
+        b = lo[k]
+        while True:
+            # find the first unfilled bin at or after b
+            r = b
+            while nxt[r] != r:
+                r = nxt[r]
+            while nxt[b] != r:
+                b2 = nxt[b]
+                nxt[b] = r
+                b = b2
+            b = r
+            if b > hi[k] or b >= n:
+                break
+            out[b] = val[k]
+            nxt[b] = b + 1
+            b += 1
+    return out
+
+
+def _bernstein_derivative(s, degree):
+    """(len(s), degree + 1): d/ds of the Bernstein polynomials of ``degree``."""
+    from ..sampling.density import bernstein
+
+    low = bernstein(s, degree - 1)
+    out = np.zeros((len(s), degree + 1))
+    out[:, 1:] += degree * low
+    out[:, :-1] -= degree * low
+    return out
+
+
+def surface_quads(model, spacing):
+    """The surfaces' sampling grid at ``spacing``, as quads with their normals.
+
+    Parameters
+    ----------
+    model : Model
+    spacing : float
+        Grid spacing, mm (every surface point within this of a node).
+
+    Returns
+    -------
+    zlo, zhi : (m,) float64
+        Each quad's z range (of its four corners).
+    nz : (m,) float64
+        The largest ``|n_z|`` at its corners (exact derivatives; 1 where the normal is
+        undefined at every corner, a pole).
+    """
+    from ..model import Model
+    from ..sampling.density import _bernstein_cached, _inside_region, plan_sampling
+
+    out_lo, out_hi, out_nz = [], [], []
+    surfaces = Model(model.surfaces, source=model.source)
+    plan = plan_sampling(surfaces, spacing)
+    cache = {}
+    for ps in plan.patches:
+        p, q = model.surfaces[ps.surface].degree
+        sel = np.arange(len(ps.rects)) if ps.trim_state is None else np.flatnonzero(ps.trim_state > 0)
+        if not len(sel):
+            continue
+        sizes, group = np.unique(ps.nodes[sel], axis=0, return_inverse=True)
+        for gi, (a, b) in enumerate(sizes):
+            rs = sel[group.ravel() == gi]
+            bs, bt = _bernstein_cached(cache, a, p), _bernstein_cached(cache, b, q)
+            ds, dt = _bernstein_derivative(np.linspace(0, 1, a), p), _bernstein_derivative(np.linspace(0, 1, b), q)
+            net = ps.control[rs].reshape(len(rs), p + 1, -1)
+
+            def grid(mu, mv, net=net, rs=rs, a=a, q=q):
+                h = np.matmul(mu, net).reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2)
+                return np.matmul(h, mv.T).transpose(0, 1, 3, 2)  # (g, a, b, 4)
+
+            h, hs, ht = grid(bs, bt), grid(ds, bt), grid(bs, dt)
+            w = h[..., 3:]
+            pt = h[..., :3] / w
+            su = (hs[..., :3] - hs[..., 3:] * pt) / w
+            sv = (ht[..., :3] - ht[..., 3:] * pt) / w
+            n = np.cross(su, sv)
+            norm = np.linalg.norm(n, axis=-1)
+            scale = np.linalg.norm(su, axis=-1) * np.linalg.norm(sv, axis=-1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                nz = np.where(norm > 1e-9 * scale, np.abs(n[..., 2]) / norm, np.nan)
+            z = pt[..., 2]
+            keep = np.ones((len(rs), a, b), bool)
+            if ps.trim_state is not None:
+                for j in np.flatnonzero(ps.trim_state[rs] == 2):
+                    keep[j] = _inside_region(ps.region, ps.rects[rs[j]], a, b).reshape(a, b)
+
+            def corners(v):
+                return np.stack([v[:, :-1, :-1], v[:, 1:, :-1], v[:, :-1, 1:], v[:, 1:, 1:]], -1)
+
+            cz, cn, ck = corners(z), corners(nz), corners(keep)
+            inside = ck.any(-1)
+            with np.errstate(invalid="ignore"):
+                worst = np.where(np.isnan(cn).all(-1), 1.0, np.nanmax(np.where(np.isnan(cn), -1.0, cn), -1))
+            out_lo.append(cz.min(-1)[inside])
+            out_hi.append(cz.max(-1)[inside])
+            out_nz.append(worst[inside])
+    if not out_lo:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    return np.concatenate(out_lo), np.concatenate(out_hi), np.concatenate(out_nz)
+
+
+def triangle_quads(triangles):
+    """A mesh's facets as (zlo, zhi, |n_z|); facets of no area are left out."""
+    t = np.asarray(triangles, float)
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 0
+    return t[ok, :, 2].min(1), t[ok, :, 2].max(1), np.abs(n[ok, 2]) / norm[ok]
+
+
+def cloud_quads(points, neighbours=CLOUD_NEIGHBOURS):
+    """A point cloud's normals (principal axes of each point's neighbours) as (zlo, zhi, |n_z|):
+    each point stands for the z range its neighbourhood's tangent disk spans."""
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, float)
+    k = min(neighbours, len(pts))
+    dist, idx = cKDTree(pts).query(pts, k)
+    nb = pts[idx] - pts[idx].mean(axis=1, keepdims=True)
+    _, vec = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
+    nz = np.abs(vec[:, 2, 0])  # the eigenvector of the smallest eigenvalue
+    r = dist[:, -1] * np.sqrt(np.clip(1 - nz**2, 0, 1))
+    return pts[:, 2] - r, pts[:, 2] + r, nz
+
+
+def _flat_levels(z, tol):
+    """Cluster heights (sorted) that lie within ``tol`` of the next: one level per cluster."""
+    if not len(z):
+        return np.zeros(0)
+    z = np.sort(z)
+    cuts = np.flatnonzero(np.diff(z) > tol) + 1
+    return np.array([np.median(g) for g in np.split(z, cuts)])
+
+
+def slope_profile(model, spacing, step, bbox=None):
+    """The slope profile of a model: worst ``|n_z|`` per z bin and the flat faces.
+
+    Parameters
+    ----------
+    model : Model
+        As placed (the bins start at its lowest point).
+    spacing : float
+        Sampling grid spacing for the surfaces' normals, mm.
+    step : float
+        Bin height, mm.
+    bbox : (2, 3) array, optional
+        The model's box (computed when not given).
+
+    Returns
+    -------
+    SlopeProfile
+    """
+    bbox = model.bbox() if bbox is None else np.asarray(bbox, float)
+    zmin, zmax = float(bbox[0, 2]), float(bbox[1, 2])
+    size = float(np.linalg.norm(bbox[1] - bbox[0]))
+    ztol = FLAT_ZTOL * max(size, 1.0)
+    parts, flat_z = [], []
+    cos_flat = np.cos(np.radians(FLAT_DEGREES))
+    if model.surfaces:
+        parts.append(surface_quads(model, spacing))
+    if model.triangles is not None:
+        parts.append(triangle_quads(model.triangles))
+    for i, (lo, hi, nz) in enumerate(parts):
+        flat = (hi - lo <= ztol) & (nz >= cos_flat)
+        flat_z.append(lo[flat])
+        parts[i] = (lo[~flat], hi[~flat], nz[~flat])
+    flats = _flat_levels(np.concatenate(flat_z) if flat_z else np.zeros(0), 10 * ztol)
+    if model.points is not None:
+        lo, hi, nz = cloud_quads(model.points)
+        level = nz >= np.cos(np.radians(3 * FLAT_DEGREES))
+        zc = np.sort(model.points[level, 2])
+        spread = float(np.median(hi - lo)) if len(lo) else 0.0
+        tol = max(spread, ztol) / 10 + ztol
+        cuts = np.flatnonzero(np.diff(zc) > tol) + 1
+        groups = [g for g in np.split(zc, cuts) if len(g) >= CLOUD_FLAT_POINTS and g[-1] - g[0] <= 10 * tol]
+        cloud_flats = np.array([np.median(g) for g in groups])
+        on_flat = np.zeros(len(lo), bool)
+        if len(cloud_flats):
+            near = np.abs(model.points[:, 2][:, None] - cloud_flats[None, :]).min(1) <= 10 * tol
+            on_flat = near & level
+        parts.append((lo[~on_flat], hi[~on_flat], nz[~on_flat]))
+        flats = np.sort(np.r_[flats, cloud_flats])
+    lo = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
+    hi = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
+    nz = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
+    n = max(int(np.ceil((zmax - zmin) / step)) + 1, 1)
+    prof = SlopeProfile(zmin, zmax, float(step), np.zeros(n), np.asarray(flats, float))
+    worst = _range_max(prof.bins(lo), prof.bins(hi), np.clip(nz, 0.0, 1.0), n)
+    return replace(prof, worst=worst)
+
+
+def uniform_plan(zmin, zmax, layer_height):
+    """The default layers: planes at ``zmin + (k + 1/2) lambda`` below the top, each the middle
+    of its layer (:func:`pointslice.api.plane_heights`)."""
+    k = int(np.ceil((zmax - zmin) / layer_height - 0.5 - 1e-9))
+    z = zmin + (np.arange(max(k, 0)) + 0.5) * layer_height
+    return LayerPlan(z, z - layer_height / 2, z + layer_height / 2)
+
+
+def snap_uniform(plan: LayerPlan, flats, zmin, zmax, layer_height, offset):
+    """Uniform layers with a plane ``offset`` below each flat face (in the layer that holds
+    that height; a layer over the last plane is added where a flat top lies in it).
+
+    Where several flats share a layer, the highest one's plane is kept.
+    """
+    z, bottom, top = plan.z.copy(), plan.bottom.copy(), plan.top.copy()
+    want = np.asarray(flats, float) - offset
+    want = want[(want > zmin) & (want < zmax)]
+    if not len(want):
+        return replace(plan, flats=np.asarray(flats, float))
+    k = np.floor((want - zmin) / layer_height + 1e-12).astype(np.int64)
+    extra = int(k.max()) + 1 - len(z)
+    if extra > 0:
+        start = len(z)
+        idx = np.arange(start, start + extra)
+        z = np.r_[z, zmin + (idx + 0.5) * layer_height]
+        bottom = np.r_[bottom, zmin + idx * layer_height]
+        top = np.r_[top, zmin + (idx + 1) * layer_height]
+    # the highest flat of each layer wins: assign in increasing order
+    order = np.argsort(want)
+    z[k[order]] = np.clip(want[order], bottom[k[order]], np.nextafter(top[k[order]], -np.inf))
+    if extra > 0:
+        # an added layer holds only a flat's plane (its middle would lie over the model)
+        keep = np.r_[np.ones(start, bool), np.isin(np.arange(start, len(z)), k)]
+        z, bottom, top = z[keep], bottom[keep], top[keep]
+    return LayerPlan(z, bottom, top, False, np.asarray(flats, float))
+
+
+def _thickest(prof: SlopeProfile, z, cusp, thinnest, thickest):
+    """The thickest layer from ``z`` in [thinnest, thickest] whose worst point keeps
+    ``t |n_z|`` within ``cusp``."""
+    b0 = int(prof.bins(z))
+    nwin = int(np.ceil(thickest / prof.step)) + 2
+    worst = prof.worst[b0 : b0 + nwin]
+    if len(worst) < nwin:
+        worst = np.r_[worst, np.zeros(nwin - len(worst))]
+    edges = prof.zmin + (b0 + 1 + np.arange(nwin)) * prof.step - z  # right edge of each bin, from z
+    m = np.maximum.accumulate(worst)
+    with np.errstate(divide="ignore"):
+        cap = np.where(m > 0, cusp / np.where(m > 0, m, 1.0), np.inf)
+    reach = np.minimum(edges, cap)
+    start = np.r_[0.0, edges[:-1]]
+    ok = reach > start
+    ok &= np.cumprod(ok).astype(bool)  # bins past the first one it cannot enter do not count
+    return float(np.clip(reach[ok].max(), thinnest, thickest))
+
+
+def adaptive_plan(prof: SlopeProfile, cusp, thinnest, thickest, offset=None):
+    """Layers whose cusp height ``t |n_z|`` (worst point of each layer) stays within ``cusp``.
+
+    Parameters
+    ----------
+    prof : SlopeProfile
+    cusp : float
+        Largest stair-step height, mm.
+    thinnest, thickest : float
+        Layer thickness bounds, mm. Where even the thinnest layer exceeds ``cusp`` (the surface
+        nearly horizontal), the layer is the thinnest; a layer is thinner still only right under
+        a flat face or the top, where less than two thinnest layers of height are left.
+    offset : float, optional
+        Distance of a plane from the flat face beside it (default ``SNAP_FRACTION`` x thinnest).
+
+    Returns
+    -------
+    LayerPlan
+        Flat faces are layer boundaries; a layer with a flat face (or the model's flat bottom
+        or top) at one end only has its plane ``offset`` from it, inside the layer; every other
+        plane is in the middle of its layer.
+    """
+    offset = SNAP_FRACTION * thinnest if offset is None else offset
+    zmin, zmax = prof.zmin, prof.zmax
+    tol = max(offset / 10, 1e-12)
+    inner = prof.flats[(prof.flats > zmin + tol) & (prof.flats < zmax - tol)]
+    cuts = np.r_[zmin, inner, zmax]
+    flat_at = np.r_[np.any(np.abs(prof.flats - zmin) <= tol), np.ones(len(inner), bool),
+                    np.any(np.abs(prof.flats - zmax) <= tol)]
+    bottoms, tops, lo_flat, hi_flat = [], [], [], []
+    for s in range(len(cuts) - 1):
+        a, b = float(cuts[s]), float(cuts[s + 1])
+        z = a
+        first = len(bottoms)
+        while b - z > tol:
+            left = b - z
+            t = _thickest(prof, z, cusp, thinnest, thickest)
+            if left <= t:
+                t = left
+            elif left - t < thinnest:
+                # the remainder would be too thin: leave exactly one thinnest layer (or two halves)
+                t = left - thinnest if left >= 2 * thinnest else left / 2
+            bottoms.append(z)
+            z = b if b - (z + t) <= tol else z + t
+            tops.append(z)
+        n = len(bottoms) - first
+        lo_flat += [bool(flat_at[s])] + [False] * (n - 1) if n else []
+        hi_flat += [False] * (n - 1) + [bool(flat_at[s + 1])] if n else []
+    bottom, top = np.array(bottoms), np.array(tops)
+    lo_flat, hi_flat = np.array(lo_flat, bool), np.array(hi_flat, bool)
+    z = (bottom + top) / 2
+    near = np.minimum(offset, (top - bottom) / 2)
+    z = np.where(hi_flat & ~lo_flat, top - near, z)
+    z = np.where(lo_flat & ~hi_flat, bottom + near, z)
+    return LayerPlan(z, bottom, top, True, prof.flats)
+
+
+def layer_cusps(prof: SlopeProfile, plan: LayerPlan):
+    """(n,) float64: each layer's cusp height, thickness x the worst ``|n_z|`` in its z range
+    (flat faces, which are layer boundaries or planes' neighbours, left out)."""
+    return plan.thickness * prof.worst_between(plan.bottom, plan.top)
+
+
+def plan_layers(model, params, bbox=None) -> LayerPlan:
+    """The layers of a slice: uniform, snapped to the flats, or adaptive (from ``params``).
+
+    Parameters
+    ----------
+    model : Model
+        As placed.
+    params : SliceParams
+    bbox : (2, 3) array, optional
+    """
+    bbox = model.bbox() if bbox is None else np.asarray(bbox, float)
+    zmin, zmax = float(bbox[0, 2]), float(bbox[1, 2])
+    lam = params.layer_height
+    if params.adaptive is None and not params.snap_flats:
+        return uniform_plan(zmin, zmax, lam)
+    thinnest = params.min_layer_height if params.adaptive is not None else lam
+    offset = SNAP_FRACTION * min(params.epsilon, thinnest)
+    spacing = 2 * max(thinnest, params.epsilon)
+    prof = slope_profile(model, spacing, thinnest / BINS_PER_LAYER, bbox)
+    if params.adaptive is None:
+        return snap_uniform(uniform_plan(zmin, zmax, lam), prof.flats, zmin, zmax, lam, offset)
+    return adaptive_plan(prof, params.adaptive, params.min_layer_height, params.max_layer_height, offset)
+
+
+def result_plan(result) -> LayerPlan:
+    """A result's layer plan: the one it was sliced with, or the uniform one its layers imply
+    (each plane the middle of a ``layer_height`` slab)."""
+    plan = getattr(result, "layer_plan", None)
+    if plan is not None and len(plan) == len(result.layers):
+        return plan
+    lam = result.params.layer_height
+    z = np.array([layer.z for layer in result.layers], float)
+    return LayerPlan(z, z - lam / 2, z + lam / 2)

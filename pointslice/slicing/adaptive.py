@@ -54,6 +54,9 @@ BINS_PER_LAYER = 8
 CLOUD_NEIGHBOURS = 12
 #: Cloud points at one z (within a tenth of the spacing) that make a flat face.
 CLOUD_FLAT_POINTS = 50
+#: Layers are planned this fraction under the cusp bound: a quad's normal between its corners
+#: differs from theirs at second order in the spacing (on the 20 mm sphere at 0.1 mm, 1e-5).
+CUSP_MARGIN = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -404,6 +407,7 @@ def adaptive_plan(prof: SlopeProfile, cusp, thinnest, thickest, offset=None):
         plane is in the middle of its layer.
     """
     offset = SNAP_FRACTION * thinnest if offset is None else offset
+    cusp = cusp * (1 - CUSP_MARGIN)
     zmin, zmax = prof.zmin, prof.zmax
     tol = max(offset / 10, 1e-12)
     inner = prof.flats[(prof.flats > zmin + tol) & (prof.flats < zmax - tol)]

@@ -144,3 +144,63 @@ def write_figures(result, outdir, layers):
     if result.model.surfaces:
         paths.append(error_histogram(result, outdir / "error_histogram.png"))
     return paths
+
+
+def layer_height_figure(entries, path, points=200_000):
+    """Layer thickness against z beside each model's side view (adaptive layer heights).
+
+    One row per model: the side view (x against z, the surface's samples; z stretched where the
+    part is flat) and the thickness of the layer at each height, on the same z axis; flat faces
+    (layer boundaries) dashed in red.
+
+    Parameters
+    ----------
+    entries : list of (str, Model, LayerPlan)
+        A title, the model as sliced, and its layer plan.
+    path : str or Path
+        The PNG written.
+    points : int
+        Surface samples drawn per side view (at most).
+
+    Returns
+    -------
+    Path
+    """
+    from ..sampling import plan_sampling, sample
+
+    plt = _plt()
+    fig, axes = plt.subplots(len(entries), 2, figsize=(8.5, 3.0 * len(entries)), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.4, 1]})
+    rng = np.random.default_rng(0)
+    for (title, model, plan), (side, thick) in zip(entries, axes):
+        box = model.bbox()
+        size = box[1] - box[0]
+        spacing = float(np.sqrt(2 * (size[0] * size[1] + size[1] * size[2] + size[0] * size[2]) / points))
+        pts = sample(model, plan_sampling(model, spacing))
+        if len(pts) > points:
+            pts = pts[rng.choice(len(pts), points, replace=False)]
+        side.scatter(pts[:, 0], pts[:, 2], s=0.3, c="0.4", alpha=0.3, lw=0, rasterized=True)
+        side.set_title(title, fontsize=9)
+        side.set_xlabel("x, mm", fontsize=8)
+        side.set_ylabel("z, mm", fontsize=8)
+        edges = np.r_[plan.bottom[:1], plan.top]
+        thick.stairs(plan.thickness, edges, orientation="horizontal", color="tab:blue", lw=1)
+        thick.set_xlim(0, plan.thickness.max() * 1.1)
+        t = plan.thickness
+        thick.set_title(f"{len(plan)} layers, {t.min():.3g} to {t.max():.3g} mm", fontsize=9)
+        thick.set_xlabel("layer thickness, mm", fontsize=8)
+        for f in plan.flats:
+            for ax in (side, thick):
+                ax.axhline(f, color="tab:red", lw=0.7, ls="--")
+        for ax in (side, thick):
+            ax.set_ylim(box[0, 2], box[1, 2])
+            ax.tick_params(labelsize=7)
+    fig.suptitle("adaptive layer heights (red dashes: flat faces, which are layer boundaries)", fontsize=10)
+    fig.tight_layout()
+    for (title, model, _), (side, _) in zip(entries, axes):
+        # z drawn at a scale of its own: say how much larger than x's
+        box = model.bbox()
+        ext = side.get_window_extent()
+        scale = (ext.height / (box[1, 2] - box[0, 2])) / (ext.width / np.ptp(side.get_xlim()))
+        side.set_title(f"{title}: side view (z at {scale:.2g} x the scale of x)", fontsize=9)
+    return _save(fig, Path(path))

@@ -263,11 +263,29 @@ def test_parameters_checked():
         SliceParams(adaptive=-1)
 
 
-def test_cli_writers_carry_the_heights(tmp_path, capsys):
-    path = tmp_path / "box.bpt"
-    faces = box_faces(-10, 10, -10, 10, 0, 1.5)
+def box_file(path, half=10.0, h=1.5):
+    faces = box_faces(-half, half, -half, half, 0, h)
     path.write_text(f"{len(faces)}\n" + "".join(
         "1 1\n" + "".join(f"{x} {y} {z}\n" for x, y, z in f.control.reshape(-1, 3)) for f in faces))
+    return path
+
+
+def test_slabs_carry_the_plan(tmp_path):
+    from pointslice.batch.slabs import SlabJob, slice_by_slabs
+    from pointslice.export import write_layers_json
+
+    path = box_file(tmp_path / "box.bpt", half=5.0, h=1.5)
+    job = SlabJob(str(path), SliceParams(epsilon=0.05, adaptive=CUSP, chunk_points=2_000, jobs=1))
+    result, info = slice_by_slabs(job, 3)
+    assert len(info["slabs"]) >= 2
+    write_layers_json(result, tmp_path / "slabs.json")
+    write_layers_json(slice_model(job.model, params=job.params), tmp_path / "single.json")
+    assert (tmp_path / "slabs.json").read_bytes() == (tmp_path / "single.json").read_bytes()
+    assert "thickness" in json.loads((tmp_path / "slabs.json").read_text())["layers"][0]
+
+
+def test_cli_writers_carry_the_heights(tmp_path, capsys):
+    path = box_file(tmp_path / "box.bpt")
     out = tmp_path / "out"
     assert main(["slice", str(path), "-o", str(out), "--adaptive", "0.02", "--format", "gcode,3mf",
                  "--jobs", "1"]) == 0

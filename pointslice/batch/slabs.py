@@ -58,13 +58,17 @@ def plan_slabs(job: SlabJob, n_slabs: int):
     groups : list of list of (int, int)
         Layer ranges [lo, hi) of the chunks of each slab.
     meta : dict
-        ``source``, ``scale``, ``translate`` and ``bbox`` of the placed model (for layers.json).
+        ``source``, ``scale``, ``translate`` and ``bbox`` of the placed model, and its
+        ``layer_plan`` (for layers.json).
     """
     from ..api import _chunks
 
     if int(n_slabs) < 1:
         raise ParameterError(f"slabs must be 1 or more, got {n_slabs}")
-    model, params, plan, bbox, z, _ = job.prepare()
+    from ..api import prepare_layers
+
+    model, params, plan, bbox, z, _, layer_plan = prepare_layers(job.model, job.params, job.scale, job.center,
+                                                                 job.units)
     spans, per_layer = _chunks(plan, z, params.epsilon, params.chunk_points)
     weights = np.array([np.sum(per_layer[a:b]) for a, b in spans], float)
     cum = np.cumsum(weights)
@@ -74,7 +78,9 @@ def plan_slabs(job: SlabJob, n_slabs: int):
     cuts = cuts[(cuts > 0) & (cuts < len(spans))]
     groups = [[spans[i] for i in g] for g in np.split(np.arange(len(spans)), cuts) if len(g)]
     meta = {"source": model.source, "scale": model.scale, "translate": np.asarray(model.translate, float),
-            "bbox": np.asarray(bbox, float)}
+            "bbox": np.asarray(bbox, float),
+            # adaptive or snapped layers: their slabs, for layers.json (None: uniform)
+            "layer_plan": None if params.adaptive is None and not params.snap_flats else layer_plan}
     return groups, meta
 
 
@@ -156,7 +162,7 @@ def slice_by_slabs(job: SlabJob, n_slabs: int, executor=None):
         times.add(p["times"])
     model = SimpleNamespace(source=meta["source"], scale=meta["scale"], translate=meta["translate"])
     result = SliceResult(job.params, model, meta["bbox"], tuple(layers), sum(p["n_points"] for p in parts),
-                         times.as_dict(), {}, parts[0]["warnings"])
+                         times.as_dict(), {}, parts[0]["warnings"], meta["layer_plan"])
     info = {"slabs": [(g[0][0], g[-1][1]) for g in groups], "peak_mib": max(p["peak_mib"] for p in parts)}
     return result, info
 
@@ -170,7 +176,8 @@ def job_from_part(part, slice_parser) -> SlabJob:
         raise ParameterError(f"{part.model}: --slabs writes layers.json only (no --format, no --debug)")
     params = SliceParams(layer_height=ns.layer_height, epsilon=ns.epsilon, density=ns.density, refine=ns.refine,
                          fit_tolerance=ns.fit_tolerance, degree=ns.degree, corner_angle=ns.corner_angle,
-                         close_gaps=ns.close_gaps, jobs=1)
+                         close_gaps=ns.close_gaps, jobs=1, adaptive=ns.adaptive, min_layer_height=ns.min_layer_height,
+                         max_layer_height=ns.max_layer_height, snap_flats=ns.snap_flats)
     return SlabJob(part.model, params, ns.scale, ns.center, ns.units)
 
 

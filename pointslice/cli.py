@@ -413,6 +413,14 @@ def cmd_figures(args):
     return 0
 
 
+def cmd_view(args):
+    from .export.html import view_folder
+
+    path = view_folder(args.folder, args.output)
+    print(f"preview: {path} ({path.stat().st_size / 2**20:.1f} MiB; open it in a browser)")
+    return 0
+
+
 def cmd_batch(args):
     from .batch.cli import run_from_args
 
@@ -461,7 +469,7 @@ def build_parser():
     s.add_argument("--units", choices=UNIT_NAMES,
                    help="unit of the file's coordinates, overriding the file's own")
     s.add_argument("--format", metavar="A,B,...",
-                   help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm, 3mf (or all)")
+                   help="also write: cli, cli-binary, svg, dxf, png, sl1, gcode, 3dm, 3mf, html (or all)")
     s.add_argument("--profile", help="printer profile: a built-in name (generic-fdm, prusa-mk3s, prusa-sl1, msla-192x120) or a TOML file")
     s.add_argument("--per-layer-svg", action="store_true", help="with --format svg, also one SVG per layer")
     s.add_argument("--no-center", action="store_true",
@@ -488,6 +496,10 @@ def build_parser():
     g.add_argument("-o", "--output", default="figures")
     g.add_argument("--layers", type=_layers, metavar="I,J,...", help="layers to draw (default three over the height)")
     g.set_defaults(func=cmd_figures)
+    v = sub.add_parser("view", help="write DIR/preview.html: the layers in a browser page (slider, zoom, 3-D stack)")
+    v.add_argument("folder", metavar="DIR", help="a folder pointslice slice wrote (with layers.json)")
+    v.add_argument("-o", "--output", help="page to write (default DIR/preview.html)")
+    v.set_defaults(func=cmd_view)
     from .batch.cli import add_batch_parser
 
     add_batch_parser(sub, s).set_defaults(func=cmd_batch)

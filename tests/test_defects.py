@@ -92,6 +92,11 @@ def test_fin_outside_is_cut_off_and_said(split):
     # the fin spans the middle quarter of the height: those layers report a spike cut off
     crossed = [layer for layer in res.layers if abs(layer.z - R) < 0.2 * R]
     assert crossed and all(layer.spikes == 1 for layer in crossed)
+    for layer in crossed:  # where: the fin's outer edge, x = R + 3 on y = 0, reaching out from the circle
+        ((x, y, length, width),) = layer.spike_sites
+        r = np.sqrt(R**2 - (layer.z - R) ** 2)
+        assert abs(x - (R + 3.0)) < 2 * EPS and abs(y) < 2 * EPS, (layer.index, layer.spike_sites)
+        assert abs(length - (R + 3.0 - r)) < 2 * EPS and width < EPS, (layer.index, layer.spike_sites)
     assert all(layer.spikes == 0 for layer in res.layers if abs(layer.z - R) > 0.3 * R)
 
 

@@ -159,6 +159,12 @@ def test_close_gaps_joins_the_two_curves_into_the_circle(cracked):
         assert len(layer.contours) == 1 and layer.contours[0].closed, layer.index
         assert not layer.gaps
         assert layer.closed_gaps == 2
+        # where: on the circle, one at each crack (90 and 270 degrees, turned by TURN), each as wide
+        assert len(layer.closed_gap_sites) == 2
+        for x, y, w in layer.closed_gap_sites:
+            assert abs(np.hypot(x, y) - R) < EPS and w == pytest.approx(chord(CRACK / R), abs=EPS / 4)
+        ang = sorted(np.arctan2(y, x) % (2 * np.pi) for x, y, _ in layer.closed_gap_sites)
+        assert np.allclose(ang, np.array([0.5, 1.5]) * np.pi + TURN, atol=2 * CRACK / R), (layer.index, ang)
         poly = shapely.Polygon(layer.contours[0].sample(spacing=0.01))
         assert poly.is_valid
         assert poly.area == pytest.approx(np.pi * R**2, rel=2e-3), layer.index  # counter-clockwise

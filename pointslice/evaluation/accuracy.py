@@ -34,6 +34,8 @@ class PaperStatistics:
     max_error_std: float
     mean_error: float
     mean_error_std: float
+    #: per slice: {"index", "z", "max", "at": [x, y] of the farthest sample}
+    per_layer: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,7 @@ class LayerCheck:
     reference_loops: int
     reference_open: int
     reference_incomplete: bool = False  # open chains on a solid's faces: OCC missed a piece
+    curve_at: tuple | None = None  # (x, y) where the curve distance is reached, mm
 
 
 @dataclass(frozen=True)
@@ -162,21 +165,26 @@ def paper_statistics(result, spacing=None) -> PaperStatistics:
     eps = result.params.epsilon
     spacing = spacing or 4 * eps
     dist = SurfaceDistance(result.model, recheck=eps / 10)
-    pts = []
+    pts, which = [], []
     for layer in result.layers:
         if layer.contours:
+            which.append(layer)
             xy = np.vstack([c.sample(spacing=spacing) for c in layer.contours])
             pts.append(np.column_stack([xy, np.full(len(xy), layer.z)]))
     counts = np.array([len(p) for p in pts])
     # all layers in one call: each surface's projection is set up once
     d = np.split(dist(np.vstack(pts)), np.cumsum(counts)[:-1])
     mins, maxs, means = (np.array([f(x) for x in d]) for f in (np.min, np.max, np.mean))
+    worst = [p[int(np.argmax(x)), :2] for p, x in zip(pts, d)]
+    rows = tuple({"index": int(layer.index), "z": float(layer.z), "max": float(m), "at": [float(v) for v in w]}
+                 for layer, m, w in zip(which, maxs, worst))
     return PaperStatistics(
         total_points=int(sum(counts)),
         points_per_slice=float(np.mean(counts)),
         min_error=float(mins.mean()), min_error_std=float(mins.std()),
         max_error=float(maxs.mean()), max_error_std=float(maxs.std()),
         mean_error=float(means.mean()), mean_error_std=float(means.std()),
+        per_layer=rows,
     )
 
 
@@ -194,10 +202,11 @@ def candidate_region(layer, tolerance=1e-4):
 
 def check_layer(layer, reference, step) -> LayerCheck:
     """:class:`LayerCheck` of one layer against its :class:`~.reference.Reference`."""
-    from .distances import curve_distance, region_distance
+    from .distances import curve_distance_at, region_distance
 
     lines = [c.sample(spacing=step) for c in layer.contours]
-    to_ref, to_cand = curve_distance(lines, reference.outline, step)
+    (to_ref, at_ref), (to_cand, at_cand) = curve_distance_at(lines, reference.outline, step)
+    at = at_ref if to_ref >= to_cand else at_cand
     extra, missed = region_distance(candidate_region(layer), reference.region, step)
     return LayerCheck(
         index=int(layer.index), z=float(layer.z), curve=max(to_ref, to_cand), curve_to_reference=to_ref,
@@ -205,6 +214,7 @@ def check_layer(layer, reference, step) -> LayerCheck:
         contours=len(layer.contours), open_contours=sum(not c.closed for c in layer.contours),
         reference_loops=reference.loops, reference_open=reference.open_chains,
         reference_incomplete=reference.solid_open > 0,
+        curve_at=None if at is None else (float(at[0]), float(at[1])),
     )
 
 

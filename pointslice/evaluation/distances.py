@@ -42,20 +42,27 @@ def densify(points, step):
 
 def _farthest(query, target_lines, step):
     """Max over ``query`` points of the distance to the polylines ``target_lines``."""
+    return _farthest_at(query, target_lines, step)[0]
+
+
+def _farthest_at(query, target_lines, step):
+    """(distance, point): the largest distance of a ``query`` point to the polylines
+    ``target_lines``, and that point ((2,) float64, None where there are none)."""
     import shapely
 
     if not len(query):
-        return 0.0
+        return 0.0, None
     targets = [t for t in target_lines if len(t)]
     if not targets:
-        return float("inf")
+        return float("inf"), None
     tree = cKDTree(np.vstack([densify(t, TARGET_SPACING * step) for t in targets]))
     coarse = tree.query(query)[0]
     pick = np.argsort(coarse)[::-1][:EXACT_TOP]
     geom = shapely.MultiLineString([t for t in targets if len(t) > 1]) if any(len(t) > 1 for t in targets) \
         else shapely.MultiPoint(np.vstack(targets))
     exact = shapely.distance(shapely.points(query[pick]), geom)
-    return float(exact.max())
+    k = int(np.argmax(exact))
+    return float(exact[k]), np.asarray(query[pick[k]], float)
 
 
 def curve_distance(candidate_lines, reference_lines, step):
@@ -67,15 +74,22 @@ def curve_distance(candidate_lines, reference_lines, step):
         From candidate points to the reference, and from reference points to the candidate;
         0 where both are empty, inf where only one is.
     """
+    (a, _), (b, _) = curve_distance_at(candidate_lines, reference_lines, step)
+    return a, b
+
+
+def curve_distance_at(candidate_lines, reference_lines, step):
+    """:func:`curve_distance` with where each is reached: ((to_reference, point on the
+    candidate), (to_candidate, point on the reference)), a point None where there is none."""
     cand = [np.asarray(c, float) for c in candidate_lines if len(c)]
     ref = [np.asarray(r, float) for r in reference_lines if len(r)]
     if not cand and not ref:
-        return 0.0, 0.0
+        return (0.0, None), (0.0, None)
     if not cand or not ref:
-        return float("inf"), float("inf")
+        return (float("inf"), None), (float("inf"), None)
     qc = np.vstack([densify(c, step) for c in cand])
     qr = np.vstack([densify(r, step) for r in ref])
-    return _farthest(qc, ref, step), _farthest(qr, cand, step)
+    return _farthest_at(qc, ref, step), _farthest_at(qr, cand, step)
 
 
 def _rings(region):

@@ -1,7 +1,7 @@
 """Layer file exporters, in a registry keyed by format name (``--format a,b,...``).
 
 One module per format (``cli_format``, ``svg``, ``dxf``, ``raster``, ``sl1``, ``gcode`` with
-``toolpath``, ``rhino``, ``threemf``). Every exporter writes atomically (a temporary file, then a rename) and
+``toolpath``, ``rhino``, ``threemf``, ``html``: the preview page). Every exporter writes atomically (a temporary file, then a rename) and
 samples B-splines to polylines within ``eps / 20`` where the format has no splines.
 :func:`write_outputs` writes a whole consistent set (``layers.json``, the formats, then
 ``manifest.json``).
@@ -17,6 +17,7 @@ from .cli_format import write_cli, write_cli_binary
 from .common import ExportOptions, check_positive
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
+from .html import write_html
 from .layers_json import write_layers_json
 from .raster import rasterise, write_png
 from .rhino import write_3dm
@@ -37,6 +38,7 @@ EXPORTERS = {
     "gcode": write_gcode,
     "3dm": write_3dm,
     "3mf": write_3mf,
+    "html": write_html,
 }
 
 

@@ -39,6 +39,8 @@ def result_to_dict(result) -> dict:
                 "closed_gaps": layer.closed_gaps,
                 "dropped_inside": layer.dropped,
                 "spikes_removed": layer.spikes,
+                "closed_gap_sites": [{"x": x, "y": y, "width": w} for x, y, w in layer.closed_gap_sites],
+                "spike_sites": [{"x": x, "y": y, "length": n, "width": w} for x, y, n, w in layer.spike_sites],
                 "contours": [
                     {
                         "closed": bool(c.closed),

@@ -24,7 +24,7 @@ MANIFEST_FORMAT = "pointslice-manifest"
 
 #: Files pointslice writes, relative to the output folder. Only these are ever removed.
 OWN_FILES = re.compile(
-    r"(layers\.(json|cli|svg|dxf|gcode|3dm)|layers_binary\.cli"
+    r"(layers\.(json|cli|svg|dxf|gcode|3dm)|layers_binary\.cli|preview\.html"
     r"|svg/layer\d{5}\.svg|png/layer\d{5}\.png)"
 )
 #: SL1 archives are named after the model: removed only when a manifest lists them.

@@ -189,7 +189,9 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     dropped = sum(p.dropped for p in parts) + sum(not c.closed for p in parts for c in p.contours) - len(kept_open)
     contours += kept_open
     layer = Layer(index, float(z), tuple(contours), n_points, true_gaps([contour_ends(c) for c in kept_open]),
-                  sum(p.closed_gaps for p in parts), dropped, sum(p.spikes for p in parts))
+                  sum(p.closed_gaps for p in parts), dropped, sum(p.spikes for p in parts),
+                  closed_gap_sites=sum((p.closed_gap_sites for p in parts), ()),
+                  spike_sites=sum((p.spike_sites for p in parts), ()))
     return replace(layer, roles=tuple(roles(layer, tol)))
 
 

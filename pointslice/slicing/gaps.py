@@ -275,6 +275,24 @@ def _flat(xy):
     return abs(enclosed_area(xy)) < 0.5 * FLAT_WIDTH * float(np.median(seg)) * float(seg.sum())
 
 
+def bridged(pieces, width):
+    """Where :func:`join` bridges the open pieces' ends at most ``width`` apart.
+
+    Returns
+    -------
+    tuple of (x, y, width)
+        The middle of each bridged pair of ends and its width, mm.
+    """
+    opened = [p.xy for p in pieces if not p.closed and len(p.xy) >= 2]
+    if not opened or width <= 0:
+        return ()
+    ends = free_ends(opened)
+    partner, distance = match_ends(ends, width)
+    first = np.nonzero(partner > np.arange(len(ends)))[0]
+    mid = 0.5 * (ends[first] + ends[partner[first]])
+    return tuple((float(x), float(y), float(w)) for (x, y), w in zip(mid, distance[first]))
+
+
 def join(pieces, width):
     """Join the open pieces whose free ends are at most ``width`` apart.
 
@@ -325,4 +343,4 @@ def join(pieces, width):
     return out, widths
 
 
-__all__ = ["Piece", "SAME_SURFACE", "contour_ends", "extend_ends", "free_ends", "join", "match_ends", "true_gaps"]
+__all__ = ["Piece", "SAME_SURFACE", "bridged", "contour_ends", "extend_ends", "free_ends", "join", "match_ends", "true_gaps"]

@@ -15,7 +15,7 @@ from .boundary import enclosed_area, order_curve, unfold_flat
 from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
 from .flats import sliver_loop
-from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
+from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join, true_gaps
 from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
@@ -46,6 +46,26 @@ def _short_runs(mask, closed, longest):
         if b - a <= longest:
             out[a:b] = True
     return np.roll(out, shift)
+
+
+def _spike_sites(xy, spike):
+    """(x, y, length, width) of each run of ``spike`` (cyclic) along a closed chain ``xy``, mm:
+    the sample farthest from the run's base (the kept samples either side), that distance,
+    and the area the run encloses with its base over the length."""
+    shift = int(np.argmin(spike))  # a kept sample first: no run wraps round
+    m, pts = np.roll(spike, -shift), np.roll(xy, -shift, axis=0)
+    edges = np.diff(np.r_[0, m.astype(np.int8), 0])
+    out = []
+    for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+        base = 0.5 * (pts[a - 1] + pts[b % len(pts)])
+        run = pts[a:b]
+        d = np.linalg.norm(run - base, axis=1)
+        k = int(np.argmax(d))
+        length = float(d[k])
+        ring = np.vstack([pts[a - 1], run, pts[b % len(pts)]])
+        area = abs(enclosed_area(ring))
+        out.append((float(run[k, 0]), float(run[k, 1]), length, area / length if length > 0 else 0.0))
+    return out
 
 
 def _spikes(xy, closed, min_sep=6):
@@ -185,6 +205,11 @@ class Layer:
         Contours from which a zero-width spike (a dangling sheet outside the solid) was cut.
     roles : tuple of str
         "outer", "hole" or "open" per contour (even-odd nesting); empty where not computed.
+    closed_gap_sites : tuple of (x, y, width)
+        Where the ``closed_gaps`` were bridged: the middle of the two ends, and their distance, mm.
+    spike_sites : tuple of (x, y, length, width)
+        Where the ``spikes`` were cut: the spike's tip, its length from its base and its mean
+        width (area / length), mm.
     """
 
     index: int
@@ -196,6 +221,8 @@ class Layer:
     dropped: int = 0
     spikes: int = 0
     roles: tuple = ()
+    closed_gap_sites: tuple = ()
+    spike_sites: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -295,6 +322,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     pieces, chains, samples, closeds = [], [], [], []
     tb = 0.0
     n_spikes = 0
+    spike_sites = []
     for g in groups:
         ta = time.perf_counter()
         chain, closed = order_curve(cells.xy(black[g]))
@@ -314,6 +342,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
                 spike = _spikes(xy, closed)
                 if spike.any() and (~spike).sum() >= 8:
+                    spike_sites += _spike_sites(grid.to_mm(xy), spike)
                     xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]
                     n_spikes += 1
             # where the plane fit failed at a crease the cell centre is half a cell off: drop
@@ -338,13 +367,14 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
         tb += time.perf_counter() - ta
     times.boundary += tb
     pieces = extend_ends(pieces, points, surface_ids, z, eps)
-    contours, pieces, dropped, n_closed, gaps = _close_and_fit(pieces, eps, close_gaps, times, tolerance=tolerance,
-                                                               degree=degree, corner_angle=corner_angle)
+    contours, pieces, dropped, n_closed, gaps, bridges = _close_and_fit(
+        pieces, eps, close_gaps, times, tolerance=tolerance, degree=degree, corner_angle=corner_angle)
     if debug:
         chains, samples, closeds = [p.cells for p in pieces], [p.xy for p in pieces], [p.closed for p in pieces]
     dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
     # nesting here, in the workers, rather than serially at export
-    layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes)
+    layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes,
+                  closed_gap_sites=bridges, spike_sites=tuple(spike_sites))
     return replace(layer, roles=tuple(roles(layer, eps / 20))), dbg
 
 
@@ -385,11 +415,14 @@ def _close_and_fit(pieces, eps, close_gaps, times: StageTimes, **fit):
     dropped, closed_gaps : int
     gaps : tuple of (x, y, width)
         The open curves' true gaps (:func:`.gaps.true_gaps`).
+    bridges : tuple of (x, y, width)
+        Where the ``closed_gaps`` were bridged (:func:`.gaps.bridged`).
     """
     t0 = time.perf_counter()
     fitted = [_fit_piece(p, eps, **fit) for p in pieces]
     contours, pieces = [c for c, _ in fitted], [p for _, p in fitted]
     dropped = n_closed = 0
+    bridges = ()
     if any(not c.closed for c in contours) and any(c.closed for c in contours):
         keep = _outside_material(contours, eps)
         dropped = len(contours) - int(keep.sum())
@@ -399,12 +432,13 @@ def _close_and_fit(pieces, eps, close_gaps, times: StageTimes, **fit):
         joined, widths = join(pieces, max(same, close_gaps))
         if len(widths):
             n_closed = int((widths > same).sum())
+            bridges = tuple(b for b in bridged(pieces, max(same, close_gaps)) if b[2] > same)
             known = {id(p): c for p, c in zip(pieces, contours)}
             refit = [(known[id(p)], p) if id(p) in known else _fit_piece(p, eps, **fit) for p in joined]
             contours, pieces = [c for c, _ in refit], [p for _, p in refit]
     gaps = true_gaps([contour_ends(c) for c in contours if not c.closed])
     times.fit += time.perf_counter() - t0
-    return contours, pieces, dropped, n_closed, gaps
+    return contours, pieces, dropped, n_closed, gaps, bridges
 
 
 def _outside_material(contours, eps):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import sys
 import time
@@ -59,6 +61,33 @@ def _layers(text):
         return tuple(int(t) for t in text.split(",") if t.strip())
     except ValueError:
         raise argparse.ArgumentTypeError(f"--debug-layers: expected comma-separated integers, got {text!r}") from None
+
+
+def _point(name):
+    """An argparse type: ``X,Y`` in mm."""
+
+    def parse(text):
+        try:
+            x, y = (float(t) for t in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected X,Y in mm, got {text!r}") from None
+        if not (np.isfinite(x) and np.isfinite(y)):
+            raise argparse.ArgumentTypeError(f"{name}: expected finite X,Y, got {text!r}")
+        return (x, y)
+
+    return parse
+
+
+def _picture_formats(name):
+    """An argparse type: ``png``, ``svg`` or ``png,svg``."""
+
+    def parse(text):
+        names = tuple(dict.fromkeys(t.strip().lower() for t in text.split(",") if t.strip()))
+        if not names or any(n not in ("png", "svg") for n in names):
+            raise argparse.ArgumentTypeError(f"{name}: png, svg or png,svg, got {text!r}")
+        return names
+
+    return parse
 
 
 def _check_writable(outdir: Path, made: list | None = None):
@@ -142,20 +171,40 @@ def _check_image_size(profile, formats, bbox):
                              f"for a {size[0]:.3g} x {size[1]:.3g} mm part (at most {MAX_IMAGE_PIXELS:.3g})")
 
 
-def _progress_bar(total_hint=None):
-    """A tqdm bar on a terminal; nothing when stderr is piped."""
-    if not sys.stderr.isatty():
+#: Set by main from --quiet: no progress bars.
+_QUIET = False
+
+
+def _progress_bar(desc="slicing", unit="layer"):
+    """(update(done, total), close) drawing a tqdm bar on a terminal; nothing when stderr is
+    piped or with --quiet. The library only calls ``update``."""
+    if _QUIET or not sys.stderr.isatty():
         return None, lambda: None
     from tqdm import tqdm
 
-    bar = tqdm(total=total_hint, unit="layer", desc="slicing", leave=False)
+    bar = tqdm(total=None, unit=unit, desc=desc, leave=False, dynamic_ncols=True)
 
-    def update(done, total):
+    def update(done, total, name=None):
         bar.total = total
         bar.n = done
+        if name is not None:
+            bar.set_postfix_str(str(name), refresh=False)
         bar.refresh()
 
     return update, bar.close
+
+
+class _Bar:
+    """``with _Bar("exporting", "file") as update:``: a progress bar for one step."""
+
+    def __init__(self, desc, unit="layer"):
+        self.update, self.close = _progress_bar(desc, unit)
+
+    def __enter__(self):
+        return self.update
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 def cmd_slice(args):
@@ -230,7 +279,7 @@ def _slice(args, made):
         n = len(plane_heights(bbox[0, 2], bbox[1, 2], params.layer_height))
         picks = sorted({int(round(f * (n - 1))) for f in (0.05, 0.25, 0.5, 0.75, 0.95)}) if n else []
         params = _slice_params(args, params.epsilon, tuple(picks))
-    update, close = _progress_bar()
+    update, close = _progress_bar("slicing", "layer")
     t0 = time.perf_counter()
     try:
         result = slice_model(model, params=params, progress=update)
@@ -245,7 +294,8 @@ def _slice(args, made):
     for w in result.warnings:
         print(f"warning: {_one_line(w)}", file=sys.stderr)
     try:
-        written, removed = write_outputs(result, outdir, formats, options)
+        with _Bar("writing", "file") as update:
+            written, removed = write_outputs(result, outdir, formats, options, progress=update)
     except OSError as exc:  # a full disk, a quota, a folder made read-only under the run
         raise PointsliceError(f"{outdir}: cannot write the output ({_os_error(exc)})") from None
     path = written["json"][0]
@@ -290,8 +340,12 @@ def _slice(args, made):
         from .evaluation.debug import write_layer_figures
 
         count = 0
-        for i, dbg in sorted(result.debug.items()):
-            count += len(write_layer_figures(result.layers[i], dbg, debug_dir))
+        with _Bar("debug pictures") as update:
+            for n, (i, dbg) in enumerate(sorted(result.debug.items())):
+                if update is not None:
+                    update(n, len(result.debug))
+                count += len(write_layer_figures(result.layers[i], dbg, debug_dir, at=args.debug_at,
+                                                 formats=args.debug_format))
         print(f"debug: {count} images of layers {sorted(result.debug)} -> {debug_dir}")
     return 0
 
@@ -364,8 +418,9 @@ def cmd_accuracy(args):
     from .evaluation.planes import spread
     from .export import atomic_write
 
-    result = slice_model(args.model, layer_height=args.layer_height, epsilon=args.epsilon, refine=args.refine,
-                         scale=args.scale, units=args.units, jobs=args.jobs)
+    with _Bar("slicing") as update:
+        result = slice_model(args.model, layer_height=args.layer_height, epsilon=args.epsilon, refine=args.refine,
+                             scale=args.scale, units=args.units, jobs=args.jobs, progress=update)
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     if not result.model.surfaces:
@@ -379,7 +434,8 @@ def cmd_accuracy(args):
                 else surfaces_to_shape(result.model)
         except (ImportError, MissingExtraError):
             raise PointsliceError("the exact check needs OpenCascade: pip install 'pointslice[cad]' (or --no-exact)") from None
-        exact = exact_statistics(result, shape, spread(len(result.layers), args.layers))
+        with _Bar("exact check") as update:
+            exact = exact_statistics(result, shape, spread(len(result.layers), args.layers), progress=update)
     rep = report(result, paper, exact)
     print(format_table(rep))
     if args.json:
@@ -404,11 +460,13 @@ def cmd_figures(args):
         _, _, _, _, z, _ = prepare(args.model, params, args.scale, False, args.units)
         picks = tuple(sorted({int(round(f * (len(z) - 1))) for f in (0.05, 0.5, 0.9)}))
     params = SliceParams(**{**params.__dict__, "debug_layers": picks})
-    result = slice_model(args.model, params=params, scale=args.scale, units=args.units)
+    with _Bar("slicing") as update:
+        result = slice_model(args.model, params=params, scale=args.scale, units=args.units, progress=update)
     bad = [i for i in picks if i not in result.debug]
     if bad:
         raise PointsliceError(f"--layers: {bad} not in 0..{len(result.layers) - 1}")
-    paths = write_figures(result, outdir, list(picks))
+    with _Bar("figures", "figure") as update:
+        paths = write_figures(result, outdir, list(picks), at=args.at, formats=args.format, progress=update)
     print(f"{len(paths)} figures of layers {list(picks)} -> {outdir}")
     return 0
 
@@ -416,7 +474,8 @@ def cmd_figures(args):
 def cmd_view(args):
     from .export.html import view_folder
 
-    path = view_folder(args.folder, args.output)
+    with _Bar("preview") as update:
+        path = view_folder(args.folder, args.output, progress=update)
     print(f"preview: {path} ({path.stat().st_size / 2**20:.1f} MiB; open it in a browser)")
     return 0
 
@@ -478,6 +537,10 @@ def build_parser():
     s.add_argument("--extrusion-width", type=_positive("--extrusion-width"), help="G-code extrusion width, mm (default: the profile's)")
     s.add_argument("--debug", metavar="DIR", help="write images of each stage for some layers to DIR")
     s.add_argument("--debug-layers", type=_layers, metavar="I,J,...", help="layers for --debug")
+    s.add_argument("--debug-at", type=_point("--debug-at"), metavar="X,Y",
+                   help="centre the --debug pictures' windows here, mm (default: a gap, else the worst fit error)")
+    s.add_argument("--debug-format", type=_picture_formats("--debug-format"), default=("png",), metavar="png,svg",
+                   help="--debug picture formats (default png)")
     s.set_defaults(func=cmd_slice)
     i = sub.add_parser("info", help="what a model holds: faces, trims, units, size, points needed")
     i.add_argument("model", nargs="?", default="teapot")
@@ -495,6 +558,10 @@ def build_parser():
     _slicing_options(g)
     g.add_argument("-o", "--output", default="figures")
     g.add_argument("--layers", type=_layers, metavar="I,J,...", help="layers to draw (default three over the height)")
+    g.add_argument("--at", type=_point("--at"), metavar="X,Y",
+                   help="centre the layer pictures' windows here, mm (default: a gap, else the worst fit error)")
+    g.add_argument("--format", type=_picture_formats("--format"), default=("png",), metavar="png,svg",
+                   help="picture formats (default png)")
     g.set_defaults(func=cmd_figures)
     v = sub.add_parser("view", help="write DIR/preview.html: the layers in a browser page (slider, zoom, 3-D stack)")
     v.add_argument("folder", metavar="DIR", help="a folder pointslice slice wrote (with layers.json)")
@@ -503,6 +570,9 @@ def build_parser():
     from .batch.cli import add_batch_parser
 
     add_batch_parser(sub, s).set_defaults(func=cmd_batch)
+    for p in sub.choices.values():
+        p.add_argument("-q", "--quiet", action="store_true",
+                       help="no progress bars and nothing on stdout (warnings and errors still on stderr)")
     return ap
 
 
@@ -529,8 +599,10 @@ def main(argv=None):
     except SystemExit as exc:  # a bad option (one line already printed), or --help
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     previous = install_handlers()
+    global _QUIET
+    _QUIET = bool(getattr(args, "quiet", False))
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO() if _QUIET else sys.stdout):
             # numpy's RuntimeWarnings on a degenerate input are not for the user: the checks say it
             warnings.simplefilter("ignore", RuntimeWarning)
             return args.func(args)

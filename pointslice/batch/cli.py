@@ -69,7 +69,8 @@ def slice_defaults(args) -> dict:
 def run_from_args(args) -> int:
     """``pointslice batch``: 0 when every part succeeded, 1 when some failed."""
     settings = BatchSettings(jobs=args.jobs, part_jobs=args.part_jobs, use_cache=not args.no_cache,
-                             dask=args.dask, scheduler=args.scheduler, slabs=args.slabs)
+                             dask=args.dask, scheduler=args.scheduler, slabs=args.slabs,
+                             progress=not getattr(args, "quiet", False))
     if args.dask and args.scheduler:
         raise ParameterError("give --dask (a local cluster) or --scheduler ADDRESS, not both")
     parts = read_parts(args.manifest, args.slice_parser, slice_defaults(args), args.timeout, args.memory_mib)

@@ -19,7 +19,7 @@ from pathlib import Path
 from ..errors import ParameterError, PointsliceError
 
 #: ``slice`` options a part may not set: the batch decides the folder and the workers.
-RESERVED = frozenset({"help", "model", "output", "jobs", "debug", "debug_layers"})
+RESERVED = frozenset({"help", "model", "output", "jobs", "debug", "debug_layers", "quiet"})
 #: Per-part limits a manifest row may set besides the slice options.
 LIMITS = ("timeout", "memory_mib")
 _TRUE = {"1", "true", "yes", "on", "y"}

@@ -35,6 +35,8 @@ class BatchSettings:
     slabs : int
         Above 1: each part in turn is split by z-range into this many slab tasks (run on the
         Dask workers, or on ``jobs`` local processes); no per-part timeout or memory cap then.
+    progress : bool
+        A progress bar on a terminal (``--quiet``: none).
     """
 
     jobs: int = 1
@@ -43,6 +45,7 @@ class BatchSettings:
     dask: bool = False
     scheduler: str | None = None
     slabs: int = 1
+    progress: bool = True
 
     def __post_init__(self):
         if int(self.jobs) < 1:
@@ -161,7 +164,7 @@ def run_batch(parts, root, settings: BatchSettings | None = None, on_part=None, 
         def run(parts, root, settings):
             return _slabs(parts, root, settings, slab_jobs)
     rows: dict = {}
-    bar = _progress(len(parts))
+    bar = _progress(len(parts)) if settings.progress else None
     failed = 0
     try:
         for index, row in run(parts, root, settings):

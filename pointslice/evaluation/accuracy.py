@@ -218,7 +218,7 @@ def check_layer(layer, reference, step) -> LayerCheck:
     )
 
 
-def exact_statistics(result, shape, layers=None, step=None, join=None) -> ExactStatistics:
+def exact_statistics(result, shape, layers=None, step=None, join=None, progress=None) -> ExactStatistics:
     """Curve and region distances to the exact reference built from ``shape`` alone.
 
     Parameters
@@ -232,6 +232,8 @@ def exact_statistics(result, shape, layers=None, step=None, join=None) -> ExactS
         Sample spacing on both sides (default eps / 10).
     join : float, optional
         Section ends within this distance are joined into loops (default eps / 2).
+    progress : callable(done, total), optional
+        Called as each layer is checked.
     """
     from .reference import ExactSections
 
@@ -241,7 +243,9 @@ def exact_statistics(result, shape, layers=None, step=None, join=None) -> ExactS
     sections = ExactSections(shape)
     picked = result.layers if layers is None else [result.layers[i] for i in layers]
     rows = []
-    for layer in picked:
+    for k, layer in enumerate(picked):
+        if progress is not None:
+            progress(k, len(picked))
         ref = sections.reference(layer.z, join)
         if not layer.contours and not ref.outline:
             continue

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..slicing.cells import BLACK, BLUE, RED
-from .debug import _cell_image, write_layer_figures
-
-WINDOW = 40  # cells shown in the steps figure
+from .debug import WINDOW, draw_cells, focus_point, save_figure, window_box, write_layer_figures
 
 
 def _plt():
@@ -22,17 +19,14 @@ def _plt():
     return plt
 
 
-def _save(fig, path):
-    plt = _plt()
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+def _save(fig, path, formats=("png",)):
+    """Save as each format; returns the first path."""
+    return save_figure(fig, Path(path), formats)[0]
 
 
-def steps_figure(layer, dbg, path):
-    """The paper's Fig. 10: the steps of one layer in six panels."""
+def steps_figure(layer, dbg, path, at=None, formats=("png",)):
+    """The paper's Fig. 10: the steps of one layer in six panels, in the window of
+    :data:`.debug.WINDOW` cells around :func:`.debug.focus_point`."""
     plt = _plt()
     cells = dbg.cells
     red = cells.keys[cells.colour == RED]
@@ -52,32 +46,29 @@ def steps_figure(layer, dbg, path):
     ]
     fig, axes = plt.subplots(2, 3, figsize=(15, 10))
     cmap = plt.get_cmap("tab10")
+    focus = focus_point(layer, dbg, at)
+    box = window_box(dbg, focus)
     for ax, (title, layers) in zip(axes.ravel(), panels):
         ax.set_title(title, fontsize=10)
         ax.set_aspect("equal")
         if layers is None:
             layers = [(dbg.cells.black_keys[dbg.labels == k], cmap(k % 10)[:3]) for k in range(int(dbg.labels.max(initial=-1)) + 1)]
         if layers:
-            img, ext = _cell_image(dbg, layers)
-            ax.imshow(img, origin="lower", extent=ext, interpolation="nearest")
+            draw_cells(ax, dbg, layers, box)
     ax = axes.ravel()[-1]
+    lim = (ax.get_xlim(), ax.get_ylim())
     for k, c in enumerate(layer.contours):
         p = c.sample(spacing=dbg.grid.eps / 4)
         ax.plot(p[:, 0], p[:, 1], "-", lw=1.2, color=cmap(k % 10))
-    # zoom on a window of WINDOW cells around a boundary cell, so that cells can be seen
-    if dbg.chains:
-        ch = dbg.chains[0]
-        g = dbg.grid
-        cx, cy = g.to_mm(ch[len(ch) // 3 : len(ch) // 3 + 1] + 0.5)[0]
-        half = WINDOW / 2 * g.eps
-        for a in axes.ravel():
-            a.set_xlim(cx - half, cx + half)
-            a.set_ylim(cy - half, cy + half)
-    fig.suptitle(f"layer {layer.index}, z = {layer.z:.3f} mm ({WINDOW} x {WINDOW} cells)", fontsize=12)
-    return _save(fig, path)
+    if box is not None:
+        ax.set_xlim(*lim[0])
+        ax.set_ylim(*lim[1])
+    where = "" if focus is None else f" ({WINDOW} x {WINDOW} cells around ({focus.x:.2f}, {focus.y:.2f}): {focus.why})"
+    fig.suptitle(f"layer {layer.index}, z = {layer.z:.3f} mm{where}", fontsize=12)
+    return _save(fig, path, formats)
 
 
-def stack_figure(result, path, highlight=(), every=None):
+def stack_figure(result, path, highlight=(), every=None, formats=("png",)):
     """The paper's Fig. 11: the slices stacked in 3-D, some highlighted."""
     plt = _plt()
     fig = plt.figure(figsize=(9, 8))
@@ -103,10 +94,10 @@ def stack_figure(result, path, highlight=(), every=None):
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
     ax.set_title(f"{result.model.source}: one layer in {every} of {n}; layers {list(highlight)} in red")
-    return _save(fig, path)
+    return _save(fig, path, formats)
 
 
-def error_histogram(result, path, max_layers=120):
+def error_histogram(result, path, max_layers=120, formats=("png",)):
     """Per-layer maximum distance of the curves from the surfaces (the paper's projection)."""
     from .accuracy import SurfaceDistance
 
@@ -127,20 +118,47 @@ def error_histogram(result, path, max_layers=120):
     ax.set_ylabel("layers")
     ax.set_title(f"{result.model.source}: {len(layers)} layers, refine {result.params.refine.value}")
     ax.legend()
-    return _save(fig, path)
+    return _save(fig, path, formats)
 
 
-def write_figures(result, outdir, layers):
-    """All figures for ``layers`` (indices that were sliced with debug data). Returns the paths."""
+def _all(path, formats):
+    return [path.with_suffix(f".{f}") for f in formats]
+
+
+def write_figures(result, outdir, layers, at=None, formats=("png",), progress=None):
+    """All figures for ``layers`` (indices that were sliced with debug data). Returns the paths.
+
+    Parameters
+    ----------
+    at : (x, y), optional
+        Centre of the layer windows (mm); default each layer's :func:`.debug.focus_point`.
+    formats : sequence of {"png", "svg"}
+    progress : callable(done, total), optional
+        Called as each figure is written.
+    """
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
+    total = len(layers) + bool(layers) + 1 + bool(result.model.surfaces)
+    done = 0
+
+    def step():
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
     for i in layers:
-        paths += write_layer_figures(result.layers[i], result.debug[i], outdir)
+        paths += write_layer_figures(result.layers[i], result.debug[i], outdir, at=at, formats=formats)
+        step()
     if layers:
         i = layers[len(layers) // 2]
-        paths.append(steps_figure(result.layers[i], result.debug[i], outdir / f"fig10_steps_layer{i:05d}.png"))
-    paths.append(stack_figure(result, outdir / "fig11_stack.png", highlight=layers))
+        paths += _all(steps_figure(result.layers[i], result.debug[i], outdir / f"fig10_steps_layer{i:05d}.png", at, formats),
+                      formats)
+        step()
+    paths += _all(stack_figure(result, outdir / "fig11_stack.png", highlight=layers, formats=formats), formats)
+    step()
     if result.model.surfaces:
-        paths.append(error_histogram(result, outdir / "error_histogram.png"))
+        paths += _all(error_histogram(result, outdir / "error_histogram.png", formats=formats), formats)
+        step()
     return paths

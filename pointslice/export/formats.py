@@ -73,18 +73,28 @@ def check(bbox, formats, options, layer_height=None):
         check_build_volume(bbox, prof, options.center_on_bed, layer_height)
 
 
-def export(result, outdir, formats, options):
-    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing."""
+def export(result, outdir, formats, options, progress=None):
+    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing.
+
+    ``progress(done, total, name)``, optional, is called before each format (and once after).
+    """
     check(result.bbox, formats, options, result.params.layer_height)
     out = {}
-    for name in formats:
+    for k, name in enumerate(formats):
+        if progress is not None:
+            progress(k, len(formats), name)
         out[name] = EXPORTERS[name](result, outdir, options)
+    if progress is not None and formats:
+        progress(len(formats), len(formats), "done")
     return out
 
 
-def write_outputs(result, outdir, formats, options, parameters=None):
+def write_outputs(result, outdir, formats, options, parameters=None, progress=None):
     """The whole output set of a run into ``outdir``: ``layers.json``, every format, the
     removal of what an earlier run wrote and this one did not, and ``manifest.json`` last.
+
+    progress : callable(done, total, name), optional
+        Called before each file format (``layers.json`` first).
 
     Returns
     -------
@@ -96,8 +106,12 @@ def write_outputs(result, outdir, formats, options, parameters=None):
     outdir = Path(outdir)
     check(result.bbox, formats, options, result.params.layer_height)
     previous = outputs.begin(outdir)
+    n = len(formats) + 1
+    if progress is not None:
+        progress(0, n, "json")
     written = {"json": [write_layers_json(result, outdir / "layers.json")]}
-    written.update(export(result, outdir, formats, options))
+    step = None if progress is None else (lambda done, total, name: progress(done + 1, n, name))
+    written.update(export(result, outdir, formats, options, progress=step))
     params = outputs.run_parameters(result, formats, options)
     if parameters:
         params.update(parameters)

@@ -140,7 +140,7 @@ def _accuracy_by_z(report, eps):
     return out
 
 
-def preview_data(layers: dict, accuracy=None) -> dict:
+def preview_data(layers: dict, accuracy=None, progress=None) -> dict:
     """The page's data (module docstring) from a ``layers.json`` object.
 
     Parameters
@@ -149,6 +149,8 @@ def preview_data(layers: dict, accuracy=None) -> dict:
         ``layers.json`` as read (or :func:`.layers_json.result_to_dict`).
     accuracy : (name, dict), optional
         An accuracy report and its file name.
+    progress : callable(done, total), optional
+        Called as layers are converted.
     """
     if not isinstance(layers, dict) or layers.get("format") != "pointslice-layers":
         raise PointsliceError("not a pointslice layers.json (no \"format\": \"pointslice-layers\")")
@@ -160,6 +162,8 @@ def preview_data(layers: dict, accuracy=None) -> dict:
     acc = _accuracy_by_z(accuracy[1], eps) if accuracy else {}
     out = []
     for k, L in enumerate(layers["layers"]):
+        if progress is not None and k % 16 == 0:
+            progress(k, len(layers["layers"]))
         cs = []
         for d in L.get("contours", []):
             c = _contour(d)
@@ -204,16 +208,16 @@ def render_page(data: dict) -> str:
     return re.sub(r"\{\{(TITLE|STYLE|DATA|SCRIPT)\}\}", lambda m: parts[m.group(1)], _asset("preview.html"))
 
 
-def write_preview(layers: dict, path, accuracy=None) -> Path:
+def write_preview(layers: dict, path, accuracy=None, progress=None) -> Path:
     """Write the page atomically; returns its path."""
     path = Path(path)
-    text = render_page(preview_data(layers, accuracy))
+    text = render_page(preview_data(layers, accuracy, progress))
     with atomic_write(path) as fh:
         fh.write(text)
     return path
 
 
-def view_folder(folder, output=None) -> Path:
+def view_folder(folder, output=None, progress=None) -> Path:
     """``pointslice view``: ``folder/preview.html`` (or ``output``) from ``folder/layers.json``
     and the newest accuracy report beside it."""
     folder = Path(folder)
@@ -225,7 +229,7 @@ def view_folder(folder, output=None) -> Path:
     except (OSError, ValueError) as exc:
         raise PointsliceError(f"{src}: cannot read it ({exc})") from None
     try:
-        return write_preview(layers, output or folder / PREVIEW, find_accuracy(folder))
+        return write_preview(layers, output or folder / PREVIEW, find_accuracy(folder), progress)
     except (KeyError, TypeError, ValueError) as exc:
         raise PointsliceError(f"{src}: not a layers.json this version reads ({type(exc).__name__}: {exc})") from None
 

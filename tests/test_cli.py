@@ -105,7 +105,7 @@ def test_debug_images(tmp_path, capsys):
     )
     assert rc == 0
     names = sorted(p.name for p in (tmp_path / "dbg").iterdir())
-    assert names == [f"layer00004_{s}.png" for s in ("1_cells", "2_curves", "3_boundary", "4_fit")]
+    assert names == [f"layer00004_{s}.png" for s in ("0_overview", "1_cells", "2_curves", "3_boundary", "4_fit")]
     assert all((tmp_path / "dbg" / n).stat().st_size > 1000 for n in names)
 
 

@@ -286,3 +286,39 @@ def test_worst_point_marked_and_zoom_to_a_cell(browser_dir):
     lines = np.nonzero(row_px > np.median(row_px) + 15)[0]
     steps = np.diff(lines)
     assert len(lines) >= 10 and np.median(steps[steps > 2]) == pytest.approx(40, abs=1.5), lines
+
+
+def test_accuracy_report_reaches_the_page(torus_dir):
+    """Each layer of the page carries the report's distance to the surfaces and its worst
+    point; the worst point lies on that layer's torus section (|rho - 30| = sqrt(10^2 - z^2))."""
+    from pointslice.export.html import find_accuracy
+
+    data = _layers(torus_dir)
+    name, rep = find_accuracy(torus_dir)
+    assert name == "accuracy.json"
+    page = preview_data(data, (name, rep))
+    assert page["accuracy"]["file"] == "accuracy.json"
+    box = np.asarray(data["model"]["bbox"])
+    zc = (box[0, 2] + box[1, 2]) / 2
+    for L, P in zip(data["layers"], page["layers"]):
+        acc = P["acc"]
+        assert acc is not None and acc["paper"] < EPS / 2, L["index"]
+        x, y = acc["at"]
+        cx, cy = (box[0, :2] + box[1, :2]) / 2
+        rho = np.hypot(x - cx, y - cy)
+        half = np.sqrt(max(100 - (L["z"] - zc) ** 2, 0))
+        assert min(abs(rho - 30 - half), abs(rho - 30 + half)) < EPS, (L["index"], rho, half)
+
+
+def test_exact_check_says_where_the_curve_distance_is():
+    pytest.importorskip("OCP")
+    from pointslice.evaluation.accuracy import exact_statistics, surfaces_to_shape
+
+    res = slice_model("sphere", layer_height=4.0, epsilon=EPS, jobs=1)
+    exact = exact_statistics(res, surfaces_to_shape(res.model), [2, 5])
+    for row in exact.layers:
+        r = np.sqrt(20.0**2 - (row.z - 20.0) ** 2)
+        x, y = row.curve_at
+        # the point's own distance from the exact circle is the layer's curve distance (within
+        # the reference polyline's chords and the sampling)
+        assert abs(abs(np.hypot(x, y) - r) - row.curve) < EPS / 100, row

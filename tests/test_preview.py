@@ -322,3 +322,11 @@ def test_exact_check_says_where_the_curve_distance_is():
         # the point's own distance from the exact circle is the layer's curve distance (within
         # the reference polyline's chords and the sampling)
         assert abs(abs(np.hypot(x, y) - r) - row.curve) < EPS / 100, row
+
+
+def test_a_report_of_another_slicing_is_not_shown(torus_dir):
+    data = _layers(torus_dir)
+    rep = json.loads((torus_dir / "accuracy.json").read_text())
+    rep["epsilon"] = 2 * rep["epsilon"]
+    page = preview_data(data, ("old.json", rep))
+    assert "not shown" in page["accuracy"]["ignored"] and all(P["acc"] is None for P in page["layers"])

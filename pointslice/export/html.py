@@ -18,7 +18,8 @@ folder):
   ``spikes`` ``[[x, y, length, width]]``, ``nc``/``ns`` (counts, for files written before the
   sites were recorded), ``dropped``, ``acc`` (``curve``, ``region``, ``paper``: mm, and
   ``at``/``worst``: the worst point and its distance), or null;
-- ``accuracy``: the report's file name and summary, or null.
+- ``accuracy``: the report's file name and summary, or null (``ignored``: why a report of
+  another slicing, another model, eps or layer height, is not shown).
 
 Every B-spline is converted exactly to Bezier segments (:func:`.bezier.bezier_segments`);
 degrees 1 and 2 are raised to 3 exactly, a degree above 3 is sampled within eps / 20 and drawn
@@ -159,7 +160,15 @@ def preview_data(layers: dict, accuracy=None, progress=None) -> dict:
     bbox = np.asarray(layers["model"]["bbox"], float)
     origin = bbox[0, :2] - 2 * eps  # the slicing grid's origin (pointslice.slicing.layer.Grid)
     quantum = eps / QUANTA_PER_CELL
-    acc = _accuracy_by_z(accuracy[1], eps) if accuracy else {}
+    stale = None
+    if accuracy:
+        rep = accuracy[1]
+        same = (np.isclose(float(rep.get("epsilon", -1)), eps) and np.isclose(float(rep.get("layer_height", -1)), lam)
+                and str(rep.get("model", "")) == str(layers["model"].get("source", "")))
+        if not same:  # a report of another slicing: its layers are not these
+            stale = (f"{accuracy[0]} is for {rep.get('model')}, eps {rep.get('epsilon')}, layer height "
+                     f"{rep.get('layer_height')}: not shown")
+    acc = _accuracy_by_z(accuracy[1], eps) if accuracy and stale is None else {}
     out = []
     for k, L in enumerate(layers["layers"]):
         if progress is not None and k % 16 == 0:
@@ -181,7 +190,9 @@ def preview_data(layers: dict, accuracy=None, progress=None) -> dict:
                "acc": acc.get(int(round(z / (eps / 1000))))}
         out.append(row)
     summary = None
-    if accuracy:
+    if stale:
+        summary = {"file": accuracy[0], "ignored": stale}
+    elif accuracy:
         rep = accuracy[1]
         summary = {"file": accuracy[0]}
         if "exact" in rep:

@@ -168,7 +168,7 @@
       if (L.acc.curve !== undefined) rows.push(['curve distance', fmt(L.acc.curve, 4) + ' mm (' + fmt(L.acc.curve / EPS, 2) + ' eps)']);
       if (L.acc.region !== undefined) rows.push(['region distance', fmt(L.acc.region, 4) + ' mm (' + fmt(L.acc.region / EPS, 2) + ' eps)']);
       if (L.acc.paper !== undefined) rows.push(['to surfaces (max)', fmt(L.acc.paper, 4) + ' mm (' + fmt(L.acc.paper / EPS, 2) + ' eps)']);
-    } else if (D.accuracy) {
+    } else if (D.accuracy && !D.accuracy.ignored) {
       rows.push(['accuracy', 'layer not checked']);
     }
     rows.push(['view', fmt(view.scale * EPS, 2) + ' px per cell']);
@@ -366,7 +366,7 @@
   window.addEventListener('hashchange', applyHash);
 
   document.getElementById('title').textContent = D.source + ': ' + N + ' layers, layer height ' + D.layer_height +
-    ' mm, eps ' + EPS + ' mm' + (D.accuracy ? '; accuracy from ' + D.accuracy.file : '');
+    ' mm, eps ' + EPS + ' mm' + (D.accuracy ? (D.accuracy.ignored ? '; ' + D.accuracy.ignored : '; accuracy from ' + D.accuracy.file) : '');
   resize(); fit();
   initGL();
   applyHash();

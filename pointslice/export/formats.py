@@ -1,7 +1,7 @@
 """Layer file exporters, in a registry keyed by format name (``--format a,b,...``).
 
 One module per format (``cli_format``, ``svg``, ``dxf``, ``raster``, ``sl1``, ``gcode`` with
-``toolpath``, ``rhino``, ``threemf``). Every exporter writes atomically (a temporary file, then a rename) and
+``toolpath``, ``rhino``, ``threemf``, ``html``: the preview page). Every exporter writes atomically (a temporary file, then a rename) and
 samples B-splines to polylines within ``eps / 20`` where the format has no splines.
 :func:`write_outputs` writes a whole consistent set (``layers.json``, the formats, then
 ``manifest.json``).
@@ -17,6 +17,7 @@ from .cli_format import write_cli, write_cli_binary
 from .common import ExportOptions, check_positive
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
+from .html import write_html
 from .layers_json import write_layers_json
 from .raster import rasterise, write_png
 from .rhino import write_3dm
@@ -37,6 +38,7 @@ EXPORTERS = {
     "gcode": write_gcode,
     "3dm": write_3dm,
     "3mf": write_3mf,
+    "html": write_html,
 }
 
 
@@ -84,18 +86,28 @@ def _layers_of(result):
     return float(plan.thickness.max(initial=0)), bool(plan.variable)
 
 
-def export(result, outdir, formats, options):
-    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing."""
+def export(result, outdir, formats, options, progress=None):
+    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing.
+
+    ``progress(done, total, name)``, optional, is called before each format (and once after).
+    """
     check(result.bbox, formats, options, *_layers_of(result))
     out = {}
-    for name in formats:
+    for k, name in enumerate(formats):
+        if progress is not None:
+            progress(k, len(formats), name)
         out[name] = EXPORTERS[name](result, outdir, options)
+    if progress is not None and formats:
+        progress(len(formats), len(formats), "done")
     return out
 
 
-def write_outputs(result, outdir, formats, options, parameters=None):
+def write_outputs(result, outdir, formats, options, parameters=None, progress=None):
     """The whole output set of a run into ``outdir``: ``layers.json``, every format, the
     removal of what an earlier run wrote and this one did not, and ``manifest.json`` last.
+
+    progress : callable(done, total, name), optional
+        Called before each file format (``layers.json`` first).
 
     Returns
     -------
@@ -107,8 +119,12 @@ def write_outputs(result, outdir, formats, options, parameters=None):
     outdir = Path(outdir)
     check(result.bbox, formats, options, *_layers_of(result))
     previous = outputs.begin(outdir)
+    n = len(formats) + 1
+    if progress is not None:
+        progress(0, n, "json")
     written = {"json": [write_layers_json(result, outdir / "layers.json")]}
-    written.update(export(result, outdir, formats, options))
+    step = None if progress is None else (lambda done, total, name: progress(done + 1, n, name))
+    written.update(export(result, outdir, formats, options, progress=step))
     params = outputs.run_parameters(result, formats, options)
     if parameters:
         params.update(parameters)

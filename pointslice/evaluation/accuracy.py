@@ -17,6 +17,7 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
 
 from ..model.surface import project_points
@@ -186,8 +187,6 @@ def candidate_region(layer, tolerance=1e-4):
     from .reference import polygons_of
 
     if not any(c.closed for c in layer.contours):
-        import shapely
-
         return shapely.GeometryCollection()
     return polygons_of(layer_polygons(layer, tolerance))
 

@@ -17,6 +17,7 @@ taken exactly to the other geometry's segments (shapely); the maximum is within 
 from __future__ import annotations
 
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
 
 #: The sampled distances overestimate by at most half the target spacing (``step`` times
@@ -42,8 +43,6 @@ def densify(points, step):
 
 def _farthest(query, target_lines, step):
     """Max over ``query`` points of the distance to the polylines ``target_lines``."""
-    import shapely
-
     if not len(query):
         return 0.0
     targets = [t for t in target_lines if len(t)]
@@ -79,8 +78,6 @@ def curve_distance(candidate_lines, reference_lines, step):
 
 
 def _rings(region):
-    import shapely
-
     out = []
     for g in shapely.get_parts(region):
         if g.geom_type == "Polygon" and not g.is_empty:
@@ -95,8 +92,6 @@ def _inside_points(piece, step):
     point is within about half that width of its boundary samples, and the distance is
     1-Lipschitz.
     """
-    import shapely
-
     if 2 * piece.area < step * piece.length:
         return np.zeros((0, 2))
     x0, y0, x1, y1 = piece.bounds
@@ -110,8 +105,6 @@ def _inside_points(piece, step):
 
 def one_way_region_distance(a, b, step):
     """Max over points of ``a`` outside ``b`` of their distance to ``b`` (mm; 0 if none)."""
-    import shapely
-
     diff = shapely.make_valid(a.difference(b)) if not b.is_empty else a
     pieces = [g for g in shapely.get_parts(diff) if g.geom_type == "Polygon" and g.area > 0]
     if not pieces:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
 
 
@@ -87,8 +88,6 @@ def compare_layer(layer, exact_lines, step=0.005, interior=None):
     if interior is not None:
         # walls inside the material (a spout passing into a body) are in the exact section
         # but in no print: leave out section points deeper than ``interior`` inside the region
-        import shapely
-
         from ..export.regions import layer_polygons
 
         region = layer_polygons(layer, step / 10).buffer(-interior)
@@ -183,8 +182,6 @@ def outline_loops(exact_lines, step=0.0005, exterior_only=False):
     section holds interior walls that no print has; this is the section a slicer should
     produce: the section's edges noded, polygonised, the faces united, and the boundary kept.
     """
-    import shapely
-
     lines = shapely.MultiLineString([e for e in exact_lines if len(e) > 1])
     # edges of neighbouring faces meet only to within OCC's tolerance: snap to a 0.1 um grid
     lines = shapely.set_precision(lines, 1e-4)

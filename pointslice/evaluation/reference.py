@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
 
 #: Loops whose normal votes agree on less than this share of their length take their sign
@@ -539,8 +540,6 @@ def _depths(loops):
 
 def _winding_region(loops, signs):
     """The union of the faces of the loops' arrangement where sum(sign x inside) > 0."""
-    import shapely
-
     if not loops:
         return shapely.GeometryCollection()
     lines = shapely.set_precision(shapely.MultiLineString(loops), SNAP)
@@ -605,8 +604,6 @@ def build_reference(z, pieces, join, accept=None, reach=np.inf):
     under a face 0.8 degrees off the plane, where the faces' sections end 12.9 mm apart);
     ``reach`` bounds the chord's length.
     """
-    import shapely
-
     chains = chain_pieces(pieces, join)
     if accept is not None and any(not c.closed for c in chains):
         chains = bridge_chains(chains, min(reach, 1e6), accept)
@@ -636,8 +633,6 @@ def build_reference(z, pieces, join, accept=None, reach=np.inf):
 
 def polygons_of(geom):
     """The polygons of a geometry, made valid (lines and points left by make_valid dropped)."""
-    import shapely
-
     geom = shapely.make_valid(geom)
     parts = [g for g in shapely.get_parts(geom) if g.geom_type in ("Polygon", "MultiPolygon")]
     return shapely.union_all(parts) if parts else shapely.GeometryCollection()
@@ -651,8 +646,6 @@ def _tube_ends(region, opened, flip):
     enclose the part of the tube outside the body. The arc is closed by its chord (inside the
     body) and added where its normals say the material is inside it.
     """
-    import shapely
-
     if region.is_empty or not opened:
         return region
     ends = np.array([[c.points[0], c.points[-1]] for c in opened]).reshape(-1, 2)
@@ -669,8 +662,6 @@ def _tube_ends(region, opened, flip):
 
 def region_rings(region):
     """(k, 2) arrays of every exterior and interior ring of a (Multi)Polygon."""
-    import shapely
-
     rings = []
     for g in shapely.get_parts(region):
         if g.geom_type != "Polygon" or g.is_empty:

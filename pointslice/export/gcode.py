@@ -18,6 +18,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import shapely
 
 from ..errors import ParameterError
 from ..tol import polyline_tolerance
@@ -153,8 +154,6 @@ def _speed(prof, kind, first):
 
 
 def _regions(result, plan, shift, tol):
-    import shapely
-
     out = []
     for k, _, _ in plan:
         region = layer_polygons(result.layers[k], polyline_tolerance(result.params.epsilon))
@@ -186,8 +185,6 @@ def _layer_paths(regions, i, prof, angle):
 def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
     """Infill lines in nearest-neighbour order; short hops that stay inside the area are
     extruded (connected infill) instead of travelled."""
-    import shapely
-
     from .toolpath import ToolPath
 
     paths, _ = order_paths([ToolPath(s, kind, False) for s in lines], writer.pos if writer.pos is not None else (0, 0))

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 
 class Kind:
@@ -38,8 +39,6 @@ class ToolPath:
 
 def rings_of(geom):
     """Exterior and interior rings of a (multi)polygon as (k, 2) arrays, exteriors first."""
-    import shapely
-
     out = []
     for poly in getattr(geom, "geoms", [geom]):
         if poly.is_empty:
@@ -54,8 +53,6 @@ def rings_of(geom):
 
 def polygons_only(geom):
     """The polygonal part of a shapely result (a difference can leave lines and points)."""
-    import shapely
-
     parts = [g for g in shapely.get_parts(geom) if isinstance(g, shapely.Polygon) and not g.is_empty]
     if not parts:
         return shapely.MultiPolygon()
@@ -64,8 +61,6 @@ def polygons_only(geom):
 
 def infill_lines(region, spacing, angle):
     """Rectilinear infill segments clipped to a region, at ``angle`` degrees."""
-    import shapely
-
     if region.is_empty:
         return []
     rot = shapely.affinity.rotate(region, -angle, origin=(0, 0))
@@ -114,8 +109,6 @@ def solid_part(core, covers, width):
     The solid part is grown by one width into the sparse part, so the skin is anchored, and
     slivers thinner than a bead are dropped.
     """
-    import shapely
-
     if core.is_empty:
         return core
     if any(c is None for c in covers):

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
+import shapely
 from numba import njit
 from scipy.sparse.linalg import spsolve
 
@@ -636,8 +637,6 @@ def _distinct(pts, closed):
 
 def is_simple(contour, spacing):
     """Whether a contour does not cross or touch itself, tested on :func:`check_points`."""
-    import shapely
-
     pts = check_points(contour, spacing)
     if contour.closed:
         return len(pts) >= 3 and bool(shapely.LinearRing(pts).is_simple)
@@ -657,8 +656,6 @@ def cut_loops(q, closed, max_area, rounds=64):
     keep : (m',) int64
         For each output sample, the input sample it stands for (the one before a crossing).
     """
-    import shapely
-
     q = np.asarray(q, np.float64)
     keep = np.arange(len(q))
     for _ in range(rounds):

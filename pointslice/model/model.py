@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import shapely
 
 from ..errors import ModelError
 from .surface import Surface
@@ -101,8 +102,6 @@ class Model:
             pts = s.evaluate_grid(u, v).reshape(-1, 3)
             if s.trims:
                 # only the trimmed part counts: grid points inside the loops, and the loops
-                import shapely
-
                 uu, vv = np.meshgrid(u, v, indexing="ij")
                 inside = shapely.contains_xy(trim_region(s), uu.ravel(), vv.ravel())
                 loops = np.concatenate(s.trims)

@@ -17,6 +17,7 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from .surface import Surface
 
@@ -114,8 +115,6 @@ def trimmed_area(surf: Surface, cells=AREA_CELLS):
     -------
     float
     """
-    import shapely
-
     from .trims import trim_region
 
     (u0, u1), (v0, v1) = surf.domain
@@ -178,8 +177,6 @@ def repaired_loops(loops):
     -------
     list of (k, 2) float64, and the number of loops that were not simple
     """
-    import shapely
-
     out, bad = [], 0
     for lp in loops:
         poly = shapely.Polygon(lp)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import shapely
 
 from ..errors import ModelError, require
 from .model import Model
@@ -506,8 +507,6 @@ def signed_area(uv):
 
 def check_loop(uv, outer: bool, topo: Topology | None = None):
     """Failed checks of a closed (u, v) polygon: degenerate, self-crossing, wrongly oriented."""
-    import shapely
-
     if len(uv) < 3:
         return [(LoopProblem.DEGENERATE, f"{len(uv)} point(s)")]
     out = []
@@ -576,8 +575,6 @@ def region_area(surf: Surface, region, n=AREA_NODES):
     The domain is cut into n x n cells, each clipped to the region (shapely); each piece's
     area times the area element at its centroid.
     """
-    import shapely
-
     (u0, u1), (v0, v1) = surf.domain
     eu, ev = np.linspace(u0, u1, n + 1), np.linspace(v0, v1, n + 1)
     iu, iv = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
@@ -600,7 +597,6 @@ def mesh_problem(face, surf: Surface, loops):
     the coverage (the share of the mesh's area whose feet on the surface lie outside the region).
     """
     import rhino3dm as r
-    import shapely
 
     from .trims import trim_region
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import shapely
 
 from .surface import Surface
 
@@ -14,8 +15,6 @@ def polygonal(geometry):
     points; GEOS refuses overlays of such mixed collections ("Overlay input is
     mixed-dimension"), and a line bounds no area, so only the polygons are kept.
     """
-    import shapely
-
     if geometry is None or geometry.is_empty:
         return shapely.MultiPolygon()
     if not geometry.is_valid:
@@ -28,8 +27,6 @@ def polygonal(geometry):
 
 def loop_polygon(loop):
     """A trim loop's (k, 2) points as a valid (Multi)Polygon (empty where it bounds nothing)."""
-    import shapely
-
     pts = np.asarray(loop, dtype=np.float64)
     pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.empty((0, 2))
     if len(pts) < 3:
@@ -45,8 +42,6 @@ def trim_region(surf: Surface):
     loop minus the holes; it does not depend on the loops' orientation, and a loop that had to
     be made valid (split where it crossed itself) still counts each of its pieces once.
     """
-    import shapely
-
     region = shapely.MultiPolygon()
     for loop in surf.trims:
         region = polygonal(shapely.symmetric_difference(region, loop_polygon(loop)))

@@ -24,6 +24,7 @@ from enum import IntEnum
 from math import comb
 
 import numpy as np
+import shapely
 
 from ..basis import basis_rows
 from ..model import Model, Surface
@@ -517,8 +518,6 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
 
 def _classify_rects(surf: Surface, rects):
     """Which sub-patch rectangles lie inside, outside or across the trim loops."""
-    import shapely
-
     region = trim_region(surf)
     boxes = shapely.box(rects[:, 0], rects[:, 2], rects[:, 1], rects[:, 3])
     state = np.where(shapely.contains(region, boxes), TrimState.INSIDE,
@@ -528,8 +527,6 @@ def _classify_rects(surf: Surface, rects):
 
 def _inside_region(region, rect, a, b):
     """Mask of the (a x b) grid nodes of ``rect`` inside the trimmed region (row-major)."""
-    import shapely
-
     u = np.linspace(rect[0], rect[1], a)
     v = np.linspace(rect[2], rect[3], b)
     return shapely.contains_xy(region, np.repeat(u, b), np.tile(v, a))

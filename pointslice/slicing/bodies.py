@@ -22,6 +22,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
+import shapely
 
 from ..fitting import fit_chain
 from ..tol import polyline_tolerance, tol
@@ -150,8 +151,6 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     -------
     Layer
     """
-    import shapely
-
     tol = polyline_tolerance(eps)
     regions = [_polygonal(layer_polygons(p, tol)) for p in parts]
     union = shapely.union_all(regions)
@@ -185,8 +184,6 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
 def _polygonal(region):
     """A valid (Multi)Polygon of a region (what make_valid leaves of lines and points is
     dropped: an overlay of mixed dimensions fails)."""
-    import shapely
-
     parts = shapely.get_parts(shapely.make_valid(region))
     return shapely.union_all([g for g in parts if isinstance(g, (shapely.Polygon, shapely.MultiPolygon))])
 
@@ -194,8 +191,6 @@ def _polygonal(region):
 def _rings(region, min_area):
     """The exterior and interior rings of a (Multi)Polygon or collection, largest first,
     leaving out those enclosing less than ``min_area`` (below the cells' resolution)."""
-    import shapely
-
     polys = [g for g in shapely.get_parts(region) if isinstance(g, shapely.Polygon) and not g.is_empty]
     rings = [(shapely.Polygon(r).area, r) for p in polys for r in (p.exterior, *p.interiors)]
     return [r for a, r in sorted(rings, key=lambda t: -t[0]) if a >= min_area]
@@ -203,7 +198,6 @@ def _rings(region, min_area):
 
 def _same_ring(a, b, tol):
     """Whether two rings lie within ``tol`` of each other both ways (to within tol / 4)."""
-    import shapely
     from scipy.spatial import cKDTree
 
     if np.max(np.abs(np.subtract(a.bounds, b.bounds))) > tol:
@@ -217,8 +211,6 @@ def _same_ring(a, b, tol):
 
 def _junctions(regions, reach):
     """Where the outlines of two bodies come within ``2 reach`` of each other (a polygon)."""
-    import shapely
-
     # a coarse round end will do: this only says where the junctions are
     bands = shapely.buffer(np.array([shapely.boundary(r) for r in regions]), reach, quad_segs=2)
     i, j = shapely.STRtree(bands).query(bands, predicate="intersects")
@@ -235,8 +227,6 @@ def _refit(xy, junction, eps, tolerance, degree, corner_angle):
     cross); the fit finds the corners among the samples and sharpens them. Short runs of
     samples in a ``junction`` are left out (see BRIDGE).
     """
-    import shapely
-
     x, y = xy[:, 0], xy[:, 1]
     if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:
         xy = xy[::-1]

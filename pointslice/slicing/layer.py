@@ -7,6 +7,7 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
+import shapely
 
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
@@ -409,8 +410,6 @@ def _outside_material(contours, eps):
     wall of a hollow with a face missing (the inner wall of a neck), kept and reported with its
     gap, where a fin or a tube's end inside the material is an arc whose ends lie far apart.
     """
-    import shapely
-
     keep = np.ones(len(contours), bool)
     try:
         region = layer_polygons(Layer(0, 0.0, tuple(contours)), polyline_tolerance(eps)).buffer(-eps)

@@ -59,8 +59,6 @@ def signed_area(p):
 
 def layer_rings(layer, tolerance):
     """Rings of a layer with roles and parents, via shapely's containment of the polygons."""
-    import shapely
-
     closed = [(i, polyline(c, tolerance)) for i, c in enumerate(layer.contours) if c.closed]
     closed = [(i, p) for i, p in closed if len(p) >= 3]
     polys = [shapely.Polygon(p) for _, p in closed]

@@ -27,8 +27,9 @@ import shapely
 from ..fitting import fit_chain
 from ..tol import polyline_tolerance, tol
 from .gaps import contour_ends, true_gaps
-from .layer import Layer, short_runs, slice_layer
+from .layer import Layer, slice_layer
 from .nesting import layer_polygons, polyline, roles
+from .repair import short_runs
 
 NEAR = tol.bodies.near
 SAME_RING = tol.bodies.same_ring

@@ -13,119 +13,16 @@ from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
 from ..tol import polyline_tolerance, tol
 from .boundary import enclosed_area, order_curve, unfold_flat
-from .cells import BLACK, LayerCells, classify, separate
-from .corners import line_through, mark_creases, round_fillets, splice, square_steps
+from .cells import LayerCells, classify, separate
+from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
 from .nesting import layer_polygons, roles
 from .refine import OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
+from .repair import MAX_DROPPED_RUN, bridge, short_runs, spikes
 
-MAX_DROPPED_RUN = tol.layer.max_dropped_run
-FOLD_RADIUS = tol.layer.fold_radius
-SPIKE_WIDTH = tol.layer.spike_width
 ON_PLANE = tol.layer.on_plane
 NEARLY_CLOSED = tol.layer.nearly_closed
-
-
-def short_runs(mask, closed, longest):
-    """Elements of ``mask`` in runs of at most ``longest`` consecutive True values."""
-    n = len(mask)
-    if not mask.any() or mask.all():
-        return np.zeros(n, bool)
-    # rotate a closed chain to start on a False so that no run wraps around
-    shift = int(np.argmin(mask)) if closed else 0
-    m = np.roll(mask, -shift)
-    edges = np.diff(np.r_[0, m.astype(np.int8), 0])
-    starts = np.nonzero(edges == 1)[0]
-    ends = np.nonzero(edges == -1)[0]
-    out = np.zeros(n, bool)
-    for a, b in zip(starts, ends):
-        if b - a <= longest:
-            out[a:b] = True
-    return np.roll(out, shift)
-
-
-def _spikes(xy, closed, min_sep=6):
-    """Mask of samples on zero-width spikes of a chain: a dangling sheet (a fin outside the
-    solid) traced out along one side and back along the other, the two passes refined onto
-    the same surface. Cutting the spike leaves the solid's own contour.
-
-    A stretch between two samples within FOLD_RADIUS of each other (more than ``min_sep``
-    samples apart along the chain) is a spike when it encloses next to no area: where two
-    bodies touch the chain also passes a point twice, but with a body on each side.
-    """
-    from scipy.spatial import cKDTree
-
-    n = len(xy)
-    pairs = cKDTree(xy).query_pairs(FOLD_RADIUS, output_type="ndarray")
-    drop = np.zeros(n, bool)
-    if not len(pairs):
-        return drop
-    i, j = pairs.min(axis=1), pairs.max(axis=1)
-    sep = j - i
-    if closed:
-        # the shorter way round is the spike's side
-        wrap = sep > n - sep
-        i = np.where(wrap, j, i)
-        sep = np.where(wrap, n - sep, sep)
-    ok = sep > min_sep
-    # widest folds first: one stretch per spike, from its base
-    for a, m in sorted(zip(i[ok], sep[ok]), key=lambda t: -t[1]):
-        idx = np.arange(a, a + m + 1) % n
-        if drop[idx].all():
-            continue
-        if abs(enclosed_area(xy[idx])) <= SPIKE_WIDTH * m:
-            drop[idx] = True  # the base pair too: both lie on the sheet, off the solid
-    return drop
-
-
-def _is_black(cells: LayerCells, x, margin=0.1):
-    """Whether a BLACK cell holds the point ``x`` (grid units), or lies within ``margin`` of it."""
-    corners = np.floor(x + np.array([[-margin, -margin], [margin, -margin], [-margin, margin], [margin, margin]]))
-    found = cells.rows(corners)
-    return bool(np.any((found >= 0) & (cells.colour[np.maximum(found, 0)] == BLACK)))
-
-
-def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
-    """Remove the short runs ``drop`` of unrefined samples; where the refined samples on either
-    side lie on two lines that cross within the run's cells (a crease, or two surfaces passing
-    through each other), put that crossing in the run's place instead of nothing.
-
-    A crease's crossing lies in a BLACK cell (both faces pass through it); where the lines
-    cross outside one, the run is a smooth turn the plane fits missed (a surface nearly
-    parallel to the plane), and a crossing there would make a false corner.
-
-    xy is in grid units (cells), so the tests below are in cells.
-    """
-    n = len(xy)
-    keep = ~drop
-    extra = {}  # index of the first sample of a run -> the crease point replacing the run
-    edges = np.diff(np.r_[0, drop.astype(np.int8), 0])
-    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
-    if closed and drop[0] and drop[-1] and len(starts) > 1:  # a run wrapping around the end
-        starts, ends = starts[1:], ends[1:]  # the wrapped run is left to plain dropping
-    for a, b in zip(starts, ends):
-        idx_before = np.arange(a - side, a)
-        idx_after = np.arange(b, b + side)
-        if not closed and (idx_before.min() < 0 or idx_after.max() >= n):
-            continue
-        idx_before, idx_after = idx_before % n, idx_after % n
-        if drop[idx_before].any() or drop[idx_after].any():
-            continue
-        (p1, d1, r1), (p2, d2, r2) = line_through(xy[idx_before]), line_through(xy[idx_after])
-        mat = np.column_stack([d1, -d2])
-        if abs(np.linalg.det(mat)) < 0.2 or max(r1, r2) > 0.1:
-            continue
-        t, _ = np.linalg.solve(mat, p2 - p1)
-        x = p1 + t * d1
-        run = chain[np.arange(a, b) % n] + 0.5
-        if np.all(x >= run.min(axis=0) - 1.0) and np.all(x <= run.max(axis=0) + 1.0) and _is_black(cells, x):
-            extra[a] = x
-    if not extra:
-        return xy[keep], chain[keep]
-    runs = [(a, [], [x], [0]) for a, x in extra.items()] + [(0, np.nonzero(drop)[0], [], [])]
-    out_xy, out_chain, _ = splice(xy, chain, np.zeros(n, np.int8), runs)
-    return out_xy, out_chain
 
 
 @dataclass(frozen=True)
@@ -308,7 +205,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             # a spike turns back on itself at its tip: samples 3 either side within a cell
             # (about 5 cells apart on any other curve, 4 at a right-angled corner)
             if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
-                spike = _spikes(xy, closed)
+                spike = spikes(xy, closed)
                 if spike.any() and (~spike).sum() >= 8:
                     xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]
                     n_spikes += 1
@@ -317,7 +214,7 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
             # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
             drop = short_runs(~ok, closed, MAX_DROPPED_RUN)
             if drop.any() and (~drop).sum() >= 8:
-                xy, chain = _bridge(xy, chain, drop, closed, cells)
+                xy, chain = bridge(xy, chain, drop, closed, cells)
             if by_surface is not None and corner_angle:
                 corners = find_corners(xy, closed, corner_angle)
                 if len(corners):

@@ -122,6 +122,14 @@ def test_view_command(torus_dir, tmp_path, capsys):
     assert main(["view", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no layers.json" in err[0]
+    for text in ('{"format": "pointslice-layers"}', "[1, 2]", "{not json", '{"format": "pointslice-layers", '
+                 '"epsilon": 0.1, "layer_height": 0.1, "model": {"bbox": [[0, 0, 0], [1, 1, 1]]}, '
+                 '"layers": [{"z": 0.5, "contours": [{"closed": true, "degree": 3, "knots": [0, 1]}]}]}'):
+        (tmp_path / "layers.json").write_text(text)
+        assert main(["view", str(tmp_path)]) == 2, text
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "layers.json" in err[0] and "Traceback" not in err[0], (text, err)
+    assert not (tmp_path / "preview.html").exists()
 
 
 def test_older_layers_json_without_sites_still_reads(torus_dir):

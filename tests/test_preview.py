@@ -36,6 +36,7 @@ EPS = 0.2
 OUTER = (0x29, 0xB6, 0xF6)  # the page's outer-contour colour
 HOLE = (0xFF, 0xA7, 0x26)
 WORST = (0xFF, 0x52, 0x52)
+HIGHLIGHT = (0xFF, 0x40, 0x33)  # the current layer in the 3-D view
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
                   "--force-device-scale-factor=1", "--hide-scrollbars",
@@ -230,7 +231,7 @@ def test_two_layers_in_chromium(browser_dir, picks):
     folder, tmp = browser_dir
     page = folder / "preview.html"
     data = _layers(folder)
-    shots = []
+    shots, boxes = [], []
     for k in picks:
         state, errors, console = _state(tmp, page, _view(k, data))
         assert state["layer"] == k and errors.strip() == "" and state["errors"] == 0
@@ -257,8 +258,19 @@ def test_two_layers_in_chromium(browser_dir, picks):
             gap = cKDTree(drawn).query(expected)[0]
             assert gap.max() <= 2.0, (k, role, gap.max())
         shots.append(img)
+        # the 3-D stack (WebGL, software here) with the current layer in red
+        assert state["webgl"]
+        s = state["stack"]
+        boxes.append((int(s["top"]), int(s["top"] + s["height"]), int(s["left"]), int(s["left"] + s["width"])))
+        t, b, lft, rgt = boxes[-1]
+        box = img[t:b, lft:rgt]
+        reddish = (box[..., 0] - np.maximum(box[..., 1], box[..., 2])) > 60  # anti-aliased HIGHLIGHT lines
+        assert reddish.sum() > 200, reddish.sum()
     diff = (np.abs(shots[0] - shots[1]).sum(axis=2) > 30).sum()
     assert diff > 1000, diff
+    t, b, lft, rgt = boxes[0]
+    moved = (np.abs(shots[0][t:b, lft:rgt] - shots[1][t:b, lft:rgt]).sum(axis=2) > 30).sum()
+    assert moved > 200, moved  # the highlighted layer moved in the 3-D view
 
 
 def test_arrow_keys_move_the_slider(browser_dir):

@@ -283,9 +283,10 @@
 
   // ---------------------------------------------------------------- render, input
   function writeState(extra) {
-    var r = plan.getBoundingClientRect();
+    var r = plan.getBoundingClientRect(), r3 = stack.getBoundingClientRect();
     var st = {layer: view.layer, cx: view.cx, cy: view.cy, scale: view.scale, yaw: view.yaw, pitch: view.pitch,
               canvas: {left: r.left + window.scrollX, top: r.top + window.scrollY, width: W, height: H},
+              stack: {left: r3.left + window.scrollX, top: r3.top + window.scrollY, width: r3.width, height: r3.height},
               webgl: !!gl, layers: N, errors: nErrors};
     if (extra) for (var key in extra) st[key] = extra[key];
     var box = document.getElementById('state');

@@ -7,7 +7,9 @@ For each model: the adaptive plan (cusp C, layers between --min and --max), its 
 height measured on a profile twice as fine as the planner's (thickness x the largest |n_z| of
 the surface in each layer's z range, flat faces left out: they are layer boundaries), then the
 uniform layer height that gives the same worst cusp (worst cusp / the largest |n_z| anywhere),
-sliced too. Prints one table; ``--png`` draws layer thickness against z beside each model.
+sliced too. "within cusp" is the share of layers whose cusp is within C (0.1% over allowed);
+"flat off" the largest distance from a flat face to the nearest layer boundary. Prints one
+table; ``--png`` draws layer thickness against z beside each model.
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ def run(model_spec, args):
     plan = plan_layers(model, params, box)
     plan_s = time.perf_counter() - t0
     fine = slope_profile(model, max(args.min, args.epsilon), args.min / (2 * BINS_PER_LAYER), box)
-    worst = float(layer_cusps(fine, plan).max())
+    cusps = layer_cusps(fine, plan)
+    worst = float(cusps.max())
     t0 = time.perf_counter()
     adaptive = slice_model(model, params=params)
     adaptive_s = time.perf_counter() - t0
@@ -60,10 +63,12 @@ def run(model_spec, args):
     uniform = slice_model(model, layer_height=lam, epsilon=args.epsilon, jobs=args.jobs)
     uniform_s = time.perf_counter() - t0
     label = model_spec.rsplit("/", 1)[-1]
+    uni_cusps = layer_cusps(fine, uni_plan)
+    bound = args.cusp * (1 + 1e-3)
     rows = [
         (label, f"adaptive {args.cusp:g}", f"{plan.thickness.min():.3g}-{plan.thickness.max():.3g}",
-         len(adaptive.layers), worst, flat_error(plan, fine.flats), plan_s, adaptive_s),
-        (label, "uniform", f"{lam:g}", len(uniform.layers), float(layer_cusps(fine, uni_plan).max()),
+         len(adaptive.layers), worst, np.mean(cusps <= bound), flat_error(plan, fine.flats), plan_s, adaptive_s),
+        (label, "uniform", f"{lam:g}", len(uniform.layers), float(uni_cusps.max()), np.mean(uni_cusps <= bound),
          flat_error(uni_plan, fine.flats), 0.0, uniform_s),
     ]
     return rows, (label, model, plan)
@@ -79,17 +84,19 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--png", help="also draw layer thickness against z beside each model")
     args = ap.parse_args()
-    head = ("model", "layers", "thickness mm", "count", "worst cusp mm", "flat off mm", "plan s", "slice s")
+    head = ("model", "layers", "thickness mm", "count", "worst cusp mm", "within cusp", "flat off mm", "plan s",
+            "slice s")
     print(f"cusp {args.cusp:g} mm, layers {args.min:g} to {args.max:g} mm, eps {args.epsilon:g} mm, jobs {args.jobs}; "
           "slice s is the whole slice_model call (with the plan)")
-    print(f"{head[0]:<16} {head[1]:<14} {head[2]:>12} {head[3]:>6} {head[4]:>13} {head[5]:>11} {head[6]:>7} {head[7]:>8}")
+    print(f"{head[0]:<18} {head[1]:<14} {head[2]:>12} {head[3]:>6} {head[4]:>13} {head[5]:>11} {head[6]:>11} "
+          f"{head[7]:>7} {head[8]:>8}")
     figures = []
     for spec in args.models:
         rows, fig = run(spec, args)
         figures.append(fig)
         for r in rows:
-            print(f"{r[0]:<16} {r[1]:<14} {r[2]:>12} {r[3]:>6} {r[4]:>13.4f} {r[5]:>11.4f} {r[6]:>7.2f} {r[7]:>8.2f}",
-                  flush=True)
+            print(f"{r[0]:<18} {r[1]:<14} {r[2]:>12} {r[3]:>6} {r[4]:>13.4f} {r[5]:>11.0%} {r[6]:>11.4f} "
+                  f"{r[7]:>7.2f} {r[8]:>8.2f}", flush=True)
     if args.png:
         from pointslice.evaluation.figures import layer_height_figure
 

@@ -331,8 +331,9 @@ def slope_profile(model, spacing, step, bbox=None):
 def uniform_plan(zmin, zmax, layer_height):
     """The default layers: planes at ``zmin + (k + 1/2) lambda`` below the top, each the middle
     of its layer (:func:`pointslice.api.plane_heights`)."""
-    k = int(np.ceil((zmax - zmin) / layer_height - 0.5 - 1e-9))
-    z = zmin + (np.arange(max(k, 0)) + 0.5) * layer_height
+    from ..api import plane_heights
+
+    z = plane_heights(zmin, zmax, layer_height)
     return LayerPlan(z, z - layer_height / 2, z + layer_height / 2)
 
 
@@ -471,13 +472,3 @@ def plan_layers(model, params, bbox=None) -> LayerPlan:
         return snap_uniform(uniform_plan(zmin, zmax, lam), prof.flats, zmin, zmax, lam, offset)
     return adaptive_plan(prof, params.adaptive, params.min_layer_height, params.max_layer_height, offset)
 
-
-def result_plan(result) -> LayerPlan:
-    """A result's layer plan: the one it was sliced with, or the uniform one its layers imply
-    (each plane the middle of a ``layer_height`` slab)."""
-    plan = getattr(result, "layer_plan", None)
-    if plan is not None and len(plan) == len(result.layers):
-        return plan
-    lam = result.params.layer_height
-    z = np.array([layer.z for layer in result.layers], float)
-    return LayerPlan(z, z - lam / 2, z + lam / 2)

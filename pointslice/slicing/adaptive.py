@@ -37,6 +37,7 @@ True
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -54,6 +55,8 @@ BINS_PER_LAYER = 8
 CLOUD_NEIGHBOURS = 12
 #: Cloud points at one z (within a tenth of the spacing) that make a flat face.
 CLOUD_FLAT_POINTS = 50
+#: Surface grid nodes evaluated at once for the normals.
+BLOCK_NODES = 1 << 20
 #: Layers are planned this fraction under the cusp bound: a quad's normal between its corners
 #: differs from theirs at second order in the spacing (on the 20 mm sphere at 0.1 mm, 1e-5).
 CUSP_MARGIN = 1e-3
@@ -167,17 +170,19 @@ def _bernstein_derivative(s, degree):
     return out
 
 
-def surface_quads(model, spacing):
-    """The surfaces' sampling grid at ``spacing``, as quads with their normals.
+def surface_quads(model, spacing, block_nodes=BLOCK_NODES):
+    """The surfaces' sampling grid at ``spacing``, as quads with their normals, block by block.
 
     Parameters
     ----------
     model : Model
     spacing : float
         Grid spacing, mm (every surface point within this of a node).
+    block_nodes : int
+        Grid nodes evaluated at once (memory is set by this, not by the model).
 
-    Returns
-    -------
+    Yields
+    ------
     zlo, zhi : (m,) float64
         Each quad's z range (of its four corners).
     nz : (m,) float64
@@ -187,9 +192,7 @@ def surface_quads(model, spacing):
     from ..model import Model
     from ..sampling.density import _bernstein_cached, _inside_region, plan_sampling
 
-    out_lo, out_hi, out_nz = [], [], []
-    surfaces = Model(model.surfaces, source=model.source)
-    plan = plan_sampling(surfaces, spacing)
+    plan = plan_sampling(Model(model.surfaces, source=model.source), spacing)
     cache = {}
     for ps in plan.patches:
         p, q = model.surfaces[ps.surface].degree
@@ -198,44 +201,47 @@ def surface_quads(model, spacing):
             continue
         sizes, group = np.unique(ps.nodes[sel], axis=0, return_inverse=True)
         for gi, (a, b) in enumerate(sizes):
-            rs = sel[group.ravel() == gi]
             bs, bt = _bernstein_cached(cache, a, p), _bernstein_cached(cache, b, q)
             ds, dt = _bernstein_derivative(np.linspace(0, 1, a), p), _bernstein_derivative(np.linspace(0, 1, b), q)
-            net = ps.control[rs].reshape(len(rs), p + 1, -1)
+            members = sel[group.ravel() == gi]
+            per = max(1, block_nodes // int(a * b))
+            for start in range(0, len(members), per):
+                rs = members[start : start + per]
+                yield _patch_quads(ps, rs, (a, b), (p, q), (bs, bt, ds, dt), _inside_region)
 
-            def grid(mu, mv, net=net, rs=rs, a=a, q=q):
-                h = np.matmul(mu, net).reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2)
-                return np.matmul(h, mv.T).transpose(0, 1, 3, 2)  # (g, a, b, 4)
 
-            h, hs, ht = grid(bs, bt), grid(ds, bt), grid(bs, dt)
-            w = h[..., 3:]
-            pt = h[..., :3] / w
-            su = (hs[..., :3] - hs[..., 3:] * pt) / w
-            sv = (ht[..., :3] - ht[..., 3:] * pt) / w
-            n = np.cross(su, sv)
-            norm = np.linalg.norm(n, axis=-1)
-            scale = np.linalg.norm(su, axis=-1) * np.linalg.norm(sv, axis=-1)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                nz = np.where(norm > 1e-9 * scale, np.abs(n[..., 2]) / norm, np.nan)
-            z = pt[..., 2]
-            keep = np.ones((len(rs), a, b), bool)
-            if ps.trim_state is not None:
-                for j in np.flatnonzero(ps.trim_state[rs] == 2):
-                    keep[j] = _inside_region(ps.region, ps.rects[rs[j]], a, b).reshape(a, b)
+def _patch_quads(ps, rs, nodes, degree, basis, inside_region):
+    """(zlo, zhi, |n_z|) of the grid quads of the sub-patches ``rs`` of one PatchSet."""
+    (a, b), (p, q), (bs, bt, ds, dt) = nodes, degree, basis
+    net = ps.control[rs].reshape(len(rs), p + 1, -1)
 
-            def corners(v):
-                return np.stack([v[:, :-1, :-1], v[:, 1:, :-1], v[:, :-1, 1:], v[:, 1:, 1:]], -1)
+    def grid(mu, mv):
+        h = np.matmul(mu, net).reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2)
+        return np.matmul(h, mv.T).transpose(0, 1, 3, 2)  # (g, a, b, 4)
 
-            cz, cn, ck = corners(z), corners(nz), corners(keep)
-            inside = ck.any(-1)
-            with np.errstate(invalid="ignore"):
-                worst = np.where(np.isnan(cn).all(-1), 1.0, np.nanmax(np.where(np.isnan(cn), -1.0, cn), -1))
-            out_lo.append(cz.min(-1)[inside])
-            out_hi.append(cz.max(-1)[inside])
-            out_nz.append(worst[inside])
-    if not out_lo:
-        return np.zeros(0), np.zeros(0), np.zeros(0)
-    return np.concatenate(out_lo), np.concatenate(out_hi), np.concatenate(out_nz)
+    h, hs, ht = grid(bs, bt), grid(ds, bt), grid(bs, dt)
+    w = h[..., 3:]
+    pt = h[..., :3] / w
+    su = (hs[..., :3] - hs[..., 3:] * pt) / w
+    sv = (ht[..., :3] - ht[..., 3:] * pt) / w
+    n = np.cross(su, sv)
+    norm = np.linalg.norm(n, axis=-1)
+    scale = np.linalg.norm(su, axis=-1) * np.linalg.norm(sv, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nz = np.where(norm > 1e-9 * scale, np.abs(n[..., 2]) / norm, np.nan)
+    z = pt[..., 2]
+    keep = np.ones((len(rs), a, b), bool)
+    if ps.trim_state is not None:
+        for j in np.flatnonzero(ps.trim_state[rs] == 2):
+            keep[j] = inside_region(ps.region, ps.rects[rs[j]], a, b).reshape(a, b)
+
+    def corners(v):
+        return np.stack([v[:, :-1, :-1], v[:, 1:, :-1], v[:, :-1, 1:], v[:, 1:, 1:]], -1)
+
+    cz, cn = corners(z), corners(nz)
+    inside = corners(keep).any(-1)
+    worst = np.where(np.isnan(cn).all(-1), 1.0, np.where(np.isnan(cn), -1.0, cn).max(-1))
+    return cz.min(-1)[inside], cz.max(-1)[inside], worst[inside]
 
 
 def triangle_quads(triangles):
@@ -291,41 +297,44 @@ def slope_profile(model, spacing, step, bbox=None):
     """
     bbox = model.bbox() if bbox is None else np.asarray(bbox, float)
     zmin, zmax = float(bbox[0, 2]), float(bbox[1, 2])
-    size = float(np.linalg.norm(bbox[1] - bbox[0]))
-    ztol = FLAT_ZTOL * max(size, 1.0)
-    parts, flat_z = [], []
+    ztol = FLAT_ZTOL * max(float(np.linalg.norm(bbox[1] - bbox[0])), 1.0)
+    n = max(int(np.ceil((zmax - zmin) / step)) + 1, 1)
+    prof = SlopeProfile(zmin, zmax, float(step), np.zeros(n), np.zeros(0))
+    worst = np.zeros(n)
+    levels = []
     cos_flat = np.cos(np.radians(FLAT_DEGREES))
-    if model.surfaces:
-        parts.append(surface_quads(model, spacing))
+
+    def add(lo, hi, nz, flat, at=None):
+        # each block reduced at once: the bins' maxima and its flat faces' levels
+        nonlocal worst
+        levels.append(_flat_levels(lo[flat], 10 * ztol) if at is None else at)
+        keep = ~flat
+        worst = np.maximum(worst, _range_max(prof.bins(lo[keep]), prof.bins(hi[keep]), np.clip(nz[keep], 0.0, 1.0), n))
+
+    blocks = surface_quads(model, spacing) if model.surfaces else iter(())
     if model.triangles is not None:
-        parts.append(triangle_quads(model.triangles))
-    for i, (lo, hi, nz) in enumerate(parts):
-        flat = (hi - lo <= ztol) & (nz >= cos_flat)
-        flat_z.append(lo[flat])
-        parts[i] = (lo[~flat], hi[~flat], nz[~flat])
-    flats = _flat_levels(np.concatenate(flat_z) if flat_z else np.zeros(0), 10 * ztol)
+        blocks = itertools.chain(blocks, [triangle_quads(model.triangles)])
+    for lo, hi, nz in blocks:
+        add(lo, hi, nz, (hi - lo <= ztol) & (nz >= cos_flat))
     if model.points is not None:
         lo, hi, nz = cloud_quads(model.points)
-        level = nz >= np.cos(np.radians(3 * FLAT_DEGREES))
-        zc = np.sort(model.points[level, 2])
-        spread = float(np.median(hi - lo)) if len(lo) else 0.0
-        tol = max(spread, ztol) / 10 + ztol
-        cuts = np.flatnonzero(np.diff(zc) > tol) + 1
-        groups = [g for g in np.split(zc, cuts) if len(g) >= CLOUD_FLAT_POINTS and g[-1] - g[0] <= 10 * tol]
-        cloud_flats = np.array([np.median(g) for g in groups])
-        on_flat = np.zeros(len(lo), bool)
-        if len(cloud_flats):
-            near = np.abs(model.points[:, 2][:, None] - cloud_flats[None, :]).min(1) <= 10 * tol
-            on_flat = near & level
-        parts.append((lo[~on_flat], hi[~on_flat], nz[~on_flat]))
-        flats = np.sort(np.r_[flats, cloud_flats])
-    lo = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
-    hi = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
-    nz = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
-    n = max(int(np.ceil((zmax - zmin) / step)) + 1, 1)
-    prof = SlopeProfile(zmin, zmax, float(step), np.zeros(n), np.asarray(flats, float))
-    worst = _range_max(prof.bins(lo), prof.bins(hi), np.clip(nz, 0.0, 1.0), n)
-    return replace(prof, worst=worst)
+        add(lo, hi, nz, *_cloud_flats(model.points[:, 2], lo, hi, nz, ztol))
+    flats = _flat_levels(np.concatenate(levels), 10 * ztol) if levels else np.zeros(0)
+    return replace(prof, worst=worst, flats=flats)
+
+
+def _cloud_flats(z, lo, hi, nz, ztol):
+    """(mask, heights) of the cloud points on flat faces: nearly level normals, many at one height."""
+    level = nz >= np.cos(np.radians(3 * FLAT_DEGREES))
+    tol = max(float(np.median(hi - lo)) if len(lo) else 0.0, ztol) / 10 + ztol
+    zc = np.sort(z[level])
+    cuts = np.flatnonzero(np.diff(zc) > tol) + 1
+    groups = [g for g in np.split(zc, cuts) if len(g) >= CLOUD_FLAT_POINTS and g[-1] - g[0] <= 10 * tol]
+    if not groups:
+        return np.zeros(len(z), bool), np.zeros(0)
+    at = np.array([np.median(g) for g in groups])
+    near = np.abs(z[:, None] - at[None, :]).min(1) <= 10 * tol
+    return near & level, at
 
 
 def uniform_plan(zmin, zmax, layer_height):

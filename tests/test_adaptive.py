@@ -306,3 +306,16 @@ def test_cli_writers_carry_the_heights(tmp_path, capsys):
     assert main(["slice", str(path), "-o", str(tmp_path / "sl1"), "--adaptive", "0.02", "--format", "sl1"]) == 2
     err = capsys.readouterr().err
     assert "--format sl1" in err and "--adaptive" in err and len(err.strip().splitlines()) == 1
+
+
+def test_layer_from_a_bin_edge():
+    # a layer bottom that rounds onto a bin's top edge (the mesh propeller hit it)
+    from pointslice.slicing.adaptive import SlopeProfile, _thickest
+
+    step = 0.05 / 8
+    rng = np.random.default_rng(5)
+    prof = SlopeProfile(0.1, 20.1, step, rng.uniform(0, 1, 3202), np.zeros(0))
+    for k in range(0, 3200, 7):
+        for z in (0.1 + k * step, np.nextafter(0.1 + k * step, 0), np.nextafter(0.1 + k * step, 1)):
+            t = _thickest(prof, z, CUSP, THIN, THICK)
+            assert THIN <= t <= THICK

@@ -388,7 +388,7 @@ def _thickest(prof: SlopeProfile, z, cusp, thinnest, thickest):
     with np.errstate(divide="ignore"):
         cap = np.where(m > 0, cusp / np.where(m > 0, m, 1.0), np.inf)
     reach = np.minimum(edges, cap)
-    start = np.r_[0.0, edges[:-1]]
+    start = np.r_[-np.inf, edges[:-1]]  # the first bin is always entered (z may round onto its top)
     ok = reach > start
     ok &= np.cumprod(ok).astype(bool)  # bins past the first one it cannot enter do not count
     return float(np.clip(reach[ok].max(), thinnest, thickest))

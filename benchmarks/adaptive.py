@@ -7,7 +7,8 @@ For each model: the adaptive plan (cusp C, layers between --min and --max), its 
 height measured on a profile twice as fine as the planner's (thickness x the largest |n_z| of
 the surface in each layer's z range, flat faces left out: they are layer boundaries), then the
 uniform layer height that gives the same worst cusp (worst cusp / the largest |n_z| anywhere),
-sliced too. "within cusp" is the share of layers whose cusp is within C (0.1% over allowed);
+sliced too. "within cusp" is the share of the height in layers whose cusp is within C (0.1% over
+allowed);
 "flat off" the largest distance from a flat face to the nearest layer boundary. Prints one
 table; ``--png`` draws layer thickness against z beside each model.
 """
@@ -28,6 +29,12 @@ def flat_error(plan, flats):
         return 0.0
     edges = np.r_[plan.bottom[:1], plan.top]
     return float(np.abs(np.asarray(flats)[:, None] - edges[None, :]).min(1).max())
+
+
+def within(plan, cusps, bound):
+    """Share of the part's height in layers whose cusp is within ``bound``."""
+    t = np.minimum(plan.top, plan.top[-1]) - plan.bottom
+    return float(t[cusps <= bound].sum() / t.sum())
 
 
 def run(model_spec, args):
@@ -67,8 +74,8 @@ def run(model_spec, args):
     bound = args.cusp * (1 + 1e-3)
     rows = [
         (label, f"adaptive {args.cusp:g}", f"{plan.thickness.min():.3g}-{plan.thickness.max():.3g}",
-         len(adaptive.layers), worst, np.mean(cusps <= bound), flat_error(plan, fine.flats), plan_s, adaptive_s),
-        (label, "uniform", f"{lam:g}", len(uniform.layers), float(uni_cusps.max()), np.mean(uni_cusps <= bound),
+         len(adaptive.layers), worst, within(plan, cusps, bound), flat_error(plan, fine.flats), plan_s, adaptive_s),
+        (label, "uniform", f"{lam:g}", len(uniform.layers), float(uni_cusps.max()), within(uni_plan, uni_cusps, bound),
          flat_error(uni_plan, fine.flats), 0.0, uniform_s),
     ]
     return rows, (label, model, plan)

@@ -19,7 +19,7 @@ from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
 from .nesting import layer_polygons, roles
 from .refine import OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
-from .repair import MAX_DROPPED_RUN, bridge, short_runs, spikes
+from .repair import repair_chain
 
 ON_PLANE = tol.layer.on_plane
 NEARLY_CLOSED = tol.layer.nearly_closed
@@ -122,9 +122,124 @@ class StageTimes:
         return {k: getattr(self, k) for k in ("sampling", "layers", "curves", "boundary", "fit")}
 
 
+@dataclass(frozen=True, eq=False)
+class Slab:
+    """A layer's slab of points on the grid: positions in cells, and the cells they fall in."""
+
+    gx: np.ndarray  # (n,) float64 x, cells
+    gy: np.ndarray  # (n,) float64 y, cells
+    ix: np.ndarray  # (n,) int64 cell column
+    iy: np.ndarray  # (n,) int64 cell row
+    dz: np.ndarray  # (n,) float64 height over the plane, cells
+    cells: LayerCells
+
+
+@dataclass(frozen=True, eq=False)
+class PointLookups:
+    """What the sub-cell placement reads of a slab's points (all None under ``--refine none``).
+
+    ``moments``: per-cell moment sums (:func:`.refine.cell_moments`); ``by_surface()``: the
+    per-(cell, surface) sums, computed on first use (:func:`.refine.surface_moments`);
+    ``cell_points(rows)``: the points of those cells (grid positions, heights, surfaces).
+    """
+
+    moments: np.ndarray | None = None
+    by_surface: object = None
+    cell_points: object = None
+
+
+def classify_slab(points, z, grid: Grid):
+    """Step 1: the slab's points on the grid, and its cells coloured (:func:`.cells.classify`)."""
+    eps = grid.eps
+    gx = (points[:, 0] - grid.x0) / eps
+    gy = (points[:, 1] - grid.y0) / eps
+    ix = np.floor(gx).astype(np.int64)
+    iy = np.floor(gy).astype(np.int64)
+    dz = (points[:, 2] - z) / eps
+    # a flat face lying on the plane evaluates to z +- rounding noise: put all of it on one
+    # side (above), or its cells speckle RED and BLUE into spurious curves
+    dz[np.abs(dz) < ON_PLANE] = 0.0
+    return Slab(gx, gy, ix, iy, dz, classify(ix, iy, dz >= 0, grid.width))
+
+
+def point_lookups(slab: Slab, surface_ids):
+    """Step 3: the moment sums and point lookups the sample placement needs."""
+    cells, gx, gy, dz = slab.cells, slab.gx, slab.gy, slab.dz
+    lx, ly = gx - slab.ix - 0.5, gy - slab.iy - 0.5
+    moments = cell_moments(cells, lx, ly, dz)
+    # the points by cell, for the few samples that need more than the moments
+    by_cell = functools.cache(lambda: _by_cell(cells.point_cell, len(cells.keys)))
+
+    def cell_points(rows):
+        order, start = by_cell()
+        idx = np.concatenate([order[start[i] : start[i + 1]] for i in rows if i >= 0] or [np.zeros(0, np.int64)])
+        sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
+        return np.c_[gx[idx], gy[idx]], dz[idx], sid
+
+    by_surface = None
+    if surface_ids is not None:
+        f = np.ascontiguousarray
+        # computed once, and only if some chain needs it
+        by_surface = functools.cache(lambda: surface_moments(
+            f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx), f(ly), f(dz), len(cells.keys)))
+    return PointLookups(moments, by_surface, cell_points)
+
+
+def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups):
+    """Step 4a: sub-cell samples of a chain (grid units), and which the plane fits placed."""
+    xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
+    if not ok.all():
+        _height_fallback(xy, ok, chain, cells, lookups.cell_points)
+    return bend(xy, spread, closed), ok
+
+
+def corner_marks(xy, chain, closed, cells: LayerCells, lookups: PointLookups, corner_angle):
+    """Step 4c: fillets, steps and creases from the faces (:mod:`.corners`), and the marks
+    (:class:`~pointslice.fitting.codes.Mark`) they leave for the fit."""
+    marks = None
+    if lookups.by_surface is not None and corner_angle:
+        corners = find_corners(xy, closed, corner_angle)
+        if len(corners):
+            xy, chain, marks = round_fillets(xy, chain, closed, corners, cells, lookups.by_surface(), lookups.cell_points)
+    if corner_angle:
+        xy, chain, marks = square_steps(xy, chain, closed, marks, cells, lookups.by_surface, lookups.cell_points)
+        if lookups.by_surface is not None:
+            marks = mark_creases(xy, chain, closed, marks, cells, lookups.by_surface, corner_angle)
+    return xy, chain, marks
+
+
+def boundary_piece(members, cells: LayerCells, grid: Grid, lookups: PointLookups, corner_angle):
+    """Step 4: one curve's BLACK cells (``members``, grid positions) to its ordered samples.
+
+    The chain is ordered; a thin band may be a sliver under a ridge (:mod:`.flats`); otherwise
+    the samples are placed, repaired (:func:`.repair.repair_chain`) and their corners marked.
+    Returns the Piece (mm) and whether a spike was cut from it.
+    """
+    chain, closed = order_curve(members)
+    marks, spiked = None, False
+    # a thin band may be a sliver under a ridge or crest (slicing/flats.py)
+    sliver = None if lookups.cell_points is None else sliver_loop(chain, closed, members, cells, lookups.cell_points)
+    if sliver is not None:
+        (xy, chain, marks), closed = sliver, True
+    elif lookups.moments is not None:
+        xy, ok = place_samples(chain[:, 1] * grid.width + chain[:, 0], chain, closed, cells, lookups)
+        xy, chain, spiked = repair_chain(xy, chain, ok, closed, cells)
+        xy, chain, marks = corner_marks(xy, chain, closed, cells, lookups, corner_angle)
+    else:
+        xy = chain + 0.5
+    if sliver is None:  # a sliver's two crossings enclose its (thin) strip: a ring, not a fold
+        xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
+    return Piece(grid.to_mm(xy), closed, marks, chain), spiked
+
+
 def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="plane", tolerance, degree=3,
                 corner_angle=40.0, close_gaps=0.0, times: StageTimes | None = None, debug=False):
     """Slice one slab of points.
+
+    The steps: the cells coloured (:func:`classify_slab`), the BLACK cells separated into
+    curves, the points' lookups (:func:`point_lookups`), each curve's samples placed, repaired
+    and their corners marked (:func:`boundary_piece`), open ends extended to their faces, then
+    the fit, with the gaps closed (:func:`_close_and_fit`) and the contours nested.
 
     Parameters
     ----------
@@ -147,15 +262,8 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     times = times if times is not None else StageTimes()
     t0 = time.perf_counter()
     eps = grid.eps
-    gx = (points[:, 0] - grid.x0) / eps
-    gy = (points[:, 1] - grid.y0) / eps
-    ix = np.floor(gx).astype(np.int64)
-    iy = np.floor(gy).astype(np.int64)
-    dz = (points[:, 2] - z) / eps
-    # a flat face lying on the plane evaluates to z +- rounding noise: put all of it on one
-    # side (above), or its cells speckle RED and BLUE into spurious curves
-    dz[np.abs(dz) < ON_PLANE] = 0.0
-    cells = classify(ix, iy, dz >= 0, grid.width)
+    slab = classify_slab(points, z, grid)
+    cells = slab.cells
     black = cells.black_keys
     t1 = time.perf_counter()
     times.layers += t1 - t0
@@ -167,76 +275,19 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     groups = np.split(order, np.cumsum(np.bincount(labels))[:-1])
     t2 = time.perf_counter()
     times.curves += t2 - t1
-    moments = by_surface = cell_points = None
-    if refine_mode == "plane":
-        lx, ly = gx - ix - 0.5, gy - iy - 0.5
-        moments = cell_moments(cells, lx, ly, dz)
-        # the points by cell, for the few samples that need more than the moments
-        by_cell = functools.cache(lambda: _by_cell(cells.point_cell, len(cells.keys)))
-
-        def cell_points(rows):
-            order, start = by_cell()
-            idx = np.concatenate([order[start[i] : start[i + 1]] for i in rows if i >= 0] or [np.zeros(0, np.int64)])
-            sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
-            return np.c_[gx[idx], gy[idx]], dz[idx], sid
-
-        if surface_ids is not None:
-            f = np.ascontiguousarray
-            # computed once, and only if some chain needs it
-            by_surface = functools.cache(lambda: surface_moments(
-                f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx), f(ly), f(dz), len(cells.keys)))
-    pieces, chains, samples, closeds = [], [], [], []
-    tb = 0.0
-    n_spikes = 0
-    for g in groups:
-        ta = time.perf_counter()
-        chain, closed = order_curve(cells.xy(black[g]))
-        marks = None
-        keys = chain[:, 1] * grid.width + chain[:, 0]
-        # a thin band may be a sliver under a ridge or crest (slicing/flats.py)
-        sliver = None if cell_points is None else sliver_loop(chain, closed, cells.xy(black[g]), cells, cell_points)
-        if sliver is not None:
-            (xy, chain, marks), closed = sliver, True
-        elif moments is not None:
-            xy, ok, spread = refine(keys, cells, moments, by_surface)
-            if not ok.all():
-                _height_fallback(xy, ok, chain, cells, cell_points)
-            xy = bend(xy, spread, closed)
-            # a spike turns back on itself at its tip: samples 3 either side within a cell
-            # (about 5 cells apart on any other curve, 4 at a right-angled corner)
-            if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
-                spike = spikes(xy, closed)
-                if spike.any() and (~spike).sum() >= 8:
-                    xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]
-                    n_spikes += 1
-            # where the plane fit failed at a crease the cell centre is half a cell off: drop
-            # it when it is one of a few between refined neighbours (a long run of failures,
-            # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
-            drop = short_runs(~ok, closed, MAX_DROPPED_RUN)
-            if drop.any() and (~drop).sum() >= 8:
-                xy, chain = bridge(xy, chain, drop, closed, cells)
-            if by_surface is not None and corner_angle:
-                corners = find_corners(xy, closed, corner_angle)
-                if len(corners):
-                    xy, chain, marks = round_fillets(xy, chain, closed, corners, cells, by_surface(), cell_points)
-            if corner_angle:
-                xy, chain, marks = square_steps(xy, chain, closed, marks, cells, by_surface, cell_points)
-                if by_surface is not None:
-                    marks = mark_creases(xy, chain, closed, marks, cells, by_surface, corner_angle)
-        else:
-            xy = chain + 0.5
-        if sliver is None:  # a sliver's two crossings enclose its (thin) strip: a ring, not a fold
-            xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
-        pieces.append(Piece(grid.to_mm(xy), closed, marks, chain))
-        tb += time.perf_counter() - ta
-    times.boundary += tb
-    pieces = extend_ends(pieces, points, surface_ids, z, eps)
+    lookups = point_lookups(slab, surface_ids) if refine_mode == "plane" else PointLookups()
+    t3 = time.perf_counter()
+    traced = [boundary_piece(cells.xy(black[g]), cells, grid, lookups, corner_angle) for g in groups]
+    times.boundary += time.perf_counter() - t3
+    pieces = extend_ends([p for p, _ in traced], points, surface_ids, z, eps)
     contours, pieces, dropped, n_closed, gaps = _close_and_fit(pieces, eps, close_gaps, times, tolerance=tolerance,
                                                                degree=degree, corner_angle=corner_angle)
+    dbg = None
     if debug:
         chains, samples, closeds = [p.cells for p in pieces], [p.xy for p in pieces], [p.closed for p in pieces]
-    dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
+        dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds))
     # nesting here, in the workers, rather than serially at export
+    n_spikes = sum(bool(s) for _, s in traced)
     layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes)
     return replace(layer, roles=tuple(roles(layer, polyline_tolerance(eps)))), dbg
 

@@ -114,3 +114,27 @@ def bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
     runs = [(a, [], [x], [0]) for a, x in extra.items()] + [(0, np.nonzero(drop)[0], [], [])]
     out_xy, out_chain, _ = splice(xy, chain, np.zeros(n, np.int8), runs)
     return out_xy, out_chain
+
+
+def repair_chain(xy, chain, ok, closed, cells: LayerCells):
+    """Step 4b of a layer: a chain's placed samples (grid units) repaired.
+
+    A zero-width spike is cut off (:func:`spikes`); short runs of samples the plane fits
+    refused (``~ok``) are dropped, bridged at a crease by its corner (:func:`bridge`).
+    Returns xy, chain and whether a spike was cut.
+    """
+    spiked = False
+    # a spike turns back on itself at its tip: samples 3 either side within a cell
+    # (about 5 cells apart on any other curve, 4 at a right-angled corner)
+    if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
+        spike = spikes(xy, closed)
+        if spike.any() and (~spike).sum() >= 8:
+            xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]
+            spiked = True
+    # where the plane fit failed at a crease the cell centre is half a cell off: drop
+    # it when it is one of a few between refined neighbours (a long run of failures,
+    # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
+    drop = short_runs(~ok, closed, MAX_DROPPED_RUN)
+    if drop.any() and (~drop).sum() >= 8:
+        xy, chain = bridge(xy, chain, drop, closed, cells)
+    return xy, chain, spiked

@@ -114,3 +114,47 @@ def bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
     runs = [(a, [], [x], [0]) for a, x in extra.items()] + [(0, np.nonzero(drop)[0], [], [])]
     out_xy, out_chain, _ = splice(xy, chain, np.zeros(n, np.int8), runs)
     return out_xy, out_chain
+
+
+def spike_sites(xy, spike):
+    """(x, y, length, width) of each run of ``spike`` (cyclic) along a closed chain ``xy``, in its units:
+    the sample farthest from the run's base (the kept samples either side), that distance,
+    and the area the run encloses with its base over the length."""
+    shift = int(np.argmin(spike))  # a kept sample first: no run wraps round
+    m, pts = np.roll(spike, -shift), np.roll(xy, -shift, axis=0)
+    edges = np.diff(np.r_[0, m.astype(np.int8), 0])
+    out = []
+    for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+        base = 0.5 * (pts[a - 1] + pts[b % len(pts)])
+        run = pts[a:b]
+        d = np.linalg.norm(run - base, axis=1)
+        k = int(np.argmax(d))
+        length = float(d[k])
+        ring = np.vstack([pts[a - 1], run, pts[b % len(pts)]])
+        area = abs(enclosed_area(ring))
+        out.append((float(run[k, 0]), float(run[k, 1]), length, area / length if length > 0 else 0.0))
+    return out
+
+
+def repair_chain(xy, chain, ok, closed, cells: LayerCells):
+    """Step 4b of a layer: a chain's placed samples (grid units) repaired.
+
+    A zero-width spike is cut off (:func:`spikes`); short runs of samples the plane fits
+    refused (``~ok``) are dropped, bridged at a crease by its corner (:func:`bridge`).
+    Returns xy, chain and the sites of the spikes cut (:func:`spike_sites`, grid units).
+    """
+    cut = []
+    # a spike turns back on itself at its tip: samples 3 either side within a cell
+    # (about 5 cells apart on any other curve, 4 at a right-angled corner)
+    if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
+        spike = spikes(xy, closed)
+        if spike.any() and (~spike).sum() >= 8:
+            cut = spike_sites(xy, spike)
+            xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]
+    # where the plane fit failed at a crease the cell centre is half a cell off: drop
+    # it when it is one of a few between refined neighbours (a long run of failures,
+    # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
+    drop = short_runs(~ok, closed, MAX_DROPPED_RUN)
+    if drop.any() and (~drop).sum() >= 8:
+        xy, chain = bridge(xy, chain, drop, closed, cells)
+    return xy, chain, cut

@@ -9,10 +9,11 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from .errors import ParameterError, PointsliceError
-from .model import UNITS
+from .units import UNITS
+
+# numpy, numba and OpenCascade are imported where a command needs them, so that --help and a
+# bad option answer at once
 
 EXIT_BAD_INPUT = 2
 UNIT_NAMES = list(UNITS)
@@ -31,9 +32,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _number(name, low=0.0, high=None, low_open=True):
     """An argparse type: a finite float in (low, high), or [low, high) with ``low_open=False``."""
-    from .params import real
-
     def parse(text):
+        from .params import real
+
         try:
             v = float(text)
         except ValueError:
@@ -135,6 +136,8 @@ def _check_image_size(profile, formats, bbox):
     """PNG masks cover the part at the pixel size: refuse one too large to hold in memory."""
     if "png" not in formats:
         return
+    import numpy as np
+
     size = bbox[1] - bbox[0]
     pixels = float(np.prod(size[:2] / profile.pixel_size + 1))
     if pixels > MAX_IMAGE_PIXELS:
@@ -298,6 +301,8 @@ def _slice(args, made):
 
 def cmd_info(args):
     from collections import Counter
+
+    import numpy as np
 
     from .api import cloud_epsilon
     from .model import load_model

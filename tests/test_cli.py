@@ -116,3 +116,21 @@ def test_console_script_no_traceback_when_piped(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def test_cli_import_leaves_heavy_libraries_out():
+    """``pointslice --help`` answers without numpy, numba or OpenCascade: they load on first use."""
+    code = ("import sys, pointslice, pointslice.cli\n"
+            "pointslice.cli.build_parser()\n"
+            "print(','.join(m for m in ('numpy', 'numba', 'OCP', 'scipy', 'shapely') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+    # and the lazy names still resolve
+    out = subprocess.run([sys.executable, "-c", "import pointslice; print(pointslice.slice_model.__name__)"],
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "slice_model"
+
+
+def test_python_dash_m_runs_the_cli():
+    out = subprocess.run([sys.executable, "-m", "pointslice", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "slice" in out.stdout

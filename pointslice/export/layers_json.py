@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
-
 from .atomic import atomic_write
 
 FORMAT_VERSION = 1
@@ -13,6 +11,8 @@ FORMAT_VERSION = 1
 
 def result_to_dict(result) -> dict:
     """Plain-JSON view of a :class:`pointslice.SliceResult`."""
+    import numpy as np  # here, not at import: the CLI's --help imports this module's package
+
     from .regions import roles
 
     p = result.params

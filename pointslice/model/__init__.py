@@ -54,8 +54,7 @@ MAX_EXTENT = 1e12
 #: A surface whose control net's area is below this share of its extent squared is a curve.
 DEGENERATE_RTOL = 1e-12
 
-#: Millimetres per unit.
-UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4, "ft": 304.8, "um": 0.001}
+from ..units import UNITS  # noqa: E402  (millimetres per unit; numpy-free for the CLI)
 
 
 def load_model(source=None, scale=1.0, center=False, units=None) -> Model:

@@ -88,3 +88,52 @@ def test_curves_are_the_8_connected_components(seed, fill):
     renumber = np.empty(ref.max() + 1, int)
     renumber[ref[np.sort(first)]] = np.arange(len(first))
     assert np.array_equal(labels, renumber[ref])
+
+
+def test_splice_matches_the_loop_it_replaced():
+    """The vectorised splice gives what walking the chain sample by sample gives (random runs,
+    inserted points given as arrays or lists, replaced samples overlapping)."""
+    from pointslice.slicing.corners import _splice_loop, splice
+
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        n = int(rng.integers(1, 40))
+        xy, chain = rng.random((n, 2)), rng.integers(0, 100, (n, 2))
+        marks = rng.integers(0, 3, n).astype(np.int8)
+        runs = []
+        for _ in range(int(rng.integers(0, 4))):
+            k = int(rng.integers(0, 4))
+            pts = rng.random((k, 2)) if rng.random() < 0.5 else [rng.random(2) for _ in range(k)]
+            runs.append((int(rng.integers(0, n)), rng.integers(0, n, int(rng.integers(0, 5))), pts,
+                         np.r_[2, np.ones(max(k - 2, 0)), 2][:k]))
+        start = int(rng.integers(0, n))
+        for got, want in zip(splice(xy, chain, marks, runs, start), _splice_loop(xy, chain, marks, runs, start)):
+            assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+def test_classify_matches_unique_and_lookups():
+    """classify's compiled pass gives the cells, colours and point cells of np.unique and a
+    sorted lookup of each cell's +x and +y neighbour."""
+    from pointslice.slicing.cells import BLACK, BLUE, RED, classify
+
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        n, w = int(rng.integers(1, 3000)), int(rng.integers(5, 60))
+        ix, iy = rng.integers(1, w - 1, n), rng.integers(1, int(rng.integers(2, 60)), n)
+        above = rng.random(n) < rng.random()
+        c = classify(ix, iy, above, w)
+        keys = iy * w + ix
+        uk, inv = np.unique(keys, return_inverse=True)
+        assert np.array_equal(c.keys, uk) and np.array_equal(c.point_cell, inv)
+        colour = np.zeros(len(uk), np.uint8)
+        np.bitwise_or.at(colour, inv, np.where(above, RED, BLUE).astype(np.uint8))
+        want = colour.copy()
+        for step in (1, w):
+            pos = np.searchsorted(uk, uk + step)
+            hit = pos < len(uk)
+            hit[hit] = uk[pos[hit]] == uk[hit] + step
+            a, b = np.nonzero(hit)[0], pos[hit]
+            t = (colour[a] | colour[b]) == BLACK
+            t &= (colour[a] != BLACK) & (colour[b] != BLACK)
+            want[a[t]] = want[b[t]] = BLACK
+        assert np.array_equal(c.colour, want) and np.array_equal(c.first_black, colour == BLACK)

@@ -248,12 +248,17 @@ def unfold_flat(xy, chain, marks, closed):
     n = len(xy)
     if not closed:
         return xy, chain, marks, closed
+    perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
+    area = abs(enclosed_area(xy))
+    if area >= 0.5 * FLAT_WIDTH * perimeter and area > 1e-6:
+        # a ring (the common case), without the row-wise unique below: a chain of one or two
+        # distinct points (1e-9 apart at most) encloses far less than this
+        return xy, chain, marks, closed
     _, first = np.unique(np.round(xy, 9), axis=0, return_index=True)
     if len(first) < 3:  # one or two points: no ring at all
         idx = np.sort(first)
         return xy[idx], chain[idx], None if marks is None else marks[idx], False
-    perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
-    if abs(enclosed_area(xy)) >= 0.5 * FLAT_WIDTH * perimeter:
+    if area >= 0.5 * FLAT_WIDTH * perimeter:
         return xy, chain, marks, closed
     # the chain walks out and back (a cell visited twice is refined to the same point): from
     # a tip, where the samples either side coincide, its samples in order of first visit

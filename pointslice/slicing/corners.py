@@ -229,6 +229,37 @@ def splice(xy, chain, marks, runs, start=0):
     be empty) go. A closed chain is walked from sample ``start``.
     """
     n = len(xy)
+    if n == 0:
+        return _splice_loop(xy, chain, marks, runs, start)
+    xy, chain, marks = np.asarray(xy), np.asarray(chain), np.asarray(marks)
+    # each output row's place: 2 * (walk position of its sample) + 1 for the sample itself, and
+    # the same position times 2 for the points put in before it, in the order of ``runs``
+    pos = (np.arange(n) - start) % n
+    keep = np.ones(n, bool)
+    ins_at, ins_xy, ins_marks = [], [], []
+    for w, rep, pts, m in runs:
+        rep = np.asarray(rep, np.int64).ravel()
+        keep[rep[(rep >= 0) & (rep < n)]] = False
+        w = int(w)
+        pts = np.asarray(pts)
+        if 0 <= w < n and len(pts):
+            ins_at.append(np.full(len(pts), w, np.int64))
+            ins_xy.append(pts.reshape(len(pts), -1))
+            ins_marks.append(np.asarray(m).ravel())
+    kept = np.nonzero(keep)[0]
+    at = np.concatenate([kept] + ins_at)
+    place = np.concatenate([2 * pos[kept] + 1] + [2 * pos[a] for a in ins_at])
+    if not len(at):
+        return np.array([]), np.array([]), np.array([], np.int8)
+    order = np.argsort(place, kind="stable")
+    out_xy = np.concatenate([xy[kept]] + ins_xy)[order]
+    out_marks = np.concatenate([marks[kept]] + ins_marks)[order].astype(np.int8)
+    return out_xy, chain[at[order]], out_marks
+
+
+def _splice_loop(xy, chain, marks, runs, start=0):
+    """:func:`splice` written as a loop (for the empty chain, and as the tests' reference)."""
+    n = len(xy)
     at = {}
     for w, _, pts, m in runs:
         got = at.setdefault(int(w), ([], []))

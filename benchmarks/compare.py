@@ -10,7 +10,8 @@ the median wall time, the peak resident memory and each peer's time over pointsl
 The script installs nothing: a tool that is missing is reported and skipped.
   apt-get install slic3r prusa-slicer cura-engine   (Debian)
 
-Usage: python benchmarks/compare.py [teapot sphere20 propeller] [--runs 3] [--jobs 0]
+Usage: python benchmarks/compare.py [teapot sphere20 propeller turbine bearing] [--runs 3] [--jobs 0]
+(CURA_DEFINITIONS=folder of fdmprinter.def.json where the cura package is not installed)
 """
 
 from __future__ import annotations
@@ -29,7 +30,20 @@ MODELS = {
     "teapot": ("teapot", 1.0),
     "sphere20": ("sphere", 1.0),
     "propeller": (str(ROOT.parent / "shared" / "models" / "propeller.rle"), 0.1),
+    "turbine": (str(ROOT.parent / "shared" / "models" / "turbine.stp"), 1.0),
+    "bearing": (str(ROOT.parent / "shared" / "models" / "bearing.iges"), 1000.0),
 }
+#: where Debian's cura package keeps fdmprinter.def.json (CuraEngine needs it; CURA_DEFINITIONS
+#: names another folder)
+CURA_DIRS = ["/usr/share/cura/resources/definitions"]
+
+
+def cura_definitions():
+    """fdmprinter.def.json from CURA_DEFINITIONS or the cura package, or None."""
+    for d in [os.environ.get("CURA_DEFINITIONS", ""), *CURA_DIRS]:
+        if d and (Path(d) / "fdmprinter.def.json").exists():
+            return Path(d) / "fdmprinter.def.json"
+    return None
 
 
 def tessellate(source, scale, eps, path):
@@ -93,7 +107,14 @@ def commands(tool, source, scale, stl, lam, eps, out, jobs):
                 "--no-supports-enable", "--no-pad-enable", "-o", str(out / "p.sl1"), str(stl)]
     if tool == "prusa-gcode":
         return ["prusa-slicer", "--export-gcode", "--layer-height", str(lam), "--first-layer-height", str(lam),
+                "--bed-shape", "0x0,300x0,300x300,0x300", "--max-print-height", "300", "--center", "150,150",
                 "-o", str(out / "p.gcode"), str(stl)]
+    if tool == "cura":
+        size = "300"
+        return ["CuraEngine", "slice", "-j", str(cura_definitions()), "-s", f"layer_height={lam}",
+                "-s", f"layer_height_0={lam}", "-s", f"machine_width={size}", "-s", f"machine_depth={size}",
+                "-s", f"machine_height={size}", "-s", "adhesion_type=none", "-s", "center_object=true",
+                "-l", str(stl), "-o", str(out / "cura.gcode")]
     if tool == "trimesh":
         return [sys.executable, "-c", TRIMESH, str(stl), str(lam)]
     raise ValueError(tool)
@@ -112,10 +133,13 @@ def main():
         src, sc, eps, path = a.tessellate
         print(tessellate(src, float(sc), float(eps), Path(path)))
         return
-    have = {t: shutil.which(b) for t, b in (("slic3r", "slic3r"), ("prusa", "prusa-slicer"))}
+    have = {t: shutil.which(b) for t, b in (("slic3r", "slic3r"), ("prusa", "prusa-slicer"), ("cura", "CuraEngine"))}
     for t, b in have.items():
         if not b:
-            print(f"note: {t} not found; skipped (apt-get install slic3r prusa-slicer)")
+            print(f"note: {t} not found; skipped (apt-get install slic3r prusa-slicer cura-engine)")
+    if have["cura"] and cura_definitions() is None:
+        print("note: fdmprinter.def.json not found (apt-get install cura, or set CURA_DEFINITIONS); cura skipped")
+        have["cura"] = None
     rows = []
     for name in a.models:
         source, scale = MODELS[name]
@@ -133,6 +157,8 @@ def main():
             if have["prusa"]:
                 _, _, rc = timed(commands("prusa-sla", source, scale, stl, a.layer_height, a.epsilon, tmp, a.jobs), tmp)
                 tools.append("prusa-sla" if rc == 0 else "prusa-gcode")
+            if have["cura"]:
+                tools.append("cura")
             times = {t: [] for t in tools}
             mems = {t: [] for t in tools}
             fails = {}
@@ -152,6 +178,14 @@ def main():
     for name, tris, t, med, mem, ratio, fail in rows:
         note = f"  (exit {fail})" if fail else ""
         print(f"{name:<10} {tris:>9,} {t:<12} {med:>9.2f} {mem:>9.0f} {ratio:>16.2f}{note}")
+    print("\npointslice's time over the fastest peer's (the issue asks for at most 0.5)")
+    for name in dict.fromkeys(r[0] for r in rows):
+        mine = [r for r in rows if r[0] == name]
+        ps = next(r[3] for r in mine if r[2] == "pointslice")
+        peers = [r for r in mine if r[2] != "pointslice" and not r[6]]
+        if peers:
+            best = min(peers, key=lambda r: r[3])
+            print(f"{name:<10} {ps / best[3]:>6.2f}  (fastest peer {best[2]}, {best[3]:.2f} s)")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Benchmark the pipeline: points, layers, contours, control points, time per stage, peak memory.
 
 Usage: python benchmarks/run.py [MODEL[@SCALE] ...] [--jobs N] [--layer-height L] [--epsilon E]
+       python benchmarks/run.py --startup [MODEL[@SCALE]]   (fixed costs, by part; default the propeller x0.1)
 
 MODEL is a built-in name or a file; ``@SCALE`` scales it (``../shared/models/propeller.rle@0.1``).
 
@@ -16,6 +17,7 @@ import resource
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 DEFAULT_MODELS = ["teapot", "sphere"]
 
@@ -51,6 +53,89 @@ def measure(model, jobs, layer_height, epsilon, refine):
     }
 
 
+STARTUP_MODEL = "../shared/models/propeller.rle@0.1"
+
+#: One fresh process, timing each start-up step in the order the CLI takes them.
+STARTUP_PARTS = r"""
+import sys, time, json
+t = [time.perf_counter()]
+marks = {}
+def mark(name):
+    t.append(time.perf_counter()); marks[name] = t[-1] - t[-2]
+import numpy, numba, scipy, shapely  # noqa
+mark("import numpy, numba, scipy, shapely")
+import pointslice.api, pointslice.cli  # noqa
+mark("import pointslice")
+from pathlib import Path
+name, scale = sys.argv[1], float(sys.argv[2])
+shape = None
+if Path(name).suffix.lower() in (".step", ".stp", ".iges", ".igs", ".brep", ".rle"):
+    from pointslice.model import occ
+    mark("import OpenCascade (OCP)")
+    shape = occ.read_shape(Path(name))
+    mark("OpenCascade reading")
+    surfaces, _ = occ.shape_to_surfaces(shape, name, [])
+    mark("conversion to NURBS")
+from pointslice.api import _chunks, _warm_up, prepare
+from pointslice.params import SliceParams
+params = SliceParams()
+model, params, plan, bbox, z, _ = prepare(name, params, scale)
+mark("load again, place and plan the sampling")
+_warm_up()
+mark("numba kernels from the cache")
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+pool = ProcessPoolExecutor(params.workers, mp_context=mp.get_context("fork"))
+list(pool.map(abs, range(params.workers)))
+pool.shutdown()
+mark(f"process pool ({params.workers} workers) start and stop")
+print(json.dumps(marks))
+"""
+
+
+def _wall(cmd, env=None, cwd=None):
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=cwd)
+    return time.perf_counter() - t0
+
+
+def startup(model, runs=3):
+    """Print the fixed costs of the CLI on ``model``: the interpreter, the imports, OpenCascade's
+    reading and the conversion, the numba kernels, the pool; then the whole CLI warm, and on a
+    first run (an empty numba cache, as after pip install)."""
+    import os
+    import statistics
+    import tempfile
+
+    name, _, scale = model.partition("@")
+    scale = scale or "1"
+    parts = {}
+    for _ in range(runs):
+        out = subprocess.run([sys.executable, "-c", STARTUP_PARTS, name, scale], check=True, capture_output=True,
+                             text=True)
+        for k, v in json.loads(out.stdout.strip().splitlines()[-1]).items():
+            parts.setdefault(k, []).append(v)
+    interp = statistics.median(_wall([sys.executable, "-S", "-c", "pass"]) for _ in range(runs))
+    site = statistics.median(_wall([sys.executable, "-c", "pass"]) for _ in range(runs))
+    helps = statistics.median(_wall([sys.executable, "-m", "pointslice", "--help"]) for _ in range(runs))
+    print(f"start-up of the CLI on {model} (median of {runs} fresh processes, wall s)")
+    print(f"{'part':<46} {'s':>7}")
+    print(f"{'interpreter (python -S -c pass)':<46} {interp:>7.3f}")
+    print(f"{'site and the editable install (python -c pass)':<46} {site - interp:>7.3f}")
+    for k, v in parts.items():
+        print(f"{k:<46} {statistics.median(v):>7.3f}")
+    print(f"{'pointslice --help (whole process)':<46} {helps:>7.3f}")
+    with tempfile.TemporaryDirectory() as tmp:
+        cli = [sys.executable, "-m", "pointslice", "slice", name, "--scale", scale, "-o", str(Path(tmp) / "out")]
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba")}
+        first = _wall(cli, env)  # an empty numba cache: every kernel compiles, as after pip install
+        warm_own = statistics.median(_wall(cli, env) for _ in range(runs))
+        warm = statistics.median(_wall(cli) for _ in range(runs))
+    print(f"{'whole slice, warm':<46} {warm:>7.3f}")
+    print(f"{'whole slice, first run (empty numba cache)':<46} {first:>7.3f}  ({first / warm_own:.2f} x its warm "
+          f"run, {warm_own:.3f} s)")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("models", nargs="*", default=DEFAULT_MODELS)
@@ -60,7 +145,11 @@ def main():
     ap.add_argument("--refine", default="plane")
     ap.add_argument("--json", help="also write the rows to this file")
     ap.add_argument("--one", help=argparse.SUPPRESS)
+    ap.add_argument("--startup", action="store_true", help="fixed costs of the CLI by part (on the first MODEL)")
     args = ap.parse_args()
+    if args.startup:
+        startup(args.models[0] if args.models != DEFAULT_MODELS else STARTUP_MODEL)
+        return
     if args.one:
         print(json.dumps(measure(args.one, args.jobs, args.layer_height, args.epsilon, args.refine)))
         return

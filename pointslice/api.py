@@ -236,8 +236,9 @@ def _warm_up():
     from .slicing.refine import _moments, _refine_kernel
 
     trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
+    # the signature refine() calls with (the six-argument form compiled a second, unused one)
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, 10)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
-                   np.zeros((0, 2)), np.zeros(0, bool))
+                   np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
     _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32))
     separate(np.array([0, 1], np.int64), 4)

@@ -207,9 +207,25 @@ def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None, uniform=T
         index, starts, n_in = _slab_kernel(z, lo, hi, planes[0] - lam / 2, lam, reach, zmin, zmax)
     else:
         index, starts, n_in = _slab_kernel_sorted(z, lo, hi, zmin, zmax)
+    # the rows gathered in one compiled pass (numpy's fancy indexing of rows took 4x as long)
+    grouped, gids = _gather_rows(np.ascontiguousarray(pts, np.float64),
+                                 np.zeros(0, np.int32) if ids is None else np.ascontiguousarray(ids), index)
     if ids is not None:
-        return pts[index], starts, int(n_in), ids[index]
-    return pts[index], starts, int(n_in)
+        return grouped, starts, int(n_in), gids
+    return grouped, starts, int(n_in)
+
+
+@njit(cache=True)
+def _gather_rows(pts, ids, index):
+    out = np.empty((len(index), pts.shape[1]))
+    out_ids = np.empty(len(index) if len(ids) else 0, ids.dtype)
+    for k in range(len(index)):
+        p = index[k]
+        for c in range(pts.shape[1]):
+            out[k, c] = pts[p, c]
+        if len(ids):
+            out_ids[k] = ids[p]
+    return out, out_ids
 
 
 def _run_chunk(span):
@@ -253,6 +269,7 @@ def _warm_up():
         module.warm_up()
     _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
     _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)
+    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32))
 
 
 def cloud_epsilon(points):

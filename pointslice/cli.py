@@ -6,16 +6,18 @@ import argparse
 import contextlib
 import io
 import json
+import math
 import sys
 import time
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from .errors import ParameterError, PointsliceError
-from .model import UNITS
 from .params import Refine, SliceParams
+from .units import UNITS
+
+# numpy, numba and OpenCascade are imported where a command needs them, so that --help and a
+# bad option answer at once
 
 EXIT_BAD_INPUT = 2
 UNIT_NAMES = list(UNITS)
@@ -34,9 +36,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _number(name, low=0.0, high=None, low_open=True):
     """An argparse type: a finite float in (low, high), or [low, high) with ``low_open=False``."""
-    from .params import real
-
     def parse(text):
+        from .params import real
+
         try:
             v = float(text)
         except ValueError:
@@ -72,7 +74,7 @@ def _point(name):
             x, y = (float(t) for t in text.split(","))
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name}: expected X,Y in mm, got {text!r}") from None
-        if not (np.isfinite(x) and np.isfinite(y)):
+        if not (math.isfinite(x) and math.isfinite(y)):
             raise argparse.ArgumentTypeError(f"{name}: expected finite X,Y, got {text!r}")
         return (x, y)
 
@@ -165,6 +167,8 @@ def _check_image_size(profile, formats, bbox):
     """PNG masks cover the part at the pixel size: refuse one too large to hold in memory."""
     if "png" not in formats:
         return
+    import numpy as np
+
     size = bbox[1] - bbox[0]
     pixels = float(np.prod(size[:2] / profile.pixel_size + 1))
     if pixels > MAX_IMAGE_PIXELS:
@@ -361,6 +365,8 @@ def _slice(args, made):
 
 def cmd_info(args):
     from collections import Counter
+
+    import numpy as np
 
     from .api import cloud_epsilon
     from .model import load_model

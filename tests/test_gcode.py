@@ -1,5 +1,6 @@
 """G-code that prints, checked by a G-code interpreter written here from the RepRap spec
-(G0/G1, G90/G91, M82/M83, G92), not with the writer's code."""
+(G0/G1, G2/G3 in the XY plane with I/J centres, G90/G91, M82/M83, G92), not with the
+writer's code."""
 
 import numpy as np
 import pytest
@@ -39,10 +40,10 @@ PROFILE = Profile(layer_height=LAM, first_layer_height=0.3, extrusion_width=0.45
 
 
 class Move:
-    __slots__ = ("start", "end", "de", "retracted", "kind")
+    __slots__ = ("start", "end", "de", "retracted", "kind", "arc")
 
-    def __init__(self, start, end, de, retracted, kind):
-        self.start, self.end, self.de, self.retracted, self.kind = start, end, de, retracted, kind
+    def __init__(self, start, end, de, retracted, kind, arc=False):
+        self.start, self.end, self.de, self.retracted, self.kind, self.arc = start, end, de, retracted, kind, arc
 
 
 def run_gcode(text):
@@ -59,7 +60,7 @@ def run_gcode(text):
         code = raw.split(";", 1)[0].split()
         if not code:
             continue
-        cmd, words = code[0], {w[0]: float(w[1:]) for w in code[1:] if w[0] in "XYZEF"}
+        cmd, words = code[0], {w[0]: float(w[1:]) for w in code[1:] if w[0] in "XYZEFIJ"}
         if cmd == "G90":
             absolute_xyz = True
         elif cmd == "G91":
@@ -90,6 +91,29 @@ def run_gcode(text):
                 retraction = max(retraction - de, 0.0)
             moves.append(Move(pos.copy(), new.copy(), de, retraction > 1e-9, kind))
             pos = new
+        elif cmd in ("G2", "G3"):
+            # an arc (XY plane, I J relative to the start): followed as chords of at most
+            # 0.05 mm, each with its share of E, so the checks below see the arc's path
+            end = pos.copy()
+            for i, a in enumerate("XYZ"):
+                if a in words:
+                    end[i] = words[a] if absolute_xyz else pos[i] + words[a]
+            c = pos[:2] + [words.get("I", 0.0), words.get("J", 0.0)]
+            r = np.hypot(*(pos[:2] - c))
+            a0 = np.arctan2(*(pos[:2] - c)[::-1])
+            turn = np.mod(np.arctan2(*(end[:2] - c)[::-1]) - a0, 2 * np.pi)
+            if cmd == "G2":
+                turn -= 2 * np.pi
+            de = words.get("E", 0.0) - (e if absolute_e else 0.0)
+            e += de
+            n = max(int(np.ceil(abs(turn) * r / 0.05)), 1)
+            t = np.linspace(0, 1, n + 1)
+            pts = c + r * np.column_stack([np.cos(a0 + turn * t), np.sin(a0 + turn * t)])
+            pts[-1] = end[:2]
+            for k in range(n):
+                moves.append(Move(np.r_[pts[k], pos[2]], np.r_[pts[k + 1], end[2]], de / n, retraction > 1e-9,
+                                  kind, True))
+            pos = end
     return moves
 
 
@@ -202,12 +226,17 @@ def test_solid_bottom_top_and_under_the_step(printed):
     assert length(layer(3.8), "Solid infill") > 0 and length(layer(3.8), "Top solid infill") == 0
 
 
-def test_moves_are_not_samples(printed):
-    walls = [m for m in extrusions(printed) if m.kind == "External perimeter"]
+def test_lines_without_arcs_are_not_samples(step, tmp_path):
+    from dataclasses import replace
+
+    (path,) = export(step, tmp_path, ["gcode"], ExportOptions(replace(PROFILE, arcs=False)))["gcode"]
+    text = path.read_text()
+    assert "G2 " not in text and "G3 " not in text
+    walls = [m for m in extrusions(run_gcode(text)) if m.kind == "External perimeter"]
     lengths = np.array([np.hypot(*(m.end[:2] - m.start[:2])) for m in walls])
-    # the sampled contours are 0.05 mm apart; simplified within eps/10 a 10 mm circle needs
-    # chords of about sqrt(8 r eps/10) = 0.6 mm
-    assert np.median(lengths) > 0.3
+    # the sampled contours are 0.05 mm apart; lines within 0.4 eps/10 of a 10 mm circle
+    # need chords of about sqrt(8 r 0.4 eps/10) = 0.4 mm (0.28 on the 5 mm one)
+    assert np.median(lengths) > 0.2
 
 
 def test_no_center_refuses_a_part_off_the_bed(step, tmp_path):

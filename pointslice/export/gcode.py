@@ -6,9 +6,14 @@
   there); the other layers are the slices, each at the top of its slab.
 - Travels longer than ``retract_before_travel`` retract and lift (z-hop); paths are visited in
   nearest-neighbour order; speeds, temperatures and the fan follow the profile.
-- The region of each layer is simplified within eps/10 before the offsets (mitred, so the
-  walls keep one vertex per corner): moves are as long as the curvature allows, not one per
-  sample.
+- The walls are offsets of the exact B-spline contours: the contours sampled within
+  ``arc_tolerance`` x eps / 2 (eps/20 by default), thinned within a tenth of it, offset by
+  shapely (round joins, which is the exact offset of the samples: every wall point lies at
+  the wall's distance from the sampled curve), then covered by G2/G3 arcs and G1 lines within
+  the remaining 0.4 ``arc_tolerance`` x eps (:mod:`.arcs`). With ``arcs`` off the same offsets are simplified within that
+  tolerance to lines, long where straight and short where curved. ``benchmarks/arcs.py``
+  measures the distance of the printed path from the exact offset.
+- Infill and skins are planned on the region simplified within eps/10 (they need no more).
 - Extrusion is relative (M83), with PrusaSlicer's bead cross-section (a rectangle with
   round ends).
 """
@@ -20,8 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError, require
+from .arcs import arc_sweep, fit_arcs
 from .atomic import atomic_write
-from .common import check_positive
+from .common import check_positive, rings
 from .regions import layer_polygons
 from .text import safe_text
 from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
@@ -143,6 +149,30 @@ class _Writer:
         self.pos = np.asarray(pts[-1], float)
         self.moves += len(e)
 
+    def extrude_pieces(self, pts, pieces, e_per_mm, feed):
+        """Extrude along ``pts`` (k, 2) as the lines and arcs of ``pieces`` (:func:`fit_arcs`):
+        G1 for a line, G2 (clockwise) / G3 (counter-clockwise) with the centre as I, J
+        relative to the piece's start for an arc."""
+        if len(pieces.end) == 0:
+            return
+        starts = np.concatenate([[0], pieces.end[:-1]])
+        a, b = pts[starts], pts[pieces.end]
+        length = np.hypot(*(b - a).T)
+        arc = pieces.arc
+        if arc.any():
+            c = pieces.centre[arc]
+            r = np.hypot(*(a[arc] - c).T)
+            length[arc] = r * np.abs(arc_sweep(a[arc], b[arc], c, pieces.ccw[arc]))
+        e = (length * e_per_mm).tolist()
+        ij = np.where(arc[:, None], pieces.centre - a, 0.0).tolist()
+        code = np.where(arc, np.where(pieces.ccw, "G3", "G2"), "G1").tolist()
+        lines = [f"{g} X{x:.4f} Y{y:.4f} I{i:.4f} J{j:.4f} E{d:.5f}" if g != "G1" else f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}"
+                 for g, (x, y), (i, j), d in zip(code, b.tolist(), ij, e)]
+        lines[0] += f" F{feed:.0f}"  # the feed rate is modal after this
+        self.lines.extend(lines)
+        self.pos = np.asarray(pts[-1], float)
+        self.moves += len(lines)
+
 
 def _speed(prof, kind, first):
     if first:
@@ -151,24 +181,42 @@ def _speed(prof, kind, first):
             Kind.TOP: prof.solid_infill_speed}.get(kind, prof.print_speed)
 
 
-def _regions(result, plan, shift, tol):
+def wall_tolerances(prof, eps):
+    """(sampling, simplification, fit) tolerances of the walls, mm, which add up to
+    ``arc_tolerance`` x eps: the curves sampled within half of it, the samples thinned
+    (Douglas-Peucker) within a tenth before the offsets, the arcs fitted within the rest."""
+    t = prof.arc_tolerance * eps
+    return t / 2, t / 10, t * 0.4
+
+
+def _regions(result, plan, shift, tol, sample_tol, thin_tol):
+    """Per printed layer: the region as sampled within ``sample_tol`` and thinned within
+    ``thin_tol`` (for the walls), and simplified within ``tol`` (for the infill), both moved
+    by ``shift``."""
     import shapely
 
-    out = []
+    out, exact = [], []
+    eps = result.params.epsilon
     for k, _, _ in plan:
-        region = layer_polygons(result.layers[k], result.params.epsilon / 20)
+        layer = result.layers[k]
+        # the exporters' shared rings (eps/20) where the wall tolerance is theirs
+        known = rings(result, layer) if abs(sample_tol - eps / 20) < 1e-12 else None
+        region = layer_polygons(layer, sample_tol, rings=known)
         region = shapely.affinity.translate(region, shift[0], shift[1])
+        thin = shapely.simplify(region, thin_tol, preserve_topology=False)
+        exact.append(thin if shapely.is_valid(thin) else region)
         # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
         # that one only where the fast one made rings cross
         fast = shapely.simplify(region, tol, preserve_topology=False)
         out.append(fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True))
-    return out
+    return out, exact
 
 
-def _layer_paths(regions, i, prof, angle):
+def _layer_paths(regions, exact, i, prof, angle):
     """(walls, solid infill lines, sparse infill lines, infill area) of printed layer ``i``."""
     w = prof.extrusion_width
-    walls, core = perimeters(regions[i], w, prof.perimeters)
+    walls, _ = perimeters(exact[i], w, prof.perimeters, join_style="round", core=False)
+    _, core = perimeters(regions[i], w, prof.perimeters, walls=False)
     n = len(regions)
     below = [regions[j] if j >= 0 else None for j in range(i - prof.bottom_solid_layers, i)]
     above = [regions[j] if j < n else None for j in range(i + 1, i + 1 + prof.top_solid_layers)]
@@ -204,13 +252,23 @@ def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
             writer.extrude(p.points, e_per_mm, feed)
 
 
+def _simplified(loop, tol):
+    """A closed loop (first point repeated last) simplified within ``tol`` (Douglas-Peucker),
+    its start kept."""
+    import shapely
+
+    return shapely.get_coordinates(shapely.simplify(shapely.LineString(loop), tol, preserve_topology=False))
+
+
 def gcode_lines(result, prof, center_on_bed=True):
     """The G-code of a sliced model, as a list of lines, and the number of moves."""
     require("shapely", "export")
     w = prof.extrusion_width
     shift = placement(result.bbox, prof, center_on_bed)
     plan = print_layers(result, prof.first_layer_height)
-    regions = _regions(result, plan, shift, result.params.epsilon / 10)
+    eps = result.params.epsilon
+    sample_tol, thin_tol, fit_tol = wall_tolerances(prof, eps)
+    regions, exact = _regions(result, plan, shift, eps / 10, sample_tol, thin_tol)
     fil_area = np.pi * (prof.filament_diameter / 2) ** 2
     out = _Writer(prof)
     out.emit(f"; generated by pointslice from {safe_text(result.model.source, ascii_only=True)}",
@@ -219,6 +277,7 @@ def gcode_lines(result, prof, center_on_bed=True):
              f"; extrusion_width = {w:g}", f"; perimeters = {prof.perimeters}",
              f"; top_solid_layers = {prof.top_solid_layers}", f"; bottom_solid_layers = {prof.bottom_solid_layers}",
              f"; fill_density = {prof.infill_density:.0%}",
+             f"; arcs = {int(prof.arcs)}, wall tolerance = {prof.arc_tolerance * eps:g} mm",
              f"; placed at x + {shift[0]:.4f}, y + {shift[1]:.4f}, z + {shift[2]:.4f}",
              "M107",
              f"M140 S{prof.bed_temperature:g}", f"M104 S{prof.nozzle_temperature:g}",
@@ -232,7 +291,7 @@ def gcode_lines(result, prof, center_on_bed=True):
         if i == prof.disable_fan_first_layers and prof.fan_speed > 0:
             out.emit(f"M106 S{round(prof.fan_speed * 2.55)}")
         angle = 45 if i % 2 == 0 else -45
-        walls, skins, (sparse, sparse_lines, spacing) = _layer_paths(regions, i, prof, angle)
+        walls, skins, (sparse, sparse_lines, spacing) = _layer_paths(regions, exact, i, prof, angle)
         walls, _ = order_paths(walls, out.pos if out.pos is not None else prof.bed_centre)
         out.emit(f";WIDTH:{w:g}")
         kind = None
@@ -241,7 +300,12 @@ def gcode_lines(result, prof, center_on_bed=True):
                 out.emit(f";TYPE:{p.kind}")
                 kind = p.kind
             out.travel(p.points[0], z)
-            out.extrude(np.vstack([p.points, p.points[:1]]), e_per_mm, _speed(prof, p.kind, first) * 60)
+            loop = np.vstack([p.points, p.points[:1]])
+            feed = _speed(prof, p.kind, first) * 60
+            if prof.arcs:
+                out.extrude_pieces(loop, fit_arcs(loop, fit_tol), e_per_mm, feed)
+            else:
+                out.extrude(_simplified(loop, fit_tol), e_per_mm, feed)
         for kind, area, lines in skins:
             _infill(out, area, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
         _infill(out, sparse, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)

@@ -31,6 +31,10 @@ class Profile:
     ``build_volume``); the first layer is ``first_layer_height`` thick; travels longer than
     ``retract_before_travel`` retract ``retract_length`` and lift ``retract_lift``;
     ``bottom_solid_layers``/``top_solid_layers`` layers under and over every skin are solid.
+    With ``arcs`` (for firmware that takes G2/G3: Marlin 2 with ARC_SUPPORT, Prusa, Klipper,
+    RepRapFirmware) the walls are arcs and lines fitted to the offsets of the exact curves
+    within ``arc_tolerance`` x eps (half of it for sampling the curves, half for the fit);
+    without, lines within the same tolerance, long where straight and short where curved.
     """
 
     name: str = "generic-fdm"
@@ -73,6 +77,8 @@ class Profile:
     retract_lift: float = 0.2
     retract_before_travel: float = 2.0
     fan_speed: float = 100.0
+    arcs: bool = True
+    arc_tolerance: float = 0.1
     disable_fan_first_layers: int = 1
     start_gcode: str = "G28 ; home\nG90 ; absolute\nM83 ; relative extrusion\n"
     end_gcode: str = "M104 S0\nM140 S0\nG28 X0\nM84\n"
@@ -128,6 +134,8 @@ RULES = {
     "retract_lift": (_REAL, 0.0, 10.0),
     "retract_before_travel": (_REAL, 0.0, 1000.0),
     "fan_speed": (_REAL, 0.0, 100.0),
+    "arcs": (_BOOL, None, None),
+    "arc_tolerance": (_POS, None, 10.0),
     "disable_fan_first_layers": (_INT, 0, 1_000_000),
     "start_gcode": (_GCODE, None, None),
     "end_gcode": (_GCODE, None, None),

@@ -110,14 +110,15 @@ def roles(layer, tolerance):
     return out
 
 
-def layer_polygons(layer, tolerance):
+def layer_polygons(layer, tolerance, rings=None):
     """A valid shapely (Multi)Polygon of the layer's regions: outers with their holes.
 
     Whatever the contours are (crossing, flat, collapsed to a line), the result is
     polygonal and valid, so that offsets, infill and containment tests on it cannot raise:
-    a region that is not valid as nested is repaired (:func:`valid_regions`).
+    a region that is not valid as nested is repaired (:func:`valid_regions`). ``rings``:
+    the layer's :func:`layer_rings` at ``tolerance`` where already known.
     """
-    rings = layer_rings(layer, tolerance)
+    rings = layer_rings(layer, tolerance) if rings is None else rings
     polys = []
     for r in rings:
         if r.role != "outer":

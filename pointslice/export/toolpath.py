@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 class Kind:
@@ -87,8 +88,21 @@ def infill_lines(region, spacing, angle):
     return [s if k % 2 == 0 else s[::-1] for k, s in enumerate(segs)]
 
 
-def perimeters(region, width, count):
+#: Segments per quarter circle of a round join: the join's chords stay within
+#: 1 - cos(pi / 128) = 3e-4 of the offset distance (2e-4 mm for a wall 0.7 mm in).
+ROUND_SEGMENTS = 32
+
+
+def perimeters(region, width, count, join_style="mitre", walls=True, core=True):
     """Wall loops, outermost first: the region inset by width/2, then by one width more each.
+
+    Parameters
+    ----------
+    join_style : {"mitre", "round"}
+        "round" is the exact offset of the region's boundary (every point at the inset
+        distance from it); "mitre" (limit 2) keeps one vertex per corner.
+    walls, core : bool
+        False: leave out the loops (an empty list) or the core (None).
 
     Returns
     -------
@@ -98,12 +112,15 @@ def perimeters(region, width, count):
         width when there are no walls, so the beads stay inside the region).
     """
     loops = []
-    for p in range(count):
-        inset = region.buffer(-(width / 2 + p * width), join_style="mitre", mitre_limit=2.0)
+    opts = {"join_style": "round", "quad_segs": ROUND_SEGMENTS} if join_style == "round" else \
+        {"join_style": "mitre", "mitre_limit": 2.0}
+    for p in range(count if walls else 0):
+        inset = region.buffer(-(width / 2 + p * width), **opts)
         kind = Kind.EXTERNAL if p == 0 else Kind.PERIMETER
         loops += [ToolPath(r[:-1], kind, True) for r in rings_of(inset) if len(r) > 3]
-    core = region.buffer(-(count * width if count else width / 2), join_style="mitre", mitre_limit=2.0)
-    return loops, core
+    if not core:
+        return loops, None
+    return loops, region.buffer(-(count * width if count else width / 2), join_style="mitre", mitre_limit=2.0)
 
 
 def solid_part(core, covers, width):
@@ -125,6 +142,36 @@ def solid_part(core, covers, width):
     # an opening by half a width removes the slivers a bead could not fill
     bare = bare.buffer(-width / 2, join_style="mitre").buffer(width / 2 + width, join_style="mitre")
     return polygons_only(bare.intersection(core))
+
+
+@njit(cache=True)
+def _nearest_order(pts, owner, n_paths, start, closed):
+    """(path order, entry row of each) of the nearest-neighbour walk over entry points
+    ``pts`` (rows of path ``owner``); a loop is left where it was entered, an open path at
+    its other end (its entries are its two ends, in that order)."""
+    alive = np.ones(n_paths, np.bool_)
+    first = np.zeros(n_paths, np.int64)
+    for r in range(len(owner) - 1, -1, -1):
+        first[owner[r]] = r
+    order = np.empty(n_paths, np.int64)
+    entry = np.empty(n_paths, np.int64)
+    x, y = start[0], start[1]
+    for k in range(n_paths):
+        best, bj = np.inf, -1
+        for r in range(len(pts)):
+            if alive[owner[r]]:
+                d = (pts[r, 0] - x) ** 2 + (pts[r, 1] - y) ** 2
+                if d < best:
+                    best, bj = d, r
+        i = owner[bj]
+        alive[i] = False
+        order[k], entry[k] = i, bj
+        if closed[i]:
+            x, y = pts[bj, 0], pts[bj, 1]
+        else:
+            other = first[i] + 1 if bj == first[i] else first[i]  # leave at the other end
+            x, y = pts[other, 0], pts[other, 1]
+    return order, entry
 
 
 def order_paths(paths, start):
@@ -150,15 +197,12 @@ def order_paths(paths, start):
             which.append(np.array([0, -1]))
         owner.append(np.full(len(entries[-1]), i))
     pts, owner, which = np.vstack(entries), np.concatenate(owner), np.concatenate(which)
-    alive = np.ones(len(pts), bool)
-    pos = np.asarray(start, float)
+    closed = np.array([p.closed for p in paths])
+    order, entry = _nearest_order(np.ascontiguousarray(pts, np.float64), owner, len(paths),
+                                  np.asarray(start, np.float64), closed)
     out = []
-    for _ in range(len(paths)):
-        d = np.einsum("ij,ij->i", pts - pos, pts - pos)
-        d[~alive] = np.inf
-        j = int(np.argmin(d))
-        p = paths[owner[j]]
-        alive[owner == owner[j]] = False
+    for i, j in zip(order.tolist(), entry.tolist()):
+        p = paths[i]
         if p.closed:
             q = np.roll(p.points, -int(which[j]), axis=0)
             pos = q[0]

@@ -1,0 +1,126 @@
+"""G2/G3 walls: arcs fitted to the offsets of the exact curves, checked by recomputing each
+arc from its G-code (gcodeparser, a parser written by others) against the analytic circle."""
+
+import numpy as np
+import pytest
+
+from pointslice import Model, slice_model
+from pointslice.export.arcs import fit_arcs
+from pointslice.export.formats import ExportOptions, export
+from pointslice.export.profiles import Profile
+from pointslice.model import revolve
+
+EPS = 0.05
+LAM = 0.2
+LIN = np.array([0, 0, 1, 1], float)
+R = 8.0
+PROFILE = Profile(layer_height=LAM, first_layer_height=LAM, perimeters=2, top_solid_layers=2,
+                  bottom_solid_layers=2, arcs=True)
+
+
+def test_fit_arcs_on_a_circle_and_a_line():
+    # a slot: two half circles of radius 3 joined by straight sides 10 long, 0.05 mm samples
+    rng = np.random.default_rng(1)
+    t = np.linspace(-np.pi / 2, np.pi / 2, 200)
+    right = np.column_stack([10 + 3 * np.cos(t), 3 * np.sin(t)])
+    left = np.column_stack([-3 * np.cos(t), -3 * np.sin(t)])
+    top = np.column_stack([np.linspace(10, 0, 200), np.full(200, 3.0)])
+    bottom = np.column_stack([np.linspace(0, 10, 200), np.full(200, -3.0)])
+    loop = np.vstack([bottom, right[1:], top[1:], left[1:]])
+    loop += rng.normal(scale=1e-4, size=loop.shape)  # noise well under the tolerance
+    tol = 0.002
+    pieces = fit_arcs(loop, tol)
+    assert pieces.end[-1] == len(loop) - 1
+    # two straight sides, two half circles: a handful of pieces, not hundreds
+    assert len(pieces.end) <= 8
+    starts = np.concatenate([[0], pieces.end[:-1]])
+    for s, e, arc, c, ccw in zip(starts, pieces.end, pieces.arc, pieces.centre, pieces.ccw):
+        span = loop[s:e + 1]
+        if arc:
+            assert ccw  # the loop runs counter-clockwise
+            r = np.hypot(*(span - c).T)
+            assert np.abs(r - np.hypot(*(loop[s] - c))).max() <= tol + 1e-12
+            # the centres are the half circles' (0, 0) and (10, 0), the radius 3
+            assert min(np.hypot(*(c - (0, 0))), np.hypot(*(c - (10, 0)))) < 0.01
+            assert abs(r.mean() - 3) < 0.01
+        else:
+            a, b = loop[s], loop[e]
+            u, v = b - a, span - a
+            d = np.abs(u[0] * v[:, 1] - u[1] * v[:, 0]) / np.hypot(*u)
+            assert d.max() <= tol + 1e-12
+    arc_len = sum(e - s for s, e, a in zip(starts, pieces.end, pieces.arc) if a)
+    assert arc_len >= 0.9 * 2 * 199  # the half circles are arcs, not lines
+
+
+@pytest.fixture(scope="module")
+def cylinder_gcode(tmp_path_factory):
+    side = revolve([[R, 0], [R, 1.0]], [1, 1], LIN, 1, "side")
+    bottom = revolve([[0, 0], [R, 0]], [1, 1], LIN, 1, "bottom")
+    top = revolve([[R, 1.0], [0, 1.0]], [1, 1], LIN, 1, "top")
+    result = slice_model(Model([side, bottom, top], source="cyl"), layer_height=LAM, epsilon=EPS, jobs=1)
+    out = tmp_path_factory.mktemp("arcs")
+    (path,) = export(result, out, ["gcode"], ExportOptions(PROFILE))["gcode"]
+    # how far the fitted contours themselves lie from the analytic circle (the slicer's
+    # error, not the exporter's), from the B-splines sampled densely
+    spline_dev = max(np.abs(np.hypot(*c.sample(count=20000).T) - R).max()
+                     for layer in result.layers for c in layer.contours)
+    return path, result, spline_dev
+
+
+def _wall_arcs(path):
+    """(start, end, centre, clockwise, E, type) of every G2/G3 move, from gcodeparser."""
+    from gcodeparser import parse_gcode_lines
+
+    x = y = 0.0
+    kind = None
+    arcs, lines = [], []
+    for raw in path.read_text().splitlines():
+        if raw.startswith(";TYPE:"):
+            kind = raw[6:]
+            continue
+        for g in parse_gcode_lines([raw]):
+            p = g.params
+            if g.command_str in ("G0", "G1", "G2", "G3"):
+                nx, ny = float(p.get("X", x)), float(p.get("Y", y))
+                if g.command_str in ("G2", "G3"):
+                    c = (x + float(p["I"]), y + float(p["J"]))
+                    arcs.append(((x, y), (nx, ny), c, g.command_str == "G2", float(p.get("E", 0)), kind))
+                elif float(p.get("E", 0)) > 0 and (nx, ny) != (x, y):
+                    lines.append(((x, y), (nx, ny), float(p["E"]), kind))
+                x, y = nx, ny
+    return arcs, lines
+
+
+def test_arcs_lie_on_the_exact_offsets(cylinder_gcode):
+    path, result, spline_dev = cylinder_gcode
+    assert spline_dev < EPS / 10
+    arcs, lines = _wall_arcs(path)
+    w = PROFILE.extrusion_width
+    walls = [a for a in arcs if a[5] in ("External perimeter", "Perimeter")]
+    assert len(walls) > 0
+    b = result.bbox
+    centre = np.array(PROFILE.bed_centre)  # the part's box centre goes there
+    assert np.allclose([(b[0, 0] + b[1, 0]) / 2, (b[0, 1] + b[1, 1]) / 2], 0, atol=1e-6)
+    worst = 0.0
+    for start, end, c, cw, e, kind in walls:
+        start, end, c = np.array(start), np.array(end), np.array(c)
+        r = np.hypot(*(start - c))
+        assert abs(np.hypot(*(end - c)) - r) < 2e-4  # a consistent arc (4 decimals written)
+        a0 = np.arctan2(*(start - c)[::-1])
+        turn = np.mod(np.arctan2(*(end - c)[::-1]) - a0, 2 * np.pi)
+        turn = turn - 2 * np.pi if cw else turn
+        t = np.linspace(0, 1, 200)
+        pts = c + r * np.column_stack([np.cos(a0 + turn * t), np.sin(a0 + turn * t)])
+        want = R - w / 2 if kind == "External perimeter" else R - 1.5 * w
+        worst = max(worst, np.abs(np.hypot(*(pts - centre).T) - want).max())
+        # E per mm of arc as for a bead 0.45 x 0.2 over the 1.75 mm filament
+        bead = (w - LAM) * LAM + np.pi * LAM ** 2 / 4
+        assert e / (r * abs(turn)) == pytest.approx(bead / (np.pi * 1.75 ** 2 / 4), rel=1e-3)
+    # the arcs lie within eps/10 of the exact offsets of the contours (and of the circle
+    # within the contours' own error)
+    assert worst <= PROFILE.arc_tolerance * EPS + spline_dev, worst
+    # a circle's wall is a few arcs, not a polygon: no wall line at all here
+    wall_lines = [m for m in lines if m[3] in ("External perimeter", "Perimeter")]
+    n_layers = len(result.layers)
+    assert len(walls) <= 8 * 2 * n_layers
+    assert len(wall_lines) <= len(walls) // 4

@@ -122,7 +122,8 @@ def _profile(args):
         if path.is_file() and path.stat().st_size > MAX_PROFILE_BYTES:
             raise ParameterError(f"--profile: {spec!r} is {path.stat().st_size:,} bytes; a profile is at most "
                                  f"{MAX_PROFILE_BYTES:,}")
-    profile = with_overrides(load_profile(spec), pixel_size=args.pixel_size, extrusion_width=args.extrusion_width)
+    profile = with_overrides(load_profile(spec), pixel_size=args.pixel_size, extrusion_width=args.extrusion_width,
+                             arcs=getattr(args, "arcs", None))
     lo, hi = (f * profile.nozzle_diameter for f in EXTRUSION_RANGE)
     if args.extrusion_width is not None and not lo <= args.extrusion_width <= hi:
         raise ParameterError(f"--extrusion-width {args.extrusion_width:g} mm is outside {lo:g} to {hi:g} mm "
@@ -468,6 +469,9 @@ def build_parser():
                    help="G-code: keep the model's x, y instead of moving the part to the bed centre")
     s.add_argument("--pixel-size", type=_positive("--pixel-size"), help="PNG mask pixel size, mm (default: the profile's)")
     s.add_argument("--extrusion-width", type=_positive("--extrusion-width"), help="G-code extrusion width, mm (default: the profile's)")
+    s.add_argument("--arcs", action=argparse.BooleanOptionalAction, default=None,
+                   help="G-code walls as G2/G3 arcs fitted to the exact curves (default: the profile's, on for "
+                        "generic-fdm and prusa-mk3s); --no-arcs: G1 lines only")
     s.add_argument("--debug", metavar="DIR", help="write images of each stage for some layers to DIR")
     s.add_argument("--debug-layers", type=_layers, metavar="I,J,...", help="layers for --debug")
     s.set_defaults(func=cmd_slice)

@@ -44,8 +44,9 @@ class Profile:
     pixel_size: float = 0.05
     display_pixels: tuple = (2560, 1440)
     display_size: tuple = (120.96, 68.04)
-    exposure_time: float = 8.0
-    exposure_time_first: float = 35.0
+    # PrusaSlicer 2.5's defaults (its config.ini: expTime = 10, expTimeFirst = 15, numFade = 10)
+    exposure_time: float = 10.0
+    exposure_time_first: float = 15.0
     fade_layers: int = 10
     printer_model: str = "SL1"
     # as PrusaSlicer's printer settings: the display's orientation and mirroring

@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import re
 import zipfile
-from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +59,23 @@ def job_name(result):
     return re.sub(r"[^A-Za-z0-9_-]+", "_", Path(result.model.source).stem).strip("_")[:64] or "part"
 
 
+def config_ini(result, prof, job, n, used_ml, print_time, now=None):
+    """The archive's config.ini: the keys PrusaSlicer 2.5 writes (``SL1Archive``'s
+    ``fill_iniconf``), in its order, with the profile's exposure and printer model."""
+    from datetime import datetime, timezone
+
+    now = now or datetime.now(timezone.utc)
+    return "\n".join([
+        "action = print", f"expTime = {prof.exposure_time:g}", f"expTimeFirst = {prof.exposure_time_first:g}",
+        "expUserProfile = 0", "fileCreationTimestamp = " + now.strftime("%Y-%m-%d at %H:%M:%S UTC"), "hollow = 0",
+        f"jobDir = {job}", f"layerHeight = {result.params.layer_height:g}", "materialName = generic",
+        f"numFade = {prof.fade_layers}", f"numFast = {n}", "numSlow = 0", f"printProfile = {safe_text(prof.name)}",
+        f"printTime = {print_time:.6f}", f"printerModel = {safe_text(prof.printer_model)}",
+        "printerProfile = pointslice", "printerVariant = default", "prusaSlicerVersion = pointslice",
+        f"usedMaterial = {used_ml:.6f}", "",
+    ])
+
+
 def write_sl1(result, outdir, options):
     prof = options.profile
     pixel = prof.display_size[0] / prof.display_pixels[0]
@@ -77,15 +93,7 @@ def write_sl1(result, outdir, options):
                 z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)))
             used_ml = area * lam / 1000.0
             print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n
-            z.writestr("config.ini", "\n".join([
-                "action = print", f"jobDir = {job}", f"expTime = {prof.exposure_time:g}",
-                f"expTimeFirst = {prof.exposure_time_first:g}", "fileCreationTimestamp = " + date.today().isoformat(),
-                f"layerHeight = {lam:g}", "materialName = generic", f"numFade = {prof.fade_layers}",
-                f"numFast = {n}", "numSlow = 0", f"printProfile = {safe_text(prof.name)}",
-                f"printerModel = {safe_text(prof.printer_model)}",
-                "printerProfile = pointslice", "printerVariant = default", "prusaSlicerVersion = pointslice",
-                f"printTime = {print_time:.1f}", f"usedMaterial = {used_ml:.4f}", "",
-            ]))
+            z.writestr("config.ini", config_ini(result, prof, job, n, used_ml, print_time))
             z.writestr("prusaslicer.ini", "\n".join([
                 f"display_pixels_x = {prof.display_pixels[0]}", f"display_pixels_y = {prof.display_pixels[1]}",
                 f"display_width = {prof.display_size[0]:g}", f"display_height = {prof.display_size[1]:g}",

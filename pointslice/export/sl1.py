@@ -90,7 +90,8 @@ def write_sl1(result, outdir, options):
             for k, layer in enumerate(result.layers):
                 mask = rasterise(result, layer, pixel, origin, shape, prof.antialias)
                 area += mask.sum(dtype=np.float64) / 255.0 * pixel * pixel  # covered fractions
-                z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)))
+                # the PNGs are deflated already: stored, not compressed again
+                z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)), compress_type=zipfile.ZIP_STORED)
             used_ml = area * lam / 1000.0
             print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n
             z.writestr("config.ini", config_ini(result, prof, job, n, used_ml, print_time))
@@ -111,20 +112,27 @@ def write_sl1(result, outdir, options):
 
 
 def _thumbnail(result, w, h):
-    import matplotlib
+    """A w x h PNG: every few layers' contours in an oblique view, drawn by Pillow (no
+    plotting library: a figure cost more than all the masks)."""
+    from PIL import Image, ImageDraw
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
-    ax = fig.add_subplot(projection="3d")
+    img = Image.new("RGB", (w, h), (255, 255, 255))
+    draw = ImageDraw.Draw(img)
     step = max(1, len(result.layers) // 40)
+    polys = []
     for layer in result.layers[::step]:
         for c in layer.contours:
             p = c.sample(spacing=result.params.epsilon * 20)
-            ax.plot(p[:, 0], p[:, 1], np.full(len(p), layer.z), lw=0.6, color="tab:orange")
-    ax.set_axis_off()
+            # oblique view: x across, y foreshortened and z up
+            polys.append(np.column_stack([p[:, 0] + 0.35 * p[:, 1], -(layer.z + 0.35 * p[:, 1])]))
+    if polys:
+        allp = np.vstack(polys)
+        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        scale = 0.9 * min(w, h) / max(float((hi - lo).max()), 1e-9)
+        off = (np.array([w, h]) - scale * (hi - lo)) / 2
+        for q in polys:
+            xy = (q - lo) * scale + off
+            draw.line(list(map(tuple, xy.tolist())), fill=(230, 120, 20), width=1)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
+    img.save(buf, format="PNG")
     return buf.getvalue()

@@ -41,3 +41,4 @@ def test_config_ini_has_prusaslicers_keys_and_exposures(tmp_path):
     assert got["printerModel"] == prof.printer_model
     assert float(got["layerHeight"]) == prof.layer_height
     assert int(got["numFast"]) == len(r.layers)
+

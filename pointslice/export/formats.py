@@ -71,18 +71,32 @@ def check(bbox, formats, options, layer_height=None):
         check_build_volume(bbox, prof, options.center_on_bed, layer_height)
 
 
-def export(result, outdir, formats, options):
-    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing."""
+def export(result, outdir, formats, options, progress=None, done=0, total=None):
+    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing.
+
+    ``progress(done, total, label)``, where given, is called before each format (label: its
+    name) and once after the last (label ``"done"``); ``done``/``total`` let a caller count
+    files of its own into the same bar.
+    """
     check(result.bbox, formats, options, result.params.layer_height)
+    total = len(formats) if total is None else total
     out = {}
-    for name in formats:
+    for k, name in enumerate(formats):
+        if progress is not None:
+            progress(done + k, total, name)
         out[name] = EXPORTERS[name](result, outdir, options)
+    if progress is not None:
+        progress(done + len(formats), total, "done")
     return out
 
 
-def write_outputs(result, outdir, formats, options, parameters=None):
+def write_outputs(result, outdir, formats, options, parameters=None, progress=None):
     """The whole output set of a run into ``outdir``: ``layers.json``, every format, the
     removal of what an earlier run wrote and this one did not, and ``manifest.json`` last.
+
+    ``progress(done, total, label)``: one count per file set (``layers.json``, each format),
+    called before each with its name and once at the end (``"done"``), for one progress bar
+    across the exports.
 
     Returns
     -------
@@ -94,8 +108,11 @@ def write_outputs(result, outdir, formats, options, parameters=None):
     outdir = Path(outdir)
     check(result.bbox, formats, options, result.params.layer_height)
     previous = outputs.begin(outdir)
+    total = len(formats) + 1
+    if progress is not None:
+        progress(0, total, "json")
     written = {"json": [write_layers_json(result, outdir / "layers.json")]}
-    written.update(export(result, outdir, formats, options))
+    written.update(export(result, outdir, formats, options, progress, done=1, total=total))
     params = outputs.run_parameters(result, formats, options)
     if parameters:
         params.update(parameters)

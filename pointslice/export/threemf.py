@@ -78,19 +78,22 @@ def slice_tops(result):
     return tops
 
 
+VERTEX = '<s:vertex x="%.6f" y="%.6f"/>'
+SEGMENT = '<s:segment v2="%d"/>'
+
+
 def _slice_xml(result, layer, ztop):
     """One ``<s:slice>``: every closed ring as a closed polygon over this slice's vertices."""
     closed = [r.points for r in rings(result, layer) if r.role != "open"]
     if not closed:  # a void slice still states its height
         return f'<s:slice ztop="{_num(ztop)}"/>'
-    pts = np.vstack(closed).tolist()  # Python floats format faster than numpy scalars
-    out = [f'<s:slice ztop="{_num(ztop)}"><s:vertices>']
-    out.extend(f'<s:vertex x="{x:.6f}" y="{y:.6f}"/>' for x, y in pts)
-    out.append("</s:vertices>")
+    pts = np.vstack(closed).ravel().tolist()  # Python floats format faster than numpy scalars
+    # one %-format over the whole slice is 3x faster than an f-string per vertex
+    out = [f'<s:slice ztop="{_num(ztop)}"><s:vertices>', VERTEX * (len(pts) // 2) % tuple(pts), "</s:vertices>"]
     start = 0
     for p in closed:
         n = len(p)
-        segs = "".join(f'<s:segment v2="{v}"/>' for v in range(start + 1, start + n))
+        segs = SEGMENT * (n - 1) % tuple(range(start + 1, start + n))
         out.append(f'<s:polygon startv="{start}">{segs}<s:segment v2="{start}"/></s:polygon>')
         start += n
     out.append("</s:slice>")
@@ -130,7 +133,9 @@ def write_3mf(result, outdir, options):
     """Write ``layers.3mf``; returns [path]."""
     path = Path(outdir) / "layers.3mf"
     text = model_xml(result)  # built first: a refusal writes nothing
-    with atomic_write(path, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as zf:
+    with atomic_write(path, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        # deflate level 1: on the propeller's 15 MB of XML 0.10 s against level 6's 0.37 s,
+        # for a file 13% larger
         zf.writestr("[Content_Types].xml", CONTENT_TYPES)
         zf.writestr("_rels/.rels", RELS)
         zf.writestr(MODEL_PATH, text)

@@ -138,8 +138,11 @@ def viewer_screenshot(gcode, png, wait=40, keys=""):
     """Open ``gcode`` in PrusaSlicer's G-code viewer under Xvfb and save the screen, after
     pressing ``keys`` (xdotool names: ``1`` is the top view, ``z`` zooms to the bed)."""
     exe = shutil.which("prusa-gcodeviewer") or shutil.which("prusa-slicer")
-    if exe is None or shutil.which("xvfb-run") is None or shutil.which("import") is None:
-        return "skipped: needs prusa-slicer, xvfb and imagemagick"
+    if exe is None or shutil.which("xvfb-run") is None:
+        return "skipped: needs prusa-slicer and xvfb"
+    # imagemagick's import where present, else Pillow's ImageGrab (on $DISPLAY)
+    grab = (f"import -window root '{png}'" if shutil.which("import") else
+            f"'{sys.executable}' -c \"from PIL import ImageGrab; ImageGrab.grab(xdisplay=None).save('{png}')\"")
     args = f'"{exe}" "{gcode}"' if exe.endswith("gcodeviewer") else f'"{exe}" --gcodeviewer "{gcode}"'
     # without a window manager the window opens small at the corner: xdotool (where present)
     # fills the screen with it; the screen is saved as it is, dialogs included
@@ -147,8 +150,10 @@ def viewer_screenshot(gcode, png, wait=40, keys=""):
            "[ -n \"$w\" ] && xdotool windowmove $w 0 0 windowsize $w 1600 1000; sleep 8; "
            + (f"xdotool mousemove 700 500 click 1 key --delay 500 {keys}; sleep 5; " if keys else "")
            if shutil.which("xdotool") else "")
-    script = (f"{args} & pid=$!; sleep {wait}; {fit}import -window root '{png}'; kill $pid; wait $pid 2>/dev/null; true")
-    env = {**os.environ, "LANG": "en_US.UTF-8", "LC_ALL": "en_US.UTF-8"}  # else a 'language en failed' dialog
+    script = f"{args} & pid=$!; sleep {wait}; {fit}{grab}; kill $pid; wait $pid 2>/dev/null; true"
+    # else a 'language en failed' dialog; where the system lacks the locale, one built by
+    # `localedef -i en_US -f UTF-8 DIR/en_US.UTF-8` is found with LOCPATH=DIR
+    env = {**os.environ, "LANG": "en_US.UTF-8", "LC_ALL": "en_US.UTF-8"}
     subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1600x1000x24", "sh", "-c", script],
                    timeout=wait + 120, check=False, capture_output=True, env=env)
     return str(png) if Path(png).exists() else "no screenshot"

@@ -242,10 +242,19 @@ def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
         return
     writer.emit(f";TYPE:{kind}")
     inside = area.buffer(1e-6)
-    shapely.prepare(inside)
-    for p in paths:
-        gap = None if writer.pos is None else np.hypot(*(p.points[0] - writer.pos))
-        if gap is not None and gap < CONNECT_SPACINGS * spacing and writer.z == z and inside.covers(shapely.LineString([writer.pos, p.points[0]])):
+    # the hops between consecutive paths are known once the order is: tested all at once
+    starts = np.array([p.points[0] for p in paths])
+    ends = np.array([p.points[-1] for p in paths])
+    before = np.vstack([writer.pos if writer.pos is not None else starts[:1], ends[:-1]])
+    near = np.hypot(*(starts - before).T) < CONNECT_SPACINGS * spacing
+    if writer.pos is None or writer.z != z:
+        near[0] = False
+    bridge = np.zeros(len(paths), bool)
+    if near.any():
+        hops = shapely.linestrings(np.stack([before[near], starts[near]], axis=1))
+        bridge[near] = shapely.covers(inside, hops)
+    for p, joined in zip(paths, bridge.tolist()):
+        if joined:
             writer.extrude(np.vstack([writer.pos, p.points]), e_per_mm, feed)
         else:
             writer.travel(p.points[0], z)

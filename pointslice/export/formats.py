@@ -86,19 +86,22 @@ def _layers_of(result):
     return float(plan.thickness.max(initial=0)), bool(plan.variable)
 
 
-def export(result, outdir, formats, options, progress=None):
+def export(result, outdir, formats, options, progress=None, done=0, total=None):
     """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing.
 
-    ``progress(done, total, name)``, optional, is called before each format (and once after).
+    ``progress(done, total, label)``, where given, is called before each format (label: its
+    name) and once after the last (label ``"done"``); ``done``/``total`` let a caller count
+    files of its own into the same bar.
     """
     check(result.bbox, formats, options, *_layers_of(result))
+    total = len(formats) if total is None else total
     out = {}
     for k, name in enumerate(formats):
         if progress is not None:
-            progress(k, len(formats), name)
+            progress(done + k, total, name)
         out[name] = EXPORTERS[name](result, outdir, options)
-    if progress is not None and formats:
-        progress(len(formats), len(formats), "done")
+    if progress is not None:
+        progress(done + len(formats), total, "done")
     return out
 
 
@@ -106,8 +109,9 @@ def write_outputs(result, outdir, formats, options, parameters=None, progress=No
     """The whole output set of a run into ``outdir``: ``layers.json``, every format, the
     removal of what an earlier run wrote and this one did not, and ``manifest.json`` last.
 
-    progress : callable(done, total, name), optional
-        Called before each file format (``layers.json`` first).
+    ``progress(done, total, label)``: one count per file set (``layers.json``, each format),
+    called before each with its name and once at the end (``"done"``), for one progress bar
+    across the exports.
 
     Returns
     -------
@@ -119,12 +123,11 @@ def write_outputs(result, outdir, formats, options, parameters=None, progress=No
     outdir = Path(outdir)
     check(result.bbox, formats, options, *_layers_of(result))
     previous = outputs.begin(outdir)
-    n = len(formats) + 1
+    total = len(formats) + 1
     if progress is not None:
-        progress(0, n, "json")
+        progress(0, total, "json")
     written = {"json": [write_layers_json(result, outdir / "layers.json")]}
-    step = None if progress is None else (lambda done, total, name: progress(done + 1, n, name))
-    written.update(export(result, outdir, formats, options, progress=step))
+    written.update(export(result, outdir, formats, options, progress, done=1, total=total))
     params = outputs.run_parameters(result, formats, options)
     if parameters:
         params.update(parameters)

@@ -31,6 +31,10 @@ class Profile:
     ``build_volume``); the first layer is ``first_layer_height`` thick; travels longer than
     ``retract_before_travel`` retract ``retract_length`` and lift ``retract_lift``;
     ``bottom_solid_layers``/``top_solid_layers`` layers under and over every skin are solid.
+    With ``arcs`` (for firmware that takes G2/G3: Marlin 2 with ARC_SUPPORT, Prusa, Klipper,
+    RepRapFirmware) the walls are arcs and lines fitted to the offsets of the exact curves
+    within ``arc_tolerance`` x eps (half of it for sampling the curves, half for the fit);
+    without, lines within the same tolerance, long where straight and short where curved.
     """
 
     name: str = "generic-fdm"
@@ -40,8 +44,9 @@ class Profile:
     pixel_size: float = 0.05
     display_pixels: tuple = (2560, 1440)
     display_size: tuple = (120.96, 68.04)
-    exposure_time: float = 8.0
-    exposure_time_first: float = 35.0
+    # PrusaSlicer 2.5's defaults (its config.ini: expTime = 10, expTimeFirst = 15, numFade = 10)
+    exposure_time: float = 10.0
+    exposure_time_first: float = 15.0
     fade_layers: int = 10
     printer_model: str = "SL1"
     # as PrusaSlicer's printer settings: the display's orientation and mirroring
@@ -73,6 +78,8 @@ class Profile:
     retract_lift: float = 0.2
     retract_before_travel: float = 2.0
     fan_speed: float = 100.0
+    arcs: bool = True
+    arc_tolerance: float = 0.1
     disable_fan_first_layers: int = 1
     start_gcode: str = "G28 ; home\nG90 ; absolute\nM83 ; relative extrusion\n"
     end_gcode: str = "M104 S0\nM140 S0\nG28 X0\nM84\n"
@@ -128,6 +135,8 @@ RULES = {
     "retract_lift": (_REAL, 0.0, 10.0),
     "retract_before_travel": (_REAL, 0.0, 1000.0),
     "fan_speed": (_REAL, 0.0, 100.0),
+    "arcs": (_BOOL, None, None),
+    "arc_tolerance": (_POS, None, 10.0),
     "disable_fan_first_layers": (_INT, 0, 1_000_000),
     "start_gcode": (_GCODE, None, None),
     "end_gcode": (_GCODE, None, None),

@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import re
 import zipfile
-from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +68,23 @@ def refuse_variable(variable):
         )
 
 
+def config_ini(result, prof, job, n, used_ml, print_time, now=None):
+    """The archive's config.ini: the keys PrusaSlicer 2.5 writes (``SL1Archive``'s
+    ``fill_iniconf``), in its order, with the profile's exposure and printer model."""
+    from datetime import datetime, timezone
+
+    now = now or datetime.now(timezone.utc)
+    return "\n".join([
+        "action = print", f"expTime = {prof.exposure_time:g}", f"expTimeFirst = {prof.exposure_time_first:g}",
+        "expUserProfile = 0", "fileCreationTimestamp = " + now.strftime("%Y-%m-%d at %H:%M:%S UTC"), "hollow = 0",
+        f"jobDir = {job}", f"layerHeight = {result.params.layer_height:g}", "materialName = generic",
+        f"numFade = {prof.fade_layers}", f"numFast = {n}", "numSlow = 0", f"printProfile = {safe_text(prof.name)}",
+        f"printTime = {print_time:.6f}", f"printerModel = {safe_text(prof.printer_model)}",
+        "printerProfile = pointslice", "printerVariant = default", "prusaSlicerVersion = pointslice",
+        f"usedMaterial = {used_ml:.6f}", "",
+    ])
+
+
 def write_sl1(result, outdir, options):
     plan = getattr(result, "layer_plan", None)
     refuse_variable(plan is not None and plan.variable)
@@ -85,18 +101,11 @@ def write_sl1(result, outdir, options):
             for k, layer in enumerate(result.layers):
                 mask = rasterise(result, layer, pixel, origin, shape, prof.antialias)
                 area += mask.sum(dtype=np.float64) / 255.0 * pixel * pixel  # covered fractions
-                z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)))
+                # the PNGs are deflated already: stored, not compressed again
+                z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)), compress_type=zipfile.ZIP_STORED)
             used_ml = area * lam / 1000.0
             print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n
-            z.writestr("config.ini", "\n".join([
-                "action = print", f"jobDir = {job}", f"expTime = {prof.exposure_time:g}",
-                f"expTimeFirst = {prof.exposure_time_first:g}", "fileCreationTimestamp = " + date.today().isoformat(),
-                f"layerHeight = {lam:g}", "materialName = generic", f"numFade = {prof.fade_layers}",
-                f"numFast = {n}", "numSlow = 0", f"printProfile = {safe_text(prof.name)}",
-                f"printerModel = {safe_text(prof.printer_model)}",
-                "printerProfile = pointslice", "printerVariant = default", "prusaSlicerVersion = pointslice",
-                f"printTime = {print_time:.1f}", f"usedMaterial = {used_ml:.4f}", "",
-            ]))
+            z.writestr("config.ini", config_ini(result, prof, job, n, used_ml, print_time))
             z.writestr("prusaslicer.ini", "\n".join([
                 f"display_pixels_x = {prof.display_pixels[0]}", f"display_pixels_y = {prof.display_pixels[1]}",
                 f"display_width = {prof.display_size[0]:g}", f"display_height = {prof.display_size[1]:g}",
@@ -114,20 +123,27 @@ def write_sl1(result, outdir, options):
 
 
 def _thumbnail(result, w, h):
-    import matplotlib
+    """A w x h PNG: every few layers' contours in an oblique view, drawn by Pillow (no
+    plotting library: a figure cost more than all the masks)."""
+    from PIL import Image, ImageDraw
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
-    ax = fig.add_subplot(projection="3d")
+    img = Image.new("RGB", (w, h), (255, 255, 255))
+    draw = ImageDraw.Draw(img)
     step = max(1, len(result.layers) // 40)
+    polys = []
     for layer in result.layers[::step]:
         for c in layer.contours:
             p = c.sample(spacing=result.params.epsilon * 20)
-            ax.plot(p[:, 0], p[:, 1], np.full(len(p), layer.z), lw=0.6, color="tab:orange")
-    ax.set_axis_off()
+            # oblique view: x across, y foreshortened and z up
+            polys.append(np.column_stack([p[:, 0] + 0.35 * p[:, 1], -(layer.z + 0.35 * p[:, 1])]))
+    if polys:
+        allp = np.vstack(polys)
+        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        scale = 0.9 * min(w, h) / max(float((hi - lo).max()), 1e-9)
+        off = (np.array([w, h]) - scale * (hi - lo)) / 2
+        for q in polys:
+            xy = (q - lo) * scale + off
+            draw.line(list(map(tuple, xy.tolist())), fill=(230, 120, 20), width=1)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
+    img.save(buf, format="PNG")
     return buf.getvalue()

@@ -5,11 +5,20 @@ from __future__ import annotations
 import enum
 import math
 import os
+import sys
 from dataclasses import dataclass
 
-import numpy as np
-
 from .errors import ParameterError, parse_enum
+
+
+def _numpy_scalars():
+    """(bool, integer, floating) scalar types of numpy, empty where numpy is not imported: no
+    value can then be one, and the CLI's parser (which builds SliceParams defaults) stays free
+    of the numpy import."""
+    np = sys.modules.get("numpy")
+    if np is None:
+        return (), (), ()
+    return (np.bool_,), (np.integer,), (np.floating,)
 
 #: Most worker processes one run may ask for.
 MAX_JOBS = 1024
@@ -28,7 +37,8 @@ def real(name, value, low=None, high=None, low_open=True):
         Naming the parameter, for a value that is not a real number (a string, a bool, None),
         NaN, infinite, or out of range.
     """
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+    nb, ni, nf = _numpy_scalars()
+    if isinstance(value, (bool, *nb)) or not isinstance(value, (int, float, *ni, *nf)):
         raise ParameterError(f"{_shown(name)} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v):
@@ -43,11 +53,12 @@ def real(name, value, low=None, high=None, low_open=True):
 
 def integer(name, value, low, high):
     """``value`` as an int in [low, high]; a float with a fraction, a string or a bool is refused."""
-    if isinstance(value, (bool, np.bool_)):
+    nb, ni, nf = _numpy_scalars()
+    if isinstance(value, (bool, *nb)):
         raise ParameterError(f"{_shown(name)} must be a whole number, got {value!r}")
-    if isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer():
+    if isinstance(value, (float, *nf)) and math.isfinite(value) and float(value).is_integer():
         value = int(value)
-    if not isinstance(value, (int, np.integer)):
+    if not isinstance(value, (int, *ni)):
         raise ParameterError(f"{_shown(name)} must be a whole number, got {value!r}")
     if not low <= int(value) <= high:
         raise ParameterError(f"{_shown(name)} must be between {low} and {high}, got {value!r}")
@@ -90,6 +101,14 @@ class SliceParams:
         Points sampled at once: peak memory is set by this, not by the model.
     debug_layers : tuple of int
         Layers whose intermediate cells are kept for pictures.
+    adaptive : float or None
+        Largest cusp (stair-step) height, mm: the layers are as thick as the surface's slope
+        allows, between ``min_layer_height`` and ``max_layer_height``
+        (:mod:`pointslice.slicing.adaptive`); None: uniform layers of ``layer_height``.
+    min_layer_height, max_layer_height : float
+        Thickness bounds of adaptive layers, mm.
+    snap_flats : bool
+        Uniform layers, with a plane just below each horizontal face (always so when adaptive).
     """
 
     layer_height: float = 0.1
@@ -103,6 +122,10 @@ class SliceParams:
     jobs: int = 0
     chunk_points: int = 500_000
     debug_layers: tuple = ()
+    adaptive: float | None = None
+    min_layer_height: float = 0.05
+    max_layer_height: float = 0.3
+    snap_flats: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "refine", parse_enum(Refine, self.refine, "refine"))
@@ -122,6 +145,16 @@ class SliceParams:
             raise ParameterError(f"debug-layers must be a sequence of layer numbers, got {self.debug_layers!r}")
         object.__setattr__(self, "debug_layers",
                            tuple(integer("debug_layers", i, 0, 10**9) for i in self.debug_layers))
+        if self.adaptive is not None:
+            object.__setattr__(self, "adaptive", real("adaptive", self.adaptive, low=0.0))
+        for name in ("min_layer_height", "max_layer_height"):
+            object.__setattr__(self, name, real(name, getattr(self, name), low=0.0))
+        if self.min_layer_height > self.max_layer_height:
+            raise ParameterError(f"min-layer-height {self.min_layer_height:g} mm is above max-layer-height "
+                                 f"{self.max_layer_height:g} mm")
+        if not isinstance(self.snap_flats, (bool, *_numpy_scalars()[0])):
+            raise ParameterError(f"snap-flats must be true or false, got {self.snap_flats!r}")
+        object.__setattr__(self, "snap_flats", bool(self.snap_flats))
 
     @property
     def spacing(self) -> float:
@@ -133,6 +166,16 @@ class SliceParams:
         if self.fit_tolerance is not None:
             return self.fit_tolerance
         return self.epsilon if self.refine is Refine.NONE else self.epsilon / 5
+
+    @property
+    def thinnest(self) -> float:
+        """The thinnest layer, mm: ``min_layer_height`` when adaptive, else ``layer_height``."""
+        return self.min_layer_height if self.adaptive is not None else self.layer_height
+
+    @property
+    def thickest(self) -> float:
+        """The thickest layer, mm: ``max_layer_height`` when adaptive, else ``layer_height``."""
+        return self.max_layer_height if self.adaptive is not None else self.layer_height
 
     @property
     def workers(self) -> int:

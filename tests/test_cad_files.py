@@ -1,35 +1,16 @@
 """Real CAD files from ../shared/models, against OpenCascade's exact sections."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from pointslice import slice_model
 
-MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
-if not MODELS.is_dir():
-    MODELS = Path("../shared/models").resolve()
-
 pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
 pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
-from pointslice.evaluation.accuracy import placed_file_shape  # noqa: E402
-from pointslice.evaluation.exact import compare_layer, exact_section, off_the_faces, unexplained  # noqa: E402
+from pointslice.evaluation.exact import compare_layer, off_the_faces, unexplained  # noqa: E402
 
 EPS = 0.05
-
-
-def placed_shape(path, result):
-    """The file's shape moved the way pointslice placed the model (scale, then translate)."""
-    return placed_file_shape(result)
-
-
-def need(name):
-    path = MODELS / name
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return path
 
 
 @pytest.mark.parametrize(
@@ -41,14 +22,14 @@ def need(name):
         ("hammer.iges", 1 / 200, 2.0),
     ],
 )
-def test_brep_layers_match_exact_section(name, scale, layer_height):
-    path = need(name)
+def test_brep_layers_match_exact_section(name, scale, layer_height, shared_model, exact_reference):
+    path = shared_model(name)
     r = slice_model(str(path), layer_height=layer_height, epsilon=EPS, scale=scale, jobs=2)
-    shape = placed_shape(path, r)
+    ref = exact_reference(r)  # OpenCascade's sections and distances, cached between runs
     assert len(r.layers) >= 10
     checked = 0
     for layer in r.layers:
-        exact = exact_section(shape, layer.z)
+        exact = ref.section(layer.z)
         if not exact:
             continue
         assert layer.contours, f"{name}: layer {layer.index} is empty"
@@ -57,46 +38,68 @@ def test_brep_layers_match_exact_section(name, scale, layer_height):
         if c.to_contours_max >= EPS:
             # the section can bridge a region trimmed out of a face of an unsewn model
             # (hammer.iges): then the section points no contour comes near must lie off the faces
-            _, on = off_the_faces(layer, exact, shape, EPS)
+            _, on = off_the_faces(layer, exact, None, EPS, distance=ref.distance)
             assert not len(on), (name, layer.index, c, on[:3])
         if c.to_exact_max >= EPS:
             # BRepAlgoAPI_Section can miss part of a face of an unsewn model (hammer.iges):
             # then the contour point must at least lie on a face, by OpenCascade's own distance
-            _, off = unexplained(layer, exact, shape, EPS)
+            _, off = unexplained(layer, exact, None, EPS, distance=ref.distance)
             assert not len(off), (name, layer.index, c, off[:3])
         checked += 1
     assert checked >= 0.9 * len(r.layers)
+
+
+def test_cached_reference_is_occ_own_answer(shared_model, tmp_path):
+    """The cache gives back what OpenCascade computed, and a different placement is a new key."""
+    from pointslice.evaluation.exact import distance_to_shape, exact_section
+    from pointslice.testing.references import ExactReference
+
+    r = slice_model(str(shared_model("occ_bottle.brep")), layer_height=20.0, epsilon=0.2, jobs=1)
+    z = r.layers[0].z
+    first = ExactReference(r, tmp_path)
+    lines = first.section(z)
+    again = ExactReference(r, tmp_path)
+    cached = again.section(z)
+    assert first.computed == 1 and again.computed == 0  # the second read it from the folder
+    direct = exact_section(first.shape, z)
+    assert len(cached) == len(direct) > 0 and all(np.array_equal(a, b) for a, b in zip(cached, direct))
+    assert all(np.array_equal(a, b) for a, b in zip(lines, direct))
+    pts = np.array([[0.0, 0.0, z], [100.0, 0.0, z]])
+    assert np.array_equal(first.distance(pts), distance_to_shape(pts, first.shape))
+    assert np.array_equal(again.distance(pts), distance_to_shape(pts, first.shape)) and again.computed == 0
+    r2 = slice_model(str(shared_model("occ_bottle.brep")), layer_height=20.0, epsilon=0.2, scale=2.0, jobs=1)
+    assert ExactReference(r2, tmp_path).key != first.key
 
 
 @pytest.mark.parametrize(
     "name, scale",
     [("occ_bottle.brep", 1.0), ("propeller.rle", 0.1), ("screw.step", 1.0)],
 )
-def test_closed_solids_give_closed_contours(name, scale):
-    path = need(name)
+def test_closed_solids_give_closed_contours(name, scale, shared_model):
+    path = shared_model(name)
     r = slice_model(str(path), layer_height=1.0, epsilon=EPS, scale=scale, jobs=2)
     opens = [layer.index for layer in r.layers for c in layer.contours if not c.closed]
     assert not opens, f"{name}: open contours in layers {opens}"
 
 
-def test_open_lens_gives_open_curves():
-    path = need("sunglasses_lens.igs")
+def test_open_lens_gives_open_curves(shared_model):
+    path = shared_model("sunglasses_lens.igs")
     r = slice_model(str(path), layer_height=1.0, epsilon=EPS, jobs=2)
     contours = [c for layer in r.layers for c in layer.contours]
     assert contours
     assert sum(not c.closed for c in contours) >= 0.9 * len(contours)
 
 
-def test_face_past_its_period_converts_whole():
+def test_face_past_its_period_converts_whole(shared_model):
     """The bottle's thread crest wraps twice around the neck: split at 2 pi, its second turn
     has u in [2 pi, 4 pi), which NurbsConvert folds into a sliver. It must come out whole."""
     from OCP.BRepGProp import BRepGProp
     from OCP.GProp import GProp_GProps
 
     from pointslice.model.occ import _faces, read_shape, shape_to_surfaces
-    from pointslice.sampling.density import trim_region
+    from pointslice.model.trims import trim_region
 
-    shape = read_shape(need("occ_bottle.brep"))
+    shape = read_shape(shared_model("occ_bottle.brep"))
     surfaces, notes = shape_to_surfaces(shape)
     assert not notes
     for s in surfaces:

@@ -4,7 +4,6 @@ The models are built with known cracks, and every expected number comes from the
 built (the crack's chord, the circle's area) or from OpenCascade, never from the code's output.
 """
 
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -159,6 +158,12 @@ def test_close_gaps_joins_the_two_curves_into_the_circle(cracked):
         assert len(layer.contours) == 1 and layer.contours[0].closed, layer.index
         assert not layer.gaps
         assert layer.closed_gaps == 2
+        # where: on the circle, one at each crack (90 and 270 degrees, turned by TURN), each as wide
+        assert len(layer.closed_gap_sites) == 2
+        for x, y, w in layer.closed_gap_sites:
+            assert abs(np.hypot(x, y) - R) < EPS and w == pytest.approx(chord(CRACK / R), abs=EPS / 4)
+        ang = sorted(np.arctan2(y, x) % (2 * np.pi) for x, y, _ in layer.closed_gap_sites)
+        assert np.allclose(ang, np.array([0.5, 1.5]) * np.pi + TURN, atol=2 * CRACK / R), (layer.index, ang)
         poly = shapely.Polygon(layer.contours[0].sample(spacing=0.01))
         assert poly.is_valid
         assert poly.area == pytest.approx(np.pi * R**2, rel=2e-3), layer.index  # counter-clockwise
@@ -172,11 +177,6 @@ def test_close_gaps_narrower_than_the_crack_leaves_it_open(cracked):
 
 
 # -- bearing.iges (x1000): not sewn ----------------------------------------------------------
-
-MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
-if not MODELS.is_dir():
-    MODELS = Path("../shared/models").resolve()
-
 
 def prepared(path, scale):
     """A function slicing only the given layers of a model (all of the bearing's 314 take 30 s)."""
@@ -220,12 +220,9 @@ def exact_free_ends(model, z):
 
 
 @pytest.fixture(scope="module")
-def bearing():
+def bearing(shared_model):
     pytest.importorskip("OCP", reason="needs the cad extra")
-    path = MODELS / "bearing.iges"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return prepared(path, 1000.0)
+    return prepared(shared_model("bearing.iges"), 1000.0)
 
 
 def test_bearing_gaps_are_its_holes(bearing):

@@ -17,6 +17,7 @@ taken exactly to the other geometry's segments (shapely); the maximum is within 
 from __future__ import annotations
 
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
 
 #: The sampled distances overestimate by at most half the target spacing (``step`` times
@@ -42,20 +43,25 @@ def densify(points, step):
 
 def _farthest(query, target_lines, step):
     """Max over ``query`` points of the distance to the polylines ``target_lines``."""
-    import shapely
+    return _farthest_at(query, target_lines, step)[0]
 
+
+def _farthest_at(query, target_lines, step):
+    """(distance, point): the largest distance of a ``query`` point to the polylines
+    ``target_lines``, and that point ((2,) float64, None where there are none)."""
     if not len(query):
-        return 0.0
+        return 0.0, None
     targets = [t for t in target_lines if len(t)]
     if not targets:
-        return float("inf")
+        return float("inf"), None
     tree = cKDTree(np.vstack([densify(t, TARGET_SPACING * step) for t in targets]))
     coarse = tree.query(query)[0]
     pick = np.argsort(coarse)[::-1][:EXACT_TOP]
     geom = shapely.MultiLineString([t for t in targets if len(t) > 1]) if any(len(t) > 1 for t in targets) \
         else shapely.MultiPoint(np.vstack(targets))
     exact = shapely.distance(shapely.points(query[pick]), geom)
-    return float(exact.max())
+    k = int(np.argmax(exact))
+    return float(exact[k]), np.asarray(query[pick[k]], float)
 
 
 def curve_distance(candidate_lines, reference_lines, step):
@@ -67,20 +73,25 @@ def curve_distance(candidate_lines, reference_lines, step):
         From candidate points to the reference, and from reference points to the candidate;
         0 where both are empty, inf where only one is.
     """
+    (a, _), (b, _) = curve_distance_at(candidate_lines, reference_lines, step)
+    return a, b
+
+
+def curve_distance_at(candidate_lines, reference_lines, step):
+    """:func:`curve_distance` with where each is reached: ((to_reference, point on the
+    candidate), (to_candidate, point on the reference)), a point None where there is none."""
     cand = [np.asarray(c, float) for c in candidate_lines if len(c)]
     ref = [np.asarray(r, float) for r in reference_lines if len(r)]
     if not cand and not ref:
-        return 0.0, 0.0
+        return (0.0, None), (0.0, None)
     if not cand or not ref:
-        return float("inf"), float("inf")
+        return (float("inf"), None), (float("inf"), None)
     qc = np.vstack([densify(c, step) for c in cand])
     qr = np.vstack([densify(r, step) for r in ref])
-    return _farthest(qc, ref, step), _farthest(qr, cand, step)
+    return _farthest_at(qc, ref, step), _farthest_at(qr, cand, step)
 
 
 def _rings(region):
-    import shapely
-
     out = []
     for g in shapely.get_parts(region):
         if g.geom_type == "Polygon" and not g.is_empty:
@@ -95,8 +106,6 @@ def _inside_points(piece, step):
     point is within about half that width of its boundary samples, and the distance is
     1-Lipschitz.
     """
-    import shapely
-
     if 2 * piece.area < step * piece.length:
         return np.zeros((0, 2))
     x0, y0, x1, y1 = piece.bounds
@@ -110,8 +119,6 @@ def _inside_points(piece, step):
 
 def one_way_region_distance(a, b, step):
     """Max over points of ``a`` outside ``b`` of their distance to ``b`` (mm; 0 if none)."""
-    import shapely
-
     diff = shapely.make_valid(a.difference(b)) if not b.is_empty else a
     pieces = [g for g in shapely.get_parts(diff) if g.geom_type == "Polygon" and g.area > 0]
     if not pieces:

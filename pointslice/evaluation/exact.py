@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
 
 
@@ -87,8 +88,6 @@ def compare_layer(layer, exact_lines, step=0.005, interior=None):
     if interior is not None:
         # walls inside the material (a spout passing into a body) are in the exact section
         # but in no print: leave out section points deeper than ``interior`` inside the region
-        import shapely
-
         from ..export.regions import layer_polygons
 
         region = layer_polygons(layer, step / 10).buffer(-interior)
@@ -119,8 +118,11 @@ def distance_to_shape(points, shape):
     return out
 
 
-def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
+def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400, distance=None):
     """Contour points farther than ``tol`` from the exact section and from every face of the shape.
+
+    ``distance`` (points -> (k,) distances to the shape) replaces :func:`distance_to_shape`
+    (a cached one, :class:`pointslice.testing.references.ExactReference`); ``shape`` is then unused.
 
     Returns
     -------
@@ -139,18 +141,19 @@ def unexplained(layer, exact_lines, shape, tol, step=0.005, limit=400):
     if len(far) > limit:
         far = far[np.linspace(0, len(far) - 1, limit).astype(int)]
     pts = np.column_stack([far, np.full(len(far), layer.z)])
-    off = distance_to_shape(pts, shape) >= tol if len(pts) else np.zeros(0, bool)
+    distance = distance or (lambda p: distance_to_shape(p, shape))
+    off = distance(pts) >= tol if len(pts) else np.zeros(0, bool)
     return int((d >= tol).sum()), pts[off]
 
 
-def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400):
+def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400, distance=None):
     """Exact-section points farther than ``tol`` from the contours, and whether any lies on a face.
 
     The mirror of :func:`unexplained`: ``BRepAlgoAPI_Section`` on an unsewn model can also
     bridge a region the trims cut out of a face (hammer.iges: a straight section edge across
     the mouth of the claw's V-slot, which no single face's section has). Such section points
     lie off every face of the shape; a section point on a face that no contour comes near is
-    a real miss.
+    a real miss. ``distance``: as in :func:`unexplained`.
 
     Returns
     -------
@@ -166,7 +169,8 @@ def off_the_faces(layer, exact_lines, shape, tol, step=0.005, limit=400):
     if len(far) > limit:
         far = far[np.linspace(0, len(far) - 1, limit).astype(int)]
     pts = np.column_stack([far, np.full(len(far), layer.z)])
-    on = distance_to_shape(pts, shape) < tol if len(pts) else np.zeros(0, bool)
+    distance = distance or (lambda p: distance_to_shape(p, shape))
+    on = distance(pts) < tol if len(pts) else np.zeros(0, bool)
     return int((d >= tol).sum()), pts[on]
 
 
@@ -178,8 +182,6 @@ def outline_loops(exact_lines, step=0.0005, exterior_only=False):
     section holds interior walls that no print has; this is the section a slicer should
     produce: the section's edges noded, polygonised, the faces united, and the boundary kept.
     """
-    import shapely
-
     lines = shapely.MultiLineString([e for e in exact_lines if len(e) > 1])
     # edges of neighbouring faces meet only to within OCC's tolerance: snap to a 0.1 um grid
     lines = shapely.set_precision(lines, 1e-4)
@@ -193,8 +195,3 @@ def outline_loops(exact_lines, step=0.0005, exterior_only=False):
             loops.append(np.asarray(shapely.segmentize(ring, step).coords))
     return loops
 
-
-def exact_outline(exact_lines, step=0.0005, exterior_only=False):
-    """(k, 2) points on the outline of the union (:func:`outline_loops`, all loops at once)."""
-    loops = outline_loops(exact_lines, step, exterior_only)
-    return np.vstack(loops) if loops else np.zeros((0, 2))

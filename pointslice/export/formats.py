@@ -1,7 +1,7 @@
 """Layer file exporters, in a registry keyed by format name (``--format a,b,...``).
 
 One module per format (``cli_format``, ``svg``, ``dxf``, ``raster``, ``sl1``, ``gcode`` with
-``toolpath``, ``rhino``, ``threemf``). Every exporter writes atomically (a temporary file, then a rename) and
+``toolpath``, ``rhino``, ``threemf``, ``html``: the preview page). Every exporter writes atomically (a temporary file, then a rename) and
 samples B-splines to polylines within ``eps / 20`` where the format has no splines.
 :func:`write_outputs` writes a whole consistent set (``layers.json``, the formats, then
 ``manifest.json``).
@@ -17,10 +17,11 @@ from .cli_format import write_cli, write_cli_binary
 from .common import ExportOptions, check_positive
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
+from .html import write_html
 from .layers_json import write_layers_json
 from .raster import rasterise, write_png
 from .rhino import write_3dm
-from .sl1 import display_fit, write_sl1
+from .sl1 import display_fit, refuse_variable, write_sl1
 from .svg import write_svg
 from .threemf import write_3mf
 
@@ -37,6 +38,7 @@ EXPORTERS = {
     "gcode": write_gcode,
     "3dm": write_3dm,
     "3mf": write_3mf,
+    "html": write_html,
 }
 
 
@@ -53,17 +55,22 @@ def parse_formats(text):
     return list(dict.fromkeys(n for n in names if n != "json"))
 
 
-def check(bbox, formats, options, layer_height=None):
+def check(bbox, formats, options, layer_height=None, variable=False):
     """Refuse, before anything is written (and before slicing: only the model's box is
     needed), what an exporter would refuse half-way.
 
     Parameters
     ----------
     bbox : (2, 3) array or SliceResult
+    layer_height : float, optional
+        The thickest layer (G-code: at most the extrusion width).
+    variable : bool
+        The layers vary in thickness (``--adaptive``): SL1 refuses them.
     """
     bbox = getattr(bbox, "bbox", bbox)
     prof = options.profile
     if "sl1" in formats:
+        refuse_variable(variable)
         display_fit(bbox, prof, prof.display_size[0] / prof.display_pixels[0])
     if "png" in formats:
         check_positive("pixel-size", prof.pixel_size)
@@ -71,18 +78,36 @@ def check(bbox, formats, options, layer_height=None):
         check_build_volume(bbox, prof, options.center_on_bed, layer_height)
 
 
-def export(result, outdir, formats, options):
-    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing."""
-    check(result.bbox, formats, options, result.params.layer_height)
+def _layers_of(result):
+    """(thickest layer, whether they vary) of a result."""
+    plan = getattr(result, "layer_plan", None)
+    if plan is None:
+        return result.params.layer_height, False
+    return float(plan.thickness.max(initial=0)), bool(plan.variable)
+
+
+def export(result, outdir, formats, options, progress=None):
+    """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing.
+
+    ``progress(done, total, name)``, optional, is called before each format (and once after).
+    """
+    check(result.bbox, formats, options, *_layers_of(result))
     out = {}
-    for name in formats:
+    for k, name in enumerate(formats):
+        if progress is not None:
+            progress(k, len(formats), name)
         out[name] = EXPORTERS[name](result, outdir, options)
+    if progress is not None and formats:
+        progress(len(formats), len(formats), "done")
     return out
 
 
-def write_outputs(result, outdir, formats, options, parameters=None):
+def write_outputs(result, outdir, formats, options, parameters=None, progress=None):
     """The whole output set of a run into ``outdir``: ``layers.json``, every format, the
     removal of what an earlier run wrote and this one did not, and ``manifest.json`` last.
+
+    progress : callable(done, total, name), optional
+        Called before each file format (``layers.json`` first).
 
     Returns
     -------
@@ -92,10 +117,14 @@ def write_outputs(result, outdir, formats, options, parameters=None):
         Stale files removed (relative to ``outdir``).
     """
     outdir = Path(outdir)
-    check(result.bbox, formats, options, result.params.layer_height)
+    check(result.bbox, formats, options, *_layers_of(result))
     previous = outputs.begin(outdir)
+    n = len(formats) + 1
+    if progress is not None:
+        progress(0, n, "json")
     written = {"json": [write_layers_json(result, outdir / "layers.json")]}
-    written.update(export(result, outdir, formats, options))
+    step = None if progress is None else (lambda done, total, name: progress(done + 1, n, name))
+    written.update(export(result, outdir, formats, options, progress=step))
     params = outputs.run_parameters(result, formats, options)
     if parameters:
         params.update(parameters)

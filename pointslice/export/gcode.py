@@ -18,8 +18,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import shapely
 
-from ..errors import ParameterError, require
+from ..errors import ParameterError
+from ..tol import polyline_tolerance
 from .atomic import atomic_write
 from .common import check_positive
 from .regions import layer_polygons
@@ -85,11 +87,13 @@ def print_layers(result, first_height):
     n = len(result.layers)
     if n == 0:
         return []
-    tops = (np.arange(n) + 1) * lam  # slab tops, above the bed
+    plan = getattr(result, "layer_plan", None)  # adaptive or snapped layers: their own tops
+    tops = (np.arange(n) + 1) * lam if plan is None else plan.top - base  # slab tops, above the bed
+    half = lam / 2 if plan is None else plan.thickness / 2
     mids = np.array([layer.z for layer in result.layers]) - base
     out = [(int(np.argmin(np.abs(mids - first_height / 2))), first_height, first_height)]
     prev = first_height
-    for k in np.flatnonzero(tops >= first_height + lam / 2):
+    for k in np.flatnonzero(tops >= first_height + half):
         out.append((int(k), float(tops[k]), float(tops[k] - prev)))
         prev = float(tops[k])
     return out
@@ -152,11 +156,9 @@ def _speed(prof, kind, first):
 
 
 def _regions(result, plan, shift, tol):
-    import shapely
-
     out = []
     for k, _, _ in plan:
-        region = layer_polygons(result.layers[k], result.params.epsilon / 20)
+        region = layer_polygons(result.layers[k], polyline_tolerance(result.params.epsilon))
         region = shapely.affinity.translate(region, shift[0], shift[1])
         # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
         # that one only where the fast one made rings cross
@@ -185,8 +187,6 @@ def _layer_paths(regions, i, prof, angle):
 def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
     """Infill lines in nearest-neighbour order; short hops that stay inside the area are
     extruded (connected infill) instead of travelled."""
-    import shapely
-
     from .toolpath import ToolPath
 
     paths, _ = order_paths([ToolPath(s, kind, False) for s in lines], writer.pos if writer.pos is not None else (0, 0))
@@ -206,7 +206,6 @@ def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
 
 def gcode_lines(result, prof, center_on_bed=True):
     """The G-code of a sliced model, as a list of lines, and the number of moves."""
-    require("shapely", "export")
     w = prof.extrusion_width
     shift = placement(result.bbox, prof, center_on_bed)
     plan = print_layers(result, prof.first_layer_height)
@@ -255,7 +254,9 @@ def gcode_lines(result, prof, center_on_bed=True):
 
 def write_gcode(result, outdir, options):
     prof = options.profile
-    check_build_volume(result.bbox, prof, options.center_on_bed, result.params.layer_height)
+    plan = getattr(result, "layer_plan", None)
+    thickest = result.params.layer_height if plan is None else float(plan.thickness.max(initial=0))
+    check_build_volume(result.bbox, prof, options.center_on_bed, thickest)
     lines, _ = gcode_lines(result, prof, options.center_on_bed)
     out = Path(outdir) / "layers.gcode"
     with atomic_write(out) as fh:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from ..tol import polyline_tolerance
 from .atomic import atomic_write
 
 FORMAT_VERSION = 1
@@ -17,7 +18,17 @@ def result_to_dict(result) -> dict:
 
     p = result.params
     m = result.model
-    return {
+    plan = getattr(result, "layer_plan", None)  # None: uniform layers (no per-layer thickness written)
+    extra = {}
+    if plan is not None:
+        extra["layer_plan"] = {
+            "mode": "adaptive" if p.adaptive is not None else "snapped",
+            "cusp": p.adaptive,
+            "min_layer_height": p.min_layer_height if p.adaptive is not None else p.layer_height,
+            "max_layer_height": p.max_layer_height if p.adaptive is not None else p.layer_height,
+            "flats": [float(f) for f in plan.flats],
+        }
+    out = {
         "format": "pointslice-layers",
         "version": FORMAT_VERSION,
         "units": "mm",
@@ -25,6 +36,7 @@ def result_to_dict(result) -> dict:
         "epsilon": p.epsilon,
         "refine": p.refine.value,
         "fit_tolerance": p.tolerance,
+        **extra,
         "model": {
             "source": m.source,
             "transform": {"scale": m.scale, "translate": [float(t) for t in m.translate]},
@@ -35,10 +47,14 @@ def result_to_dict(result) -> dict:
             {
                 "index": layer.index,
                 "z": layer.z,
+                **({} if plan is None else {"thickness": float(plan.top[layer.index] - plan.bottom[layer.index]),
+                                            "top": float(plan.top[layer.index])}),
                 "gaps": [{"x": x, "y": y, "width": w} for x, y, w in layer.gaps],
                 "closed_gaps": layer.closed_gaps,
                 "dropped_inside": layer.dropped,
                 "spikes_removed": layer.spikes,
+                "closed_gap_sites": [{"x": x, "y": y, "width": w} for x, y, w in layer.closed_gap_sites],
+                "spike_sites": [{"x": x, "y": y, "length": n, "width": w} for x, y, n, w in layer.spike_sites],
                 "contours": [
                     {
                         "closed": bool(c.closed),
@@ -49,12 +65,13 @@ def result_to_dict(result) -> dict:
                         "max_error": float(c.max_error),
                         "samples": int(c.n_samples),
                     }
-                    for c, role in zip(layer.contours, layer.roles or roles(layer, p.epsilon / 20))
+                    for c, role in zip(layer.contours, layer.roles or roles(layer, polyline_tolerance(p.epsilon)))
                 ],
             }
             for layer in result.layers
         ],
     }
+    return out
 
 
 def write_layers_json(result, path):

@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import shapely
 
 from ..errors import ModelError
 from .surface import Surface
+from .trims import trim_region
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,10 +102,6 @@ class Model:
             pts = s.evaluate_grid(u, v).reshape(-1, 3)
             if s.trims:
                 # only the trimmed part counts: grid points inside the loops, and the loops
-                import shapely
-
-                from ..sampling.density import trim_region
-
                 uu, vv = np.meshgrid(u, v, indexing="ij")
                 inside = shapely.contains_xy(trim_region(s), uu.ravel(), vv.ravel())
                 loops = np.concatenate(s.trims)

@@ -20,18 +20,29 @@ much denser than it must be; collapsed edges only make M small, never infinite.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 from math import comb
 
 import numpy as np
+import shapely
 
+from ..basis import basis_rows
 from ..model import Model, Surface
-from ..model.surface import basis_rows
+from ..model.trims import trim_region
 
 #: Target count of grid nodes along each direction of a sub-patch.
 NODES_PER_SUBPATCH = 32
 MAX_SPLIT = 512
 PRESPLIT = 4
 BEZIER_BLOCK = 4096  # rectangles per evaluation block
+
+
+class TrimState(IntEnum):
+    """Where a sub-patch rectangle lies against its surface's trim loops (an ``int8`` per rect)."""
+
+    OUTSIDE = 0  #: wholly outside the trimmed region: never sampled
+    INSIDE = 1  #: wholly inside: every grid node is kept
+    CROSSED = 2  #: a trim loop crosses it: its nodes are tested against the region
 
 
 def bernstein(s, degree):
@@ -159,7 +170,7 @@ class PatchSet:
     nodes: np.ndarray
     zrange: np.ndarray
     edge_points: np.ndarray = None
-    trim_state: np.ndarray = None  # per rect: 0 outside the trims, 1 inside, 2 crossed (None: untrimmed)
+    trim_state: np.ndarray = None  # per rect, a TrimState (None: untrimmed)
     region: object = None  # prepared shapely polygon of the trims, for the crossed rects
 
     @property
@@ -450,7 +461,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         p, q = surf.degree
         reach = (ps.zrange[:, 1] >= zlo) & (ps.zrange[:, 0] <= zhi)
         if ps.trim_state is not None:
-            reach &= ps.trim_state > 0
+            reach &= ps.trim_state != TrimState.OUTSIDE
         sel = np.nonzero(reach)[0]
         if ps.edge_points is not None and len(ps.edge_points):
             ez = ps.edge_points[:, 2]
@@ -470,7 +481,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
             h = np.matmul(h.reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
             pts = (h[:, :, :3] / h[:, :, 3:]).transpose(0, 1, 3, 2).reshape(len(rs), a * b, 3)
             if ps.trim_state is not None:
-                cut = ps.trim_state[rs] == 2
+                cut = ps.trim_state[rs] == TrimState.CROSSED
                 if cut.any():
                     keep = np.ones((len(rs), a * b), bool)
                     for j in np.nonzero(cut)[0]:
@@ -505,67 +516,17 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
     return (pts, ids) if with_ids else pts
 
 
-def polygonal(geometry):
-    """The polygonal part of a shapely geometry, made valid: a (Multi)Polygon, possibly empty.
-
-    ``make_valid`` turns a self-crossing or collapsed ring into a mix of polygons, lines and
-    points; GEOS refuses overlays of such mixed collections ("Overlay input is
-    mixed-dimension"), and a line bounds no area, so only the polygons are kept.
-    """
-    import shapely
-
-    if geometry is None or geometry.is_empty:
-        return shapely.MultiPolygon()
-    if not geometry.is_valid:
-        geometry = shapely.make_valid(geometry)
-    parts = [g for g in shapely.get_parts(geometry) if isinstance(g, shapely.Polygon) and not g.is_empty]
-    if not parts:
-        return shapely.MultiPolygon()
-    return parts[0] if len(parts) == 1 else shapely.union_all(parts)
-
-
-def loop_polygon(loop):
-    """A trim loop's (k, 2) points as a valid (Multi)Polygon (empty where it bounds nothing)."""
-    import shapely
-
-    pts = np.asarray(loop, dtype=np.float64)
-    pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.empty((0, 2))
-    if len(pts) < 3:
-        return shapely.MultiPolygon()
-    return polygonal(shapely.Polygon(pts))
-
-
-def trim_region(surf: Surface):
-    """The trimmed domain as a valid shapely (Multi)Polygon, prepared.
-
-    The loops are combined by even-odd (symmetric difference): a point is inside where it lies
-    inside an odd number of loops. For an outer loop and holes inside it that is the outer
-    loop minus the holes; it does not depend on the loops' orientation, and a loop that had to
-    be made valid (split where it crossed itself) still counts each of its pieces once.
-    """
-    import shapely
-
-    region = shapely.MultiPolygon()
-    for loop in surf.trims:
-        region = polygonal(shapely.symmetric_difference(region, loop_polygon(loop)))
-    shapely.prepare(region)
-    return region
-
-
 def _classify_rects(surf: Surface, rects):
     """Which sub-patch rectangles lie inside, outside or across the trim loops."""
-    import shapely
-
     region = trim_region(surf)
     boxes = shapely.box(rects[:, 0], rects[:, 2], rects[:, 1], rects[:, 3])
-    state = np.where(shapely.contains(region, boxes), 1, np.where(shapely.intersects(region, boxes), 2, 0))
+    state = np.where(shapely.contains(region, boxes), TrimState.INSIDE,
+                     np.where(shapely.intersects(region, boxes), TrimState.CROSSED, TrimState.OUTSIDE))
     return {"trim_state": state.astype(np.int8), "region": region}
 
 
 def _inside_region(region, rect, a, b):
     """Mask of the (a x b) grid nodes of ``rect`` inside the trimmed region (row-major)."""
-    import shapely
-
     u = np.linspace(rect[0], rect[1], a)
     v = np.linspace(rect[2], rect[3], b)
     return shapely.contains_xy(region, np.repeat(u, b), np.tile(v, a))

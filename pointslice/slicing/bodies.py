@@ -22,32 +22,23 @@ import time
 from dataclasses import replace
 
 import numpy as np
+import shapely
 
-from ..export.regions import layer_polygons, polyline, roles
 from ..fitting import fit_chain
+from ..tol import polyline_tolerance, tol
 from .gaps import contour_ends, true_gaps
-from .layer import Layer, _short_runs, slice_layer
+from .layer import Layer, slice_layer
+from .nesting import layer_polygons, polyline, roles
+from .repair import short_runs
 
-#: bodies whose points come this close (eps) share cells or their neighbours: sliced apart
-NEAR = 3.0
-#: a ring of the union is a body's own contour, kept as fitted, when within this (eps) of it
-SAME_RING = 0.25
-#: gaps and notches narrower than twice this (eps) where bodies touch are closed
-CLOSE = 0.5
-#: slivers thinner than twice this (eps) sticking out of the union are cut off
-OPEN = 0.1
-#: spacing of the samples a refitted ring is fitted to (eps)
-SPACING = 0.5
-#: where two bodies' outlines come within this (eps) of each other, the union's ring runs
-#: through a junction: each body's corner there is a little off (cut or rounded, as corners
-#: of a layer are), and together they leave a notch that is neither body's shape
-JUNCTION = 0.5
-#: a ring's run of samples in a junction at most this long (eps) is left out of its fit, which
-#: bridges it (a corner there is put back where the sides either side of it cross); a longer
-#: run is where two outlines run together, and is kept
-BRIDGE = 4.0
-#: mitre limit of the closing's offsets: corners down to about 11 degrees stay sharp
-MITRE_LIMIT = 10.0
+NEAR = tol.bodies.near
+SAME_RING = tol.bodies.same_ring
+CLOSE = tol.bodies.close
+OPEN = tol.bodies.open
+SPACING = tol.bodies.spacing
+JUNCTION = tol.bodies.junction
+BRIDGE = tol.bodies.bridge
+MITRE_LIMIT = tol.bodies.mitre_limit
 
 
 def body_index(model):
@@ -161,9 +152,7 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     -------
     Layer
     """
-    import shapely
-
-    tol = eps / 20
+    tol = polyline_tolerance(eps)
     regions = [_polygonal(layer_polygons(p, tol)) for p in parts]
     union = shapely.union_all(regions)
     # touching walls, each within the fit tolerance of the true face, leave slits and notches
@@ -189,15 +178,15 @@ def union_layer(parts, index, z, n_points, eps, tolerance, degree=3, corner_angl
     dropped = sum(p.dropped for p in parts) + sum(not c.closed for p in parts for c in p.contours) - len(kept_open)
     contours += kept_open
     layer = Layer(index, float(z), tuple(contours), n_points, true_gaps([contour_ends(c) for c in kept_open]),
-                  sum(p.closed_gaps for p in parts), dropped, sum(p.spikes for p in parts))
+                  sum(p.closed_gaps for p in parts), dropped, sum(p.spikes for p in parts),
+                  closed_gap_sites=sum((p.closed_gap_sites for p in parts), ()),
+                  spike_sites=sum((p.spike_sites for p in parts), ()))
     return replace(layer, roles=tuple(roles(layer, tol)))
 
 
 def _polygonal(region):
     """A valid (Multi)Polygon of a region (what make_valid leaves of lines and points is
     dropped: an overlay of mixed dimensions fails)."""
-    import shapely
-
     parts = shapely.get_parts(shapely.make_valid(region))
     return shapely.union_all([g for g in parts if isinstance(g, (shapely.Polygon, shapely.MultiPolygon))])
 
@@ -205,8 +194,6 @@ def _polygonal(region):
 def _rings(region, min_area):
     """The exterior and interior rings of a (Multi)Polygon or collection, largest first,
     leaving out those enclosing less than ``min_area`` (below the cells' resolution)."""
-    import shapely
-
     polys = [g for g in shapely.get_parts(region) if isinstance(g, shapely.Polygon) and not g.is_empty]
     rings = [(shapely.Polygon(r).area, r) for p in polys for r in (p.exterior, *p.interiors)]
     return [r for a, r in sorted(rings, key=lambda t: -t[0]) if a >= min_area]
@@ -214,7 +201,6 @@ def _rings(region, min_area):
 
 def _same_ring(a, b, tol):
     """Whether two rings lie within ``tol`` of each other both ways (to within tol / 4)."""
-    import shapely
     from scipy.spatial import cKDTree
 
     if np.max(np.abs(np.subtract(a.bounds, b.bounds))) > tol:
@@ -228,8 +214,6 @@ def _same_ring(a, b, tol):
 
 def _junctions(regions, reach):
     """Where the outlines of two bodies come within ``2 reach`` of each other (a polygon)."""
-    import shapely
-
     # a coarse round end will do: this only says where the junctions are
     bands = shapely.buffer(np.array([shapely.boundary(r) for r in regions]), reach, quad_segs=2)
     i, j = shapely.STRtree(bands).query(bands, predicate="intersects")
@@ -246,8 +230,6 @@ def _refit(xy, junction, eps, tolerance, degree, corner_angle):
     cross); the fit finds the corners among the samples and sharpens them. Short runs of
     samples in a ``junction`` are left out (see BRIDGE).
     """
-    import shapely
-
     x, y = xy[:, 0], xy[:, 1]
     if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:
         xy = xy[::-1]
@@ -257,7 +239,7 @@ def _refit(xy, junction, eps, tolerance, degree, corner_angle):
         np.linalg.norm(d_in, axis=1) * np.linalg.norm(d_out, axis=1), 1e-300)
     samples = _resample(xy, cos < np.cos(np.radians(corner_angle or 180.0)), SPACING * eps)
     inside = shapely.contains_xy(junction, samples[:, 0], samples[:, 1])
-    drop = _short_runs(inside, True, int(BRIDGE / SPACING))
+    drop = short_runs(inside, True, int(BRIDGE / SPACING))
     if (~drop).sum() >= 8:
         samples = samples[~drop]
     return fit_chain(samples, True, tolerance, degree, hard_tolerance=eps, corner_angle=corner_angle)

@@ -28,17 +28,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..fitting.codes import Mark
+from ..tol import tol
 from .cells import LayerCells
-from .refine import MIN_POINTS, MIN_SLOPE
+from .refine import ABOVE, COUNT, MIN_POINTS, MIN_SLOPE
 
-SIDE = (2, 6)  # samples this far before and after a corner carry its sides
-MAX_RADIUS = 3.0  # cells
-MIN_RADIUS = 0.1  # cells: below, the sharp corner is as good
-MAX_RESIDUAL = 0.15  # cells, rms of the fillet's points off the circle
-#: cells: only points this close to the plane are moved onto it (the cell's plane of a
-#: curved fillet is only good near its centre)
-NEAR = 0.5
-ARC_STEP = 0.25  # cells between samples on the arc
+SIDE = tol.corners.side
+MAX_RADIUS = tol.corners.max_radius
+MIN_RADIUS = tol.corners.min_radius
+MAX_RESIDUAL = tol.corners.max_residual
+NEAR = tol.corners.near
+ARC_STEP = tol.corners.arc_step
 
 
 def _crossing_surfaces(rows, start, surface, acc):
@@ -48,7 +48,7 @@ def _crossing_surfaces(rows, start, surface, acc):
         if i < 0:
             continue
         for p in range(start[i], start[i + 1]):
-            if 0 < acc[p, 10] < acc[p, 0]:
+            if 0 < acc[p, ABOVE] < acc[p, COUNT]:
                 out.add(int(surface[p]))
     return out
 
@@ -147,7 +147,7 @@ def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
     half = 0.5 * np.arccos(np.clip(np.dot(u1, u2), -1, 1))
     bis = (u1 + u2) / np.linalg.norm(u1 + u2)
     # the circle tangent to both sides: centre on the bisector, r / sin(half) from the apex
-    r = np.linspace(MIN_RADIUS, MAX_RADIUS, 291)
+    r = np.linspace(MIN_RADIUS, MAX_RADIUS, tol.corners.fillet_radii)
     centres = x + (r / np.sin(half))[:, None] * bis
     off = np.linalg.norm(pts[None, :, :] - centres[:, None, :], axis=2) - r[:, None]
     cost = (off**2).mean(axis=1)
@@ -188,7 +188,7 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
         Indices of the chain's corners.
     cells : LayerCells
     pairs : tuple
-        :func:`pointslice.slicing.refine._surface_moments` of the layer.
+        :func:`pointslice.slicing.refine.surface_moments` of the layer.
     cell_points : callable
         ``cell_points(rows)``: the points of those cells (indices into ``cells.keys``) as
         ((k, 2) float64 grid positions, (k,) float64 heights over the plane in cells,
@@ -199,7 +199,8 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
     xy : (n', 2) float64
     chain : (n', 2) int64
     marks : (n',) int8
-        1 on an arc, 2 at its ends (the tangent points), 0 elsewhere.
+        :class:`~pointslice.fitting.codes.Mark`: ARC on an arc, FIXED at its ends (the
+        tangent points), NONE elsewhere.
     """
     n = len(xy)
     lookup = cells.rows
@@ -215,7 +216,7 @@ def round_fillets(xy, chain, closed, corners, cells: LayerCells, pairs, cell_poi
         taken[np.arange(first, last + 1) % n] = True
     if taken.all():
         return xy, chain, np.zeros(n, np.int8)
-    runs = [(first % n, np.arange(first, last + 1) % n, arc, np.r_[2, np.ones(len(arc) - 2), 2])
+    runs = [(first % n, np.arange(first, last + 1) % n, arc, np.r_[Mark.FIXED, np.full(len(arc) - 2, Mark.ARC), Mark.FIXED])
             for first, last, arc in found]
     # a closed chain is walked from a sample outside every replaced run
     return splice(xy, chain, np.zeros(n, np.int8), runs, int(np.argmin(taken)) if closed else 0)
@@ -281,8 +282,8 @@ def _splice_loop(xy, chain, marks, runs, start=0):
     return np.array(out_xy), np.array(out_chain), np.array(out_marks, np.int8)
 
 
-STEP_OFFSET = (0.2, 1.5)  # cells between the two parallel sides of a step
-STEP_TURN = 15.0  # degrees between the chords into and out of a sample next to a step
+STEP_OFFSET = tol.corners.step_offset
+STEP_TURN = tol.corners.step_turn
 
 
 def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None, pairs=None, cell_points=None):
@@ -344,7 +345,7 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
             last = c
     if not found:
         return xy, chain, marks
-    return splice(xy, chain, marks, [(w, rep % n, feet, [2, 2]) for w, rep, feet in found.values()])
+    return splice(xy, chain, marks, [(w, rep % n, feet, [Mark.FIXED, Mark.FIXED]) for w, rep, feet in found.values()])
 
 
 def _step(xy, c, n, locate=None):
@@ -384,12 +385,12 @@ def _step(xy, c, n, locate=None):
     return where, between, feet
 
 
-CREASE_ANGLE = 20.0  # degrees: a turn this sharp between two faces is a crease
-CREASE_BEND = 0.04  # of the spacing: samples closer to one circle are a tangent join, bending
+CREASE_ANGLE = tol.corners.crease_angle
+CREASE_BEND = tol.corners.crease_bend
 
 
 def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angle):
-    """Mark (3) the turns sharper than CREASE_ANGLE, but not ``corner_angle``, where the
+    """Mark (CREASE) the turns sharper than CREASE_ANGLE, but not ``corner_angle``, where the
     samples on either side lie on different faces: a crease at an obtuse angle, which the fit
     would otherwise round off. Where faces meet tangentially the chain does not turn.
     ``pairs`` is a callable, as for :func:`square_steps`.
@@ -411,7 +412,7 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
     lo, hi = SIDE
     for c in hits:
         near = np.arange(c - hi, c + hi + 1) % n
-        if np.any(marks[near] != 0):
+        if np.any(marks[near] != Mark.NONE):
             continue
         before, after = np.arange(c - hi, c - lo + 1), np.arange(c + lo, c + hi + 1)
         if closed:
@@ -420,5 +421,5 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
             continue
         sides = [_crossing_surfaces(cells.rows(chain[idx]), start, surface, acc) for idx in (before, after)]
         if sides[0] and sides[1] and not sides[0] & sides[1]:
-            marks[c] = 3
+            marks[c] = Mark.CREASE
     return marks

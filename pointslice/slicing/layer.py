@@ -4,131 +4,25 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
+import shapely
 
-from ..export.regions import layer_polygons, roles
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
+from ..tol import polyline_tolerance, tol
 from .boundary import enclosed_area, order_curve, unfold_flat
-from .cells import BLACK, LayerCells, classify, separate
-from .corners import line_through, mark_creases, round_fillets, splice, square_steps
+from .cells import LayerCells, classify, separate
+from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
-from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
-from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
+from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join, true_gaps
+from .nesting import layer_polygons, roles
+from .refine import OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
+from .repair import repair_chain
 
-MAX_DROPPED_RUN = 8
-#: samples closer than this (cells) but far apart along the chain: the chain folds back on itself
-FOLD_RADIUS = 0.3
-#: a folded stretch enclosing less than this area per sample (cells^2) is a zero-width spike
-SPIKE_WIDTH = 0.25
-#: |dz| below this (in cells) is on the plane
-ON_PLANE = 1e-7
-#: an open curve whose ends are closer than this share of its length is a loop with a gap
-#: (the teapot's tube ends inside the body: 0.69 and more; a wall with a face missing: 0.01)
-NEARLY_CLOSED = 0.1
-
-
-def _short_runs(mask, closed, longest):
-    """Elements of ``mask`` in runs of at most ``longest`` consecutive True values."""
-    n = len(mask)
-    if not mask.any() or mask.all():
-        return np.zeros(n, bool)
-    # rotate a closed chain to start on a False so that no run wraps around
-    shift = int(np.argmin(mask)) if closed else 0
-    m = np.roll(mask, -shift)
-    edges = np.diff(np.r_[0, m.astype(np.int8), 0])
-    starts = np.nonzero(edges == 1)[0]
-    ends = np.nonzero(edges == -1)[0]
-    out = np.zeros(n, bool)
-    for a, b in zip(starts, ends):
-        if b - a <= longest:
-            out[a:b] = True
-    return np.roll(out, shift)
-
-
-def _spikes(xy, closed, min_sep=6):
-    """Mask of samples on zero-width spikes of a chain: a dangling sheet (a fin outside the
-    solid) traced out along one side and back along the other, the two passes refined onto
-    the same surface. Cutting the spike leaves the solid's own contour.
-
-    A stretch between two samples within FOLD_RADIUS of each other (more than ``min_sep``
-    samples apart along the chain) is a spike when it encloses next to no area: where two
-    bodies touch the chain also passes a point twice, but with a body on each side.
-    """
-    from scipy.spatial import cKDTree
-
-    n = len(xy)
-    pairs = cKDTree(xy).query_pairs(FOLD_RADIUS, output_type="ndarray")
-    drop = np.zeros(n, bool)
-    if not len(pairs):
-        return drop
-    i, j = pairs.min(axis=1), pairs.max(axis=1)
-    sep = j - i
-    if closed:
-        # the shorter way round is the spike's side
-        wrap = sep > n - sep
-        i = np.where(wrap, j, i)
-        sep = np.where(wrap, n - sep, sep)
-    ok = sep > min_sep
-    # widest folds first: one stretch per spike, from its base
-    for a, m in sorted(zip(i[ok], sep[ok]), key=lambda t: -t[1]):
-        idx = np.arange(a, a + m + 1) % n
-        if drop[idx].all():
-            continue
-        if abs(enclosed_area(xy[idx])) <= SPIKE_WIDTH * m:
-            drop[idx] = True  # the base pair too: both lie on the sheet, off the solid
-    return drop
-
-
-def _is_black(cells: LayerCells, x, margin=0.1):
-    """Whether a BLACK cell holds the point ``x`` (grid units), or lies within ``margin`` of it."""
-    corners = np.floor(x + np.array([[-margin, -margin], [margin, -margin], [-margin, margin], [margin, margin]]))
-    found = cells.rows(corners)
-    return bool(np.any((found >= 0) & (cells.colour[np.maximum(found, 0)] == BLACK)))
-
-
-def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
-    """Remove the short runs ``drop`` of unrefined samples; where the refined samples on either
-    side lie on two lines that cross within the run's cells (a crease, or two surfaces passing
-    through each other), put that crossing in the run's place instead of nothing.
-
-    A crease's crossing lies in a BLACK cell (both faces pass through it); where the lines
-    cross outside one, the run is a smooth turn the plane fits missed (a surface nearly
-    parallel to the plane), and a crossing there would make a false corner.
-
-    xy is in grid units (cells), so the tests below are in cells.
-    """
-    n = len(xy)
-    keep = ~drop
-    extra = {}  # index of the first sample of a run -> the crease point replacing the run
-    edges = np.diff(np.r_[0, drop.astype(np.int8), 0])
-    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
-    if closed and drop[0] and drop[-1] and len(starts) > 1:  # a run wrapping around the end
-        starts, ends = starts[1:], ends[1:]  # the wrapped run is left to plain dropping
-    for a, b in zip(starts, ends):
-        idx_before = np.arange(a - side, a)
-        idx_after = np.arange(b, b + side)
-        if not closed and (idx_before.min() < 0 or idx_after.max() >= n):
-            continue
-        idx_before, idx_after = idx_before % n, idx_after % n
-        if drop[idx_before].any() or drop[idx_after].any():
-            continue
-        (p1, d1, r1), (p2, d2, r2) = line_through(xy[idx_before]), line_through(xy[idx_after])
-        mat = np.column_stack([d1, -d2])
-        if abs(np.linalg.det(mat)) < 0.2 or max(r1, r2) > 0.1:
-            continue
-        t, _ = np.linalg.solve(mat, p2 - p1)
-        x = p1 + t * d1
-        run = chain[np.arange(a, b) % n] + 0.5
-        if np.all(x >= run.min(axis=0) - 1.0) and np.all(x <= run.max(axis=0) + 1.0) and _is_black(cells, x):
-            extra[a] = x
-    if not extra:
-        return xy[keep], chain[keep]
-    runs = [(a, [], [x], [0]) for a, x in extra.items()] + [(0, np.nonzero(drop)[0], [], [])]
-    out_xy, out_chain, _ = splice(xy, chain, np.zeros(n, np.int8), runs)
-    return out_xy, out_chain
+ON_PLANE = tol.layer.on_plane
+NEARLY_CLOSED = tol.layer.nearly_closed
 
 
 @dataclass(frozen=True)
@@ -185,6 +79,11 @@ class Layer:
         Contours from which a zero-width spike (a dangling sheet outside the solid) was cut.
     roles : tuple of str
         "outer", "hole" or "open" per contour (even-odd nesting); empty where not computed.
+    closed_gap_sites : tuple of (x, y, width)
+        Where the ``closed_gaps`` were bridged: the middle of the two ends, and their distance, mm.
+    spike_sites : tuple of (x, y, length, width)
+        Where the ``spikes`` were cut: the spike's tip, its length from its base and its mean
+        width (area / length), mm.
     """
 
     index: int
@@ -196,6 +95,8 @@ class Layer:
     dropped: int = 0
     spikes: int = 0
     roles: tuple = ()
+    closed_gap_sites: tuple = ()
+    spike_sites: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -219,7 +120,6 @@ class StageTimes:
     curves: float = 0.0
     boundary: float = 0.0
     fit: float = 0.0
-    extra: dict = field(default_factory=dict)
 
     def add(self, other: StageTimes):
         for k in ("sampling", "layers", "curves", "boundary", "fit"):
@@ -229,9 +129,126 @@ class StageTimes:
         return {k: getattr(self, k) for k in ("sampling", "layers", "curves", "boundary", "fit")}
 
 
+@dataclass(frozen=True, eq=False)
+class Slab:
+    """A layer's slab of points on the grid: positions in cells, and the cells they fall in."""
+
+    gx: np.ndarray  # (n,) float64 x, cells
+    gy: np.ndarray  # (n,) float64 y, cells
+    ix: np.ndarray  # (n,) int64 cell column
+    iy: np.ndarray  # (n,) int64 cell row
+    dz: np.ndarray  # (n,) float64 height over the plane, cells
+    cells: LayerCells
+
+
+@dataclass(frozen=True, eq=False)
+class PointLookups:
+    """What the sub-cell placement reads of a slab's points (all None under ``--refine none``).
+
+    ``moments``: per-cell moment sums (:func:`.refine.cell_moments`); ``by_surface()``: the
+    per-(cell, surface) sums, computed on first use (:func:`.refine.surface_moments`);
+    ``cell_points(rows)``: the points of those cells (grid positions, heights, surfaces).
+    """
+
+    moments: np.ndarray | None = None
+    by_surface: object = None
+    cell_points: object = None
+
+
+def classify_slab(points, z, grid: Grid):
+    """Step 1: the slab's points on the grid, and its cells coloured (:func:`.cells.classify`)."""
+    eps = grid.eps
+    gx = (points[:, 0] - grid.x0) / eps
+    gy = (points[:, 1] - grid.y0) / eps
+    ix = np.floor(gx).astype(np.int64)
+    iy = np.floor(gy).astype(np.int64)
+    dz = (points[:, 2] - z) / eps
+    # a flat face lying on the plane evaluates to z +- rounding noise: put all of it on one
+    # side (above), or its cells speckle RED and BLUE into spurious curves
+    dz[np.abs(dz) < ON_PLANE] = 0.0
+    return Slab(gx, gy, ix, iy, dz, classify(ix, iy, dz >= 0, grid.width))
+
+
+def point_lookups(slab: Slab, surface_ids):
+    """Step 3: the moment sums and point lookups the sample placement needs."""
+    cells, gx, gy, dz = slab.cells, slab.gx, slab.gy, slab.dz
+    lx, ly = gx - slab.ix - 0.5, gy - slab.iy - 0.5
+    moments = cell_moments(cells, lx, ly, dz)
+    # the points by cell, for the few samples that need more than the moments
+    by_cell = functools.cache(lambda: _by_cell(cells.point_cell, len(cells.keys)))
+
+    def cell_points(rows):
+        order, start = by_cell()
+        idx = np.concatenate([order[start[i] : start[i + 1]] for i in rows if i >= 0] or [np.zeros(0, np.int64)])
+        sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
+        return np.c_[gx[idx], gy[idx]], dz[idx], sid
+
+    by_surface = None
+    if surface_ids is not None:
+        f = np.ascontiguousarray
+        # computed once, and only if some chain needs it
+        by_surface = functools.cache(lambda: surface_moments(
+            f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx), f(ly), f(dz), len(cells.keys)))
+    return PointLookups(moments, by_surface, cell_points)
+
+
+def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups):
+    """Step 4a: sub-cell samples of a chain (grid units), and which the plane fits placed."""
+    xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
+    if not ok.all():
+        _height_fallback(xy, ok, chain, cells, lookups.cell_points)
+    return bend(xy, spread, closed), ok
+
+
+def corner_marks(xy, chain, closed, cells: LayerCells, lookups: PointLookups, corner_angle):
+    """Step 4c: fillets, steps and creases from the faces (:mod:`.corners`), and the marks
+    (:class:`~pointslice.fitting.codes.Mark`) they leave for the fit."""
+    marks = None
+    if lookups.by_surface is not None and corner_angle:
+        corners = find_corners(xy, closed, corner_angle)
+        if len(corners):
+            xy, chain, marks = round_fillets(xy, chain, closed, corners, cells, lookups.by_surface(), lookups.cell_points)
+    if corner_angle:
+        xy, chain, marks = square_steps(xy, chain, closed, marks, cells, lookups.by_surface, lookups.cell_points)
+        if lookups.by_surface is not None:
+            marks = mark_creases(xy, chain, closed, marks, cells, lookups.by_surface, corner_angle)
+    return xy, chain, marks
+
+
+def boundary_piece(members, cells: LayerCells, grid: Grid, lookups: PointLookups, corner_angle):
+    """Step 4: one curve's BLACK cells (``members``, grid positions) to its ordered samples.
+
+    The chain is ordered; a thin band may be a sliver under a ridge (:mod:`.flats`); otherwise
+    the samples are placed, repaired (:func:`.repair.repair_chain`) and their corners marked.
+    Returns the Piece (mm) and the sites of the spikes cut from it: (x, y, length, width), mm.
+    """
+    chain, closed = order_curve(members)
+    marks, sites = None, []
+    # a thin band may be a sliver under a ridge or crest (slicing/flats.py)
+    sliver = None if lookups.cell_points is None else sliver_loop(chain, closed, members, cells, lookups.cell_points)
+    if sliver is not None:
+        (xy, chain, marks), closed = sliver, True
+    elif lookups.moments is not None:
+        xy, ok = place_samples(chain[:, 1] * grid.width + chain[:, 0], chain, closed, cells, lookups)
+        xy, chain, cut = repair_chain(xy, chain, ok, closed, cells)
+        # the cut spikes' sites, from grid units to mm
+        sites = [(*grid.to_mm(np.array([[x, y]]))[0], length * grid.eps, width * grid.eps) for x, y, length, width in cut]
+        xy, chain, marks = corner_marks(xy, chain, closed, cells, lookups, corner_angle)
+    else:
+        xy = chain + 0.5
+    if sliver is None:  # a sliver's two crossings enclose its (thin) strip: a ring, not a fold
+        xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
+    return Piece(grid.to_mm(xy), closed, marks, chain), sites
+
+
 def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="plane", tolerance, degree=3,
                 corner_angle=40.0, close_gaps=0.0, times: StageTimes | None = None, debug=False):
     """Slice one slab of points.
+
+    The steps: the cells coloured (:func:`classify_slab`), the BLACK cells separated into
+    curves, the points' lookups (:func:`point_lookups`), each curve's samples placed, repaired
+    and their corners marked (:func:`boundary_piece`), open ends extended to their faces, then
+    the fit, with the gaps closed (:func:`_close_and_fit`) and the contours nested.
 
     Parameters
     ----------
@@ -254,15 +271,8 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     times = times if times is not None else StageTimes()
     t0 = time.perf_counter()
     eps = grid.eps
-    gx = (points[:, 0] - grid.x0) / eps
-    gy = (points[:, 1] - grid.y0) / eps
-    ix = np.floor(gx).astype(np.int64)
-    iy = np.floor(gy).astype(np.int64)
-    dz = (points[:, 2] - z) / eps
-    # a flat face lying on the plane evaluates to z +- rounding noise: put all of it on one
-    # side (above), or its cells speckle RED and BLUE into spurious curves
-    dz[np.abs(dz) < ON_PLANE] = 0.0
-    cells = classify(ix, iy, dz >= 0, grid.width)
+    slab = classify_slab(points, z, grid)
+    cells = slab.cells
     black = cells.black_keys
     t1 = time.perf_counter()
     times.layers += t1 - t0
@@ -274,85 +284,30 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     groups = np.split(order, np.cumsum(np.bincount(labels))[:-1])
     t2 = time.perf_counter()
     times.curves += t2 - t1
-    moments = by_surface = cell_points = None
-    if refine_mode == "plane":
-        lx, ly = gx - ix - 0.5, gy - iy - 0.5
-        moments = cell_moments(cells, lx, ly, dz)
-        # the points by cell, for the few samples that need more than the moments
-        by_cell = functools.cache(lambda: _by_cell(cells.point_cell, len(cells.keys)))
-
-        def cell_points(rows):
-            order, start = by_cell()
-            idx = np.concatenate([order[start[i] : start[i + 1]] for i in rows if i >= 0] or [np.zeros(0, np.int64)])
-            sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
-            return np.c_[gx[idx], gy[idx]], dz[idx], sid
-
-        if surface_ids is not None:
-            f = np.ascontiguousarray
-            # computed once, and only if some chain needs it
-            by_surface = functools.cache(lambda: _surface_moments(
-                f(cells.point_cell, np.int64), f(surface_ids, np.int64), f(lx), f(ly), f(dz), len(cells.keys)))
-    pieces, chains, samples, closeds = [], [], [], []
-    tb = 0.0
-    n_spikes = 0
-    for g in groups:
-        ta = time.perf_counter()
-        chain, closed = order_curve(cells.xy(black[g]))
-        marks = None
-        keys = chain[:, 1] * grid.width + chain[:, 0]
-        # a thin band may be a sliver under a ridge or crest (slicing/flats.py)
-        sliver = None if cell_points is None else sliver_loop(chain, closed, cells.xy(black[g]), cells, cell_points)
-        if sliver is not None:
-            (xy, chain, marks), closed = sliver, True
-        elif moments is not None:
-            xy, ok, spread = refine(keys, cells, moments, by_surface)
-            if not ok.all():
-                _height_fallback(xy, ok, chain, cells, cell_points)
-            xy = bend(xy, spread, closed)
-            # a spike turns back on itself at its tip: samples 3 either side within a cell
-            # (about 5 cells apart on any other curve, 4 at a right-angled corner)
-            if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
-                spike = _spikes(xy, closed)
-                if spike.any() and (~spike).sum() >= 8:
-                    xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]
-                    n_spikes += 1
-            # where the plane fit failed at a crease the cell centre is half a cell off: drop
-            # it when it is one of a few between refined neighbours (a long run of failures,
-            # as on a nearly flat surface, keeps its centres: dropping it would leave a gap)
-            drop = _short_runs(~ok, closed, MAX_DROPPED_RUN)
-            if drop.any() and (~drop).sum() >= 8:
-                xy, chain = _bridge(xy, chain, drop, closed, cells)
-            if by_surface is not None and corner_angle:
-                corners = find_corners(xy, closed, corner_angle)
-                if len(corners):
-                    xy, chain, marks = round_fillets(xy, chain, closed, corners, cells, by_surface(), cell_points)
-            if corner_angle:
-                xy, chain, marks = square_steps(xy, chain, closed, marks, cells, by_surface, cell_points)
-                if by_surface is not None:
-                    marks = mark_creases(xy, chain, closed, marks, cells, by_surface, corner_angle)
-        else:
-            xy = chain + 0.5
-        if sliver is None:  # a sliver's two crossings enclose its (thin) strip: a ring, not a fold
-            xy, chain, marks, closed = unfold_flat(xy, chain, marks, closed)
-        pieces.append(Piece(grid.to_mm(xy), closed, marks, chain))
-        tb += time.perf_counter() - ta
-    times.boundary += tb
-    pieces = extend_ends(pieces, points, surface_ids, z, eps)
-    contours, pieces, dropped, n_closed, gaps = _close_and_fit(pieces, eps, close_gaps, times, tolerance=tolerance,
-                                                               degree=degree, corner_angle=corner_angle)
+    lookups = point_lookups(slab, surface_ids) if refine_mode == "plane" else PointLookups()
+    t3 = time.perf_counter()
+    traced = [boundary_piece(cells.xy(black[g]), cells, grid, lookups, corner_angle) for g in groups]
+    times.boundary += time.perf_counter() - t3
+    pieces = extend_ends([p for p, _ in traced], points, surface_ids, z, eps)
+    contours, pieces, dropped, n_closed, gaps, bridges = _close_and_fit(
+        pieces, eps, close_gaps, times, tolerance=tolerance, degree=degree, corner_angle=corner_angle)
+    dbg = None
     if debug:
         chains, samples, closeds = [p.cells for p in pieces], [p.xy for p in pieces], [p.closed for p in pieces]
-    dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds)) if debug else None
+        dbg = LayerDebug(grid, cells, labels, tuple(chains), tuple(samples), tuple(closeds))
     # nesting here, in the workers, rather than serially at export
-    layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes)
-    return replace(layer, roles=tuple(roles(layer, eps / 20))), dbg
+    n_spikes = sum(bool(s) for _, s in traced)
+    spike_sites = tuple(site for _, sites in traced for site in sites)
+    layer = Layer(index, float(z), tuple(contours), len(points), gaps, n_closed, dropped, n_spikes,
+                  closed_gap_sites=bridges, spike_sites=spike_sites)
+    return replace(layer, roles=tuple(roles(layer, polyline_tolerance(eps)))), dbg
 
 
 def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
     """Samples the plane fits left at their cell centres, placed by :func:`height_crossing`
     where the surface is a height field over the cell's 3 x 3 box (in place)."""
     for k in np.nonzero(~ok)[0]:
-        g, h, _ = cell_points(cells.rows(chain[k] + _OFFSETS))
+        g, h, _ = cell_points(cells.rows(chain[k] + OFFSETS))
         centre = chain[k] + 0.5
         shift = height_crossing(g - centre, h)
         if shift is not None:
@@ -385,11 +340,14 @@ def _close_and_fit(pieces, eps, close_gaps, times: StageTimes, **fit):
     dropped, closed_gaps : int
     gaps : tuple of (x, y, width)
         The open curves' true gaps (:func:`.gaps.true_gaps`).
+    bridges : tuple of (x, y, width)
+        Where the ``closed_gaps`` were bridged (:func:`.gaps.bridged`).
     """
     t0 = time.perf_counter()
     fitted = [_fit_piece(p, eps, **fit) for p in pieces]
     contours, pieces = [c for c, _ in fitted], [p for _, p in fitted]
     dropped = n_closed = 0
+    bridges = ()
     if any(not c.closed for c in contours) and any(c.closed for c in contours):
         keep = _outside_material(contours, eps)
         dropped = len(contours) - int(keep.sum())
@@ -399,12 +357,13 @@ def _close_and_fit(pieces, eps, close_gaps, times: StageTimes, **fit):
         joined, widths = join(pieces, max(same, close_gaps))
         if len(widths):
             n_closed = int((widths > same).sum())
+            bridges = tuple(b for b in bridged(pieces, max(same, close_gaps)) if b[2] > same)
             known = {id(p): c for p, c in zip(pieces, contours)}
             refit = [(known[id(p)], p) if id(p) in known else _fit_piece(p, eps, **fit) for p in joined]
             contours, pieces = [c for c, _ in refit], [p for _, p in refit]
     gaps = true_gaps([contour_ends(c) for c in contours if not c.closed])
     times.fit += time.perf_counter() - t0
-    return contours, pieces, dropped, n_closed, gaps
+    return contours, pieces, dropped, n_closed, gaps, bridges
 
 
 def _outside_material(contours, eps):
@@ -414,11 +373,9 @@ def _outside_material(contours, eps):
     wall of a hollow with a face missing (the inner wall of a neck), kept and reported with its
     gap, where a fin or a tube's end inside the material is an arc whose ends lie far apart.
     """
-    import shapely
-
     keep = np.ones(len(contours), bool)
     try:
-        region = layer_polygons(Layer(0, 0.0, tuple(contours)), eps / 20).buffer(-eps)
+        region = layer_polygons(Layer(0, 0.0, tuple(contours)), polyline_tolerance(eps)).buffer(-eps)
         for i, c in enumerate(contours):
             if not c.closed and not region.is_empty:
                 pts = c.sample(spacing=eps)

@@ -18,12 +18,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .cells import LayerCells, _lookup
+from ..tol import tol
+from .cells import LayerCells, lookup
 
-MIN_POINTS = 6
-MIN_SLOPE = 0.02  # |n_xy| of the fitted plane's unit normal: below, the trace is ill-defined
-MAX_FLATNESS = 0.05  # smallest / middle eigenvalue
-MAX_SHIFT = 1.5  # cells
+MIN_POINTS = tol.refine.min_points
+MIN_SLOPE = tol.refine.min_slope
+MAX_FLATNESS = tol.refine.max_flatness
+MAX_SHIFT = tol.refine.max_shift
+
+#: Columns of a moment row (:func:`cell_moments`): the count, then the sums of x, y, z, xx,
+#: xy, xz, yy, yz, zz; MOMENTS of them. A by-surface row (:func:`surface_moments`) has one
+#: more, ABOVE: how many of its points lie on or above the plane.
+COUNT, MOMENTS, ABOVE = 0, 10, 10
 
 
 @njit(cache=True)
@@ -44,7 +50,7 @@ def _add_point(a, x, y, z):
 @njit(cache=True)
 def _moments(inv, lx, ly, lz, m):
     # one pass instead of ten bincounts over the slab
-    acc = np.zeros((m, 10))
+    acc = np.zeros((m, MOMENTS))
     for k in range(len(inv)):
         _add_point(acc[inv[k]], lx[k], ly[k], lz[k])
     return acc
@@ -56,7 +62,7 @@ def cell_moments(cells: LayerCells, lx, ly, lz):
     return _moments(f(cells.point_cell, np.int64), f(lx, float), f(ly, float), f(lz, float), len(cells.keys))
 
 
-_OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
+OFFSETS = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
 
 
 # the four 2 x 2 blocks of the 3 x 3 neighbourhood that contain the centre cell (index 4)
@@ -146,8 +152,8 @@ def _moved(m, dx, dy, out):
 @njit(cache=True)
 def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=None):
     k = idx.shape[0]
-    local = np.zeros((9, 10))
-    acc = np.zeros(10)
+    local = np.zeros((9, MOMENTS))
+    acc = np.zeros(MOMENTS)
     for c in range(k):
         # the neighbours' moments moved into the centre cell's frame
         for j in range(9):
@@ -156,7 +162,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
                 local[j, :] = 0.0
                 continue
             _moved(moments[i], offsets[j, 0], offsets[j, 1], local[j])
-        for t in range(10):
+        for t in range(MOMENTS):
             acc[t] = local[:, t].sum()
         sx, sy, good, _, sp = _crossing(acc)
         if whole is not None:
@@ -167,7 +173,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
             # the four 2 x 2 blocks, then the cell alone (a sliver thinner than the blocks)
             best = np.inf
             for b in range(blocks.shape[0] + 1):
-                for t in range(10):
+                for t in range(MOMENTS):
                     if b < blocks.shape[0]:
                         acc[t] = local[blocks[b, 0], t] + local[blocks[b, 1], t] + local[blocks[b, 2], t] + local[blocks[b, 3], t]
                     else:
@@ -179,7 +185,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
 
 
 @njit(cache=True)
-def _surface_moments(inv, sid, lx, ly, lz, m):
+def surface_moments(inv, sid, lx, ly, lz, m):
     """Moment sums per (cell, surface) pair, and how many of each pair's points lie above.
 
     Returns
@@ -187,8 +193,8 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
     start : (m + 1,) int64
         Cell c's pairs are ``start[c]:start[c + 1]``.
     surface : (p,) int64
-    acc : (p, 11) float64
-        The ten moments of :func:`cell_moments`, then the count of points with z >= 0.
+    acc : (p, MOMENTS + 1) float64
+        The moments of :func:`cell_moments`, then (column ABOVE) the count of points with z >= 0.
     """
     n = len(inv)
     count = np.zeros(m + 1, np.int64)
@@ -202,7 +208,7 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
         fill[inv[k]] += 1
     start = np.zeros(m + 1, np.int64)
     surface = np.empty(n, np.int64)
-    acc = np.zeros((n, 11))
+    acc = np.zeros((n, MOMENTS + 1))
     p = 0
     for c in range(m):
         lo = p
@@ -219,12 +225,12 @@ def _surface_moments(inv, sid, lx, ly, lz, m):
                 p += 1
             _add_point(acc[q], lx[k], ly[k], lz[k])
             if lz[k] >= 0:
-                acc[q, 10] += 1.0
+                acc[q, ABOVE] += 1.0
         start[c + 1] = p
     return start, surface[:p], acc[:p]
 
 
-MAX_SURFACES = 8  # per 3 x 3 neighbourhood; more are ignored
+MAX_SURFACES = tol.refine.max_surfaces
 
 
 @njit(cache=True)
@@ -232,10 +238,10 @@ def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
     # for the cells whose combined fit failed: each surface's own plane over the 3 x 3 box,
     # where exactly one surface crosses the plane there (points above and below)
     sids = np.empty(MAX_SURFACES, np.int64)
-    sums = np.zeros((MAX_SURFACES, 11))
+    sums = np.zeros((MAX_SURFACES, MOMENTS + 1))
     above = np.zeros(MAX_SURFACES, np.int64)  # bit j: the surface has points above in cell j
     below = np.zeros(MAX_SURFACES, np.int64)
-    moved = np.zeros(10)
+    moved = np.zeros(MOMENTS)
     for c in rows:
         used = 0
         sums[:, :] = 0.0
@@ -258,19 +264,19 @@ def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
                     sids[slot] = surface[p]
                     used += 1
                 _moved(acc[p], offsets[j, 0], offsets[j, 1], moved)
-                for t in range(10):
+                for t in range(MOMENTS):
                     sums[slot, t] += moved[t]
-                sums[slot, 10] += acc[p, 10]
-                if acc[p, 10] > 0:
+                sums[slot, ABOVE] += acc[p, ABOVE]
+                if acc[p, ABOVE] > 0:
                     above[slot] |= 1 << j
-                if acc[p, 10] < acc[p, 0]:
+                if acc[p, ABOVE] < acc[p, COUNT]:
                     below[slot] |= 1 << j
         found = 0
         fx = fy = 0.0
         for r in range(used):
             if above[r] == 0 or below[r] == 0:
                 continue  # all above or all below: the surface does not cross the plane here
-            sx, sy, good, _, _ = _crossing(sums[r, :10])
+            sx, sy, good, _, _ = _crossing(sums[r, :MOMENTS])
             # the surface must have points above and below within half a cell of its trace:
             # beyond the end of a trimmed face (the tip of a thread) its plane's trace runs
             # on, the face not
@@ -311,7 +317,7 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     moments : (m, 10) float64
         From :func:`cell_moments`.
     by_surface : callable, optional
-        Returns :func:`_surface_moments` of the layer (called at most when needed).
+        Returns :func:`surface_moments` of the layer (called at most when needed).
 
     Returns
     -------
@@ -324,13 +330,13 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         sample's offset from their mean (cells^2; NaN elsewhere): see :func:`bend`.
     """
     w = cells.width
-    nb = chain_keys[:, None] + _OFFSETS[:, 1] * w + _OFFSETS[:, 0]  # (k, 9)
-    idx = _lookup(cells.keys, nb.ravel()).reshape(nb.shape)
+    nb = chain_keys[:, None] + OFFSETS[:, 1] * w + OFFSETS[:, 0]  # (k, 9)
+    idx = lookup(cells.keys, nb.ravel()).reshape(nb.shape)
     shift = np.zeros((len(chain_keys), 2))
     ok = np.zeros(len(chain_keys), bool)
     whole = np.zeros(len(chain_keys), bool)
     spread = np.full(len(chain_keys), np.nan)
-    offsets = _OFFSETS.astype(np.float64)
+    offsets = OFFSETS.astype(np.float64)
     _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole, spread)
     if by_surface is not None and not whole.all():
         rows = np.nonzero(~whole)[0]
@@ -343,9 +349,8 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     return xy, ok, spread
 
 
-#: curvature (1 / cells) above which the chain's own estimate is too rough to correct by
-MAX_BEND_CURVATURE = 1 / 1.5
-MAX_BEND = 0.25  # cells
+MAX_BEND_CURVATURE = tol.refine.max_bend_curvature
+MAX_BEND = tol.refine.max_bend
 
 
 def bend(xy, spread, closed, k=2):
@@ -390,12 +395,9 @@ def bend(xy, spread, closed, k=2):
     return xy - np.where(use, step, 0.0)[:, None] * normal
 
 
-#: cells, rms of the points off the fitted height field
-MAX_HEIGHT_RESIDUAL = 0.03
-MIN_GRADIENT = 1e-3  # cells per cell: flatter, and the zero set is not a curve
-#: cells: the crossing must lie in the sample's own cell, give or take this (the cell is BLACK
-#: because the surface crosses there)
-CELL_MARGIN = 0.1
+MAX_HEIGHT_RESIDUAL = tol.refine.max_height_residual
+MIN_GRADIENT = tol.refine.min_gradient
+CELL_MARGIN = tol.refine.cell_margin
 
 
 def height_crossing(pts, dz):
@@ -442,3 +444,11 @@ def height_crossing(pts, dz):
     if abs(f) > 1e-6 or np.abs(p).max() > 0.5 + CELL_MARGIN:
         return None
     return p
+
+
+def warm_up():
+    """Compile (or load from numba's cache) this module's kernels on empty input."""
+    # the signature refine() calls with (the six-argument form compiled a second, unused one)
+    _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
+                   np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0))
+    _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)

@@ -267,8 +267,9 @@ def _warm_up():
 
     for module in (boundary, refine, cells, bspline):
         module.warm_up()
+    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
+    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)
     _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32))
-    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32), uniform=False)
 
 
 def cloud_epsilon(points):

@@ -17,7 +17,7 @@ from .params import Refine, SliceParams
 from .units import UNITS
 
 # numpy, numba and OpenCascade are imported where a command needs them, so that --help and a
-# bad option answer at once (params.py itself imports no numpy)
+# bad option answer at once
 
 EXIT_BAD_INPUT = 2
 UNIT_NAMES = list(UNITS)

@@ -4,21 +4,12 @@ from __future__ import annotations
 
 import enum
 import math
+import numbers
 import os
 import sys
 from dataclasses import dataclass
 
 from .errors import ParameterError, parse_enum
-
-
-def _numpy_scalars():
-    """(bool, integer, floating) scalar types of numpy, empty where numpy is not imported: no
-    value can then be one, and the CLI's parser (which builds SliceParams defaults) stays free
-    of the numpy import."""
-    np = sys.modules.get("numpy")
-    if np is None:
-        return (), (), ()
-    return (np.bool_,), (np.integer,), (np.floating,)
 
 #: Most worker processes one run may ask for.
 MAX_JOBS = 1024
@@ -27,6 +18,13 @@ MAX_JOBS = 1024
 def _shown(name):
     return name.replace("_", "-")
 
+
+
+def _is_bool(value):
+    """Whether ``value`` is a bool or numpy bool. numpy is not imported for this: where it is
+    not loaded, no value can be one of its types (so the CLI's --help stays light)."""
+    np = sys.modules.get("numpy")
+    return isinstance(value, bool) or (np is not None and isinstance(value, np.bool_))
 
 def real(name, value, low=None, high=None, low_open=True):
     """``value`` as a finite float in (low, high) (or [low, high) with ``low_open=False``).
@@ -37,8 +35,7 @@ def real(name, value, low=None, high=None, low_open=True):
         Naming the parameter, for a value that is not a real number (a string, a bool, None),
         NaN, infinite, or out of range.
     """
-    nb, ni, nf = _numpy_scalars()
-    if isinstance(value, (bool, *nb)) or not isinstance(value, (int, float, *ni, *nf)):
+    if _is_bool(value) or not isinstance(value, numbers.Real):
         raise ParameterError(f"{_shown(name)} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v):
@@ -53,12 +50,11 @@ def real(name, value, low=None, high=None, low_open=True):
 
 def integer(name, value, low, high):
     """``value`` as an int in [low, high]; a float with a fraction, a string or a bool is refused."""
-    nb, ni, nf = _numpy_scalars()
-    if isinstance(value, (bool, *nb)):
+    if _is_bool(value):
         raise ParameterError(f"{_shown(name)} must be a whole number, got {value!r}")
-    if isinstance(value, (float, *nf)) and math.isfinite(value) and float(value).is_integer():
+    if isinstance(value, numbers.Real) and not isinstance(value, numbers.Integral) and math.isfinite(value) and float(value).is_integer():
         value = int(value)
-    if not isinstance(value, (int, *ni)):
+    if not isinstance(value, numbers.Integral):
         raise ParameterError(f"{_shown(name)} must be a whole number, got {value!r}")
     if not low <= int(value) <= high:
         raise ParameterError(f"{_shown(name)} must be between {low} and {high}, got {value!r}")
@@ -152,7 +148,7 @@ class SliceParams:
         if self.min_layer_height > self.max_layer_height:
             raise ParameterError(f"min-layer-height {self.min_layer_height:g} mm is above max-layer-height "
                                  f"{self.max_layer_height:g} mm")
-        if not isinstance(self.snap_flats, (bool, *_numpy_scalars()[0])):
+        if not _is_bool(self.snap_flats):
             raise ParameterError(f"snap-flats must be true or false, got {self.snap_flats!r}")
         object.__setattr__(self, "snap_flats", bool(self.snap_flats))
 

@@ -448,7 +448,7 @@ def height_crossing(pts, dz):
 
 def warm_up():
     """Compile (or load from numba's cache) this module's kernels on empty input."""
-    # the signature refine() calls with (the six-argument form compiled a second, unused one)
+    # the signature refine() calls with (a six-argument form would compile a second, unused one)
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
                    np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)

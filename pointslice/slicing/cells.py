@@ -198,3 +198,4 @@ def separate(black_keys, width):
 def warm_up():
     """Compile (or load from numba's cache) this module's kernels on a tiny input."""
     separate(np.array([0, 1], np.int64), 4)
+    classify(np.array([1, 2], np.int64), np.array([1, 1], np.int64), np.array([True, False]), 4)

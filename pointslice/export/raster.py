@@ -124,7 +124,7 @@ def _pieces(rings_uv, shape):
     return row, col, here, dv
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _accumulate(row, col, here, dv, out, scale):
     """Cells' own areas plus the running sum of the heights to their left, row by row, into
     ``out`` (rows top-down: row v of the grid is out[h - 1 - v]); minus the winding sum
@@ -210,9 +210,31 @@ def write_png(result, outdir, options):
     shape = (int(np.ceil((b[1, 1] - b[0, 1] + 2 * pad) / prof.pixel_size)),
              int(np.ceil((b[1, 0] - b[0, 0] + 2 * pad) / prof.pixel_size)))
     paths = []
-    for k, layer in enumerate(result.layers):
+
+    def encode(layer):
+        return png_bytes(rasterise(result, layer, prof.pixel_size, origin, shape, prof.antialias))
+
+    for k, data in enumerate(map_layers(encode, result.layers)):
         p = Path(outdir) / "png" / f"layer{k:05d}.png"
         with atomic_write(p, "wb") as fh:
-            fh.write(png_bytes(rasterise(result, layer, prof.pixel_size, origin, shape, prof.antialias)))
+            fh.write(data)
         paths.append(p)
     return paths
+
+
+def map_layers(fn, layers):
+    """``fn`` over the layers, in order, on a thread per core: the coverage kernel and zlib
+    run without the GIL. Submitted in windows of a few per thread, so that finished images
+    do not pile up in memory."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    layers = list(layers)
+    workers = min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1, 8)
+    if workers <= 1 or len(layers) <= 1:
+        yield from map(fn, layers)
+        return
+    window = 4 * workers
+    with ThreadPoolExecutor(workers) as pool:
+        for i in range(0, len(layers), window):
+            yield from pool.map(fn, layers[i:i + window])

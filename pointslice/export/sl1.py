@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .atomic import atomic_write
-from .raster import png_bytes, rasterise
+from .raster import map_layers, png_bytes, rasterise
 from .text import safe_text
 
 
@@ -87,11 +87,14 @@ def write_sl1(result, outdir, options):
     path = Path(outdir) / f"{job}.sl1"
     with atomic_write(path, "wb") as fh:
         with zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as z:
-            for k, layer in enumerate(result.layers):
+            def encode(layer):
                 mask = rasterise(result, layer, pixel, origin, shape, prof.antialias)
-                area += mask.sum(dtype=np.float64) / 255.0 * pixel * pixel  # covered fractions
+                return mask.sum(dtype=np.float64) / 255.0 * pixel * pixel, png_bytes(orient(mask, prof))
+
+            for k, (covered, data) in enumerate(map_layers(encode, result.layers)):
+                area += covered  # covered fractions
                 # the PNGs are deflated already: stored, not compressed again
-                z.writestr(f"{job}{k:05d}.png", png_bytes(orient(mask, prof)), compress_type=zipfile.ZIP_STORED)
+                z.writestr(f"{job}{k:05d}.png", data, compress_type=zipfile.ZIP_STORED)
             used_ml = area * lam / 1000.0
             print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n
             z.writestr("config.ini", config_ini(result, prof, job, n, used_ml, print_time))

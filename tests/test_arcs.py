@@ -124,3 +124,14 @@ def test_arcs_lie_on_the_exact_offsets(cylinder_gcode):
     n_layers = len(result.layers)
     assert len(walls) <= 8 * 2 * n_layers
     assert len(wall_lines) <= len(walls) // 4
+
+
+def test_sparse_samples_on_lines_are_not_an_arc():
+    # an L of two long edges, three samples: the circle through them strays far from the
+    # path between the samples, so the fit must give two lines
+    pts = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    pieces = fit_arcs(pts, 0.002)
+    assert not pieces.arc.any() and pieces.end.tolist() == [1, 2]
+    # a square's four corners and back: four lines
+    sq = np.array([[0, 0], [5, 0], [5, 5], [0, 5], [0, 0]], float)
+    assert not fit_arcs(sq, 0.002).arc.any()

@@ -6,9 +6,10 @@ the longest pieces that stay within ``tol`` of every sample they span:
 
 - a line where every sample lies within ``tol`` of the chord (straight stretches);
 - else the circle through the piece's ends and its middle sample, where every sample lies
-  within ``tol`` of it (| |p - c| - r | <= tol) and the samples run around the centre in
-  one direction, less than 1.9 pi in all (so that the arc is not ambiguous and is the way
-  the samples go);
+  within ``tol`` of it (| |p - c| - r | <= tol), so does every chord between two samples
+  (its point nearest the centre: sparse samples on a straight stretch fit any circle
+  through three of them), and the samples run around the centre in one direction, less
+  than 1.9 pi in all (so that the arc is not ambiguous and is the way the samples go);
 - else the piece is cut shorter (found by doubling, then bisection on its end).
 
 A piece of two samples is always a line, so every path is covered. Compiled with numba: a
@@ -97,6 +98,15 @@ def _arc_ok(p, i, j, tol, out):
         cr = px * qy - py * qx
         if cr * s <= 0.0:
             return False
+        # the path between two samples is their chord: its point nearest the centre lies
+        # furthest inside the circle (the ends are checked already)
+        ex, ey = qx - px, qy - py
+        ee = ex * ex + ey * ey
+        if ee > 0.0:
+            t = min(max(-(px * ex + py * ey) / ee, 0.0), 1.0)
+            fx, fy = px + t * ex, py + t * ey
+            if r - math.sqrt(fx * fx + fy * fy) > tol:
+                return False
         sweep += math.atan2(abs(cr), px * qx + py * qy)
         px, py = qx, qy
     if sweep > MAX_SWEEP:

@@ -7,11 +7,12 @@
 - Travels longer than ``retract_before_travel`` retract and lift (z-hop); paths are visited in
   nearest-neighbour order; speeds, temperatures and the fan follow the profile.
 - The walls are offsets of the exact B-spline contours: the contours sampled within
-  ``arc_tolerance`` x eps / 2 (eps/20 by default), thinned within a tenth of it, offset by
+  ``arc_tolerance`` x eps / 20 (every 0.02 mm by default), thinned within eps/100, offset by
   shapely (round joins, which is the exact offset of the samples: every wall point lies at
   the wall's distance from the sampled curve), then covered by G2/G3 arcs and G1 lines within
-  the remaining 0.4 ``arc_tolerance`` x eps (:mod:`.arcs`). With ``arcs`` off the same offsets are simplified within that
-  tolerance to lines, long where straight and short where curved. ``benchmarks/arcs.py``
+  0.4 ``arc_tolerance`` x eps (:mod:`.arcs`); the sum stays within ``arc_tolerance`` x eps
+  (:func:`wall_tolerances`). With ``arcs`` off the same offsets are simplified within that
+  fit tolerance to lines, long where straight and short where curved. ``benchmarks/arcs.py``
   measures the distance of the printed path from the exact offset.
 - Infill and skins are planned on the region simplified within eps/10 (they need no more).
 - Extrusion is relative (M83), with PrusaSlicer's bead cross-section (a rectangle with
@@ -183,10 +184,11 @@ def _speed(prof, kind, first):
 
 def wall_tolerances(prof, eps):
     """(sampling, simplification, fit) tolerances of the walls, mm, which add up to
-    ``arc_tolerance`` x eps: the curves sampled within half of it, the samples thinned
-    (Douglas-Peucker) within a tenth before the offsets, the arcs fitted within the rest."""
+    ``arc_tolerance`` x eps (t): the curves sampled within t/20 on radii down to 0.2 mm (so
+    within t/2 down to 0.02 mm: a small fillet where two faces meet is one), the samples
+    thinned (Douglas-Peucker) within t/10 before the offsets, the arcs fitted within 0.4 t."""
     t = prof.arc_tolerance * eps
-    return t / 2, t / 10, t * 0.4
+    return t / 20, t / 10, t * 0.4
 
 
 def _regions(result, plan, shift, tol, sample_tol, thin_tol):

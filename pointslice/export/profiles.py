@@ -33,7 +33,7 @@ class Profile:
     ``bottom_solid_layers``/``top_solid_layers`` layers under and over every skin are solid.
     With ``arcs`` (for firmware that takes G2/G3: Marlin 2 with ARC_SUPPORT, Prusa, Klipper,
     RepRapFirmware) the walls are arcs and lines fitted to the offsets of the exact curves
-    within ``arc_tolerance`` x eps (half of it for sampling the curves, half for the fit);
+    within ``arc_tolerance`` x eps (see ``gcode.wall_tolerances`` for its shares);
     without, lines within the same tolerance, long where straight and short where curved.
     """
 

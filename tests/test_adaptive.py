@@ -319,3 +319,17 @@ def test_layer_from_a_bin_edge():
         for z in (0.1 + k * step, np.nextafter(0.1 + k * step, 0), np.nextafter(0.1 + k * step, 1)):
             t = _thickest(prof, z, CUSP, THIN, THICK)
             assert THIN <= t <= THICK
+
+
+def test_coarse_bound_covers_the_fine_normals():
+    # the teapot's knob turns fast: at a 0.1 mm grid its corners' normals alone missed 10% of the
+    # largest |n_z| a 0.025 mm grid finds; the bounded coarse profile must cover it in every bin
+    teapot = load_model("teapot")
+    knob = Model(teapot.surfaces[20:24], source="knob")
+    box = teapot.bbox()
+    coarse = slope_profile(knob, 0.1, 0.01, box)
+    fine = slope_profile(knob, 0.025, 0.01, box, bound=False)
+    assert fine.worst.max() > 0.3
+    assert np.all(coarse.worst >= fine.worst - 1e-9)
+    unbounded = slope_profile(knob, 0.1, 0.01, box, bound=False)
+    assert np.any(unbounded.worst < fine.worst - 0.01)  # what the bound is for

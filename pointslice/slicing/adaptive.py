@@ -170,7 +170,7 @@ def _bernstein_derivative(s, degree):
     return out
 
 
-def surface_quads(model, spacing, block_nodes=BLOCK_NODES):
+def surface_quads(model, spacing, block_nodes=BLOCK_NODES, bound=True):
     """The surfaces' sampling grid at ``spacing``, as quads with their normals, block by block.
 
     Parameters
@@ -180,14 +180,17 @@ def surface_quads(model, spacing, block_nodes=BLOCK_NODES):
         Grid spacing, mm (every surface point within this of a node).
     block_nodes : int
         Grid nodes evaluated at once (memory is set by this, not by the model).
+    bound : bool
+        Bound each quad's ``|n_z|`` from above (its corners' largest, leaned towards z by half
+        the angle their normals span); False: the corners' largest, an estimate.
 
     Yields
     ------
     zlo, zhi : (m,) float64
         Each quad's z range (of its four corners).
     nz : (m,) float64
-        The largest ``|n_z|`` at its corners (exact derivatives; 1 where the normal is
-        undefined at every corner, a pole).
+        The largest ``|n_z|`` over the quad (exact derivatives at its corners; 1 where the
+        normal is undefined at every corner, a pole).
     """
     from ..model import Model
     from ..sampling.density import _bernstein_cached, _inside_region, plan_sampling
@@ -207,11 +210,12 @@ def surface_quads(model, spacing, block_nodes=BLOCK_NODES):
             per = max(1, block_nodes // int(a * b))
             for start in range(0, len(members), per):
                 rs = members[start : start + per]
-                yield _patch_quads(ps, rs, (a, b), (p, q), (bs, bt, ds, dt), _inside_region)
+                yield _patch_quads(ps, rs, (a, b), (p, q), (bs, bt, ds, dt), _inside_region, bound)
 
 
-def _patch_quads(ps, rs, nodes, degree, basis, inside_region):
-    """(zlo, zhi, |n_z|) of the grid quads of the sub-patches ``rs`` of one PatchSet."""
+def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):
+    """(zlo, zhi, |n_z|) of the grid quads of the sub-patches ``rs`` of one PatchSet (``bound``:
+    the corners' largest |n_z| raised by half their normals' spread, else the corners' own)."""
     (a, b), (p, q), (bs, bt, ds, dt) = nodes, degree, basis
     net = ps.control[rs].reshape(len(rs), p + 1, -1)
 
@@ -228,7 +232,8 @@ def _patch_quads(ps, rs, nodes, degree, basis, inside_region):
     norm = np.linalg.norm(n, axis=-1)
     scale = np.linalg.norm(su, axis=-1) * np.linalg.norm(sv, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        nz = np.where(norm > 1e-9 * scale, np.abs(n[..., 2]) / norm, np.nan)
+        unit = np.where((norm > 1e-9 * scale)[..., None], n / norm[..., None], np.nan)
+    nz = np.abs(unit[..., 2])
     z = pt[..., 2]
     keep = np.ones((len(rs), a, b), bool)
     if ps.trim_state is not None:
@@ -241,6 +246,16 @@ def _patch_quads(ps, rs, nodes, degree, basis, inside_region):
     cz, cn = corners(z), corners(nz)
     inside = corners(keep).any(-1)
     worst = np.where(np.isnan(cn).all(-1), 1.0, np.where(np.isnan(cn), -1.0, cn).max(-1))
+    if bound:
+        # between its corners the normal can lean nearer z than any corner's (over a dome's top,
+        # or where it turns fast, as on the teapot's knob): by up to half the angle the corners'
+        # normals span
+        cu = np.stack([corners(unit[..., i]) for i in range(3)], -1)  # (g, a-1, b-1, 4, 3)
+        pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+        dots = np.stack([np.einsum("...i,...i->...", cu[..., i, :], cu[..., j, :]) for i, j in pairs], -1)
+        spread = np.arccos(np.clip(np.where(np.isnan(dots), 1.0, dots), -1.0, 1.0)).max(-1)
+        lean = np.arccos(np.clip(worst, 0.0, 1.0))
+        worst = np.cos(np.maximum(lean - spread / 2, 0.0))
     return cz.min(-1)[inside], cz.max(-1)[inside], worst[inside]
 
 
@@ -277,7 +292,7 @@ def _flat_levels(z, tol):
     return np.array([np.median(g) for g in np.split(z, cuts)])
 
 
-def slope_profile(model, spacing, step, bbox=None):
+def slope_profile(model, spacing, step, bbox=None, bound=True):
     """The slope profile of a model: worst ``|n_z|`` per z bin and the flat faces.
 
     Parameters
@@ -290,6 +305,9 @@ def slope_profile(model, spacing, step, bbox=None):
         Bin height, mm.
     bbox : (2, 3) array, optional
         The model's box (computed when not given).
+    bound : bool
+        Surfaces: bound each grid quad's ``|n_z|`` (see :func:`surface_quads`); False gives
+        the corners' own values (for measuring on a finer grid).
 
     Returns
     -------
@@ -311,7 +329,7 @@ def slope_profile(model, spacing, step, bbox=None):
         keep = ~flat
         worst = np.maximum(worst, _range_max(prof.bins(lo[keep]), prof.bins(hi[keep]), np.clip(nz[keep], 0.0, 1.0), n))
 
-    blocks = surface_quads(model, spacing) if model.surfaces else iter(())
+    blocks = surface_quads(model, spacing, bound=bound) if model.surfaces else iter(())
     if model.triangles is not None:
         blocks = itertools.chain(blocks, [triangle_quads(model.triangles)])
     for lo, hi, nz in blocks:

@@ -4,8 +4,8 @@ Usage: python benchmarks/adaptive.py [MODEL[@SCALE] ...] [--cusp C] [--min T] [-
                                      [--jobs N] [--png FILE]
 
 For each model: the adaptive plan (cusp C, layers between --min and --max), its worst cusp
-height measured on a grid of normals at half the thinnest layer (the planner's is at twice
-max(thinnest, eps), bounded; this one the grid's own values): thickness x the largest |n_z| of
+height measured on a grid of normals at 0.025 mm (the planner's is at twice max(thinnest, eps),
+bounded; this one the grid's own values): thickness x the largest |n_z| of
 the surface in each layer's z range, flat faces left out (they are layer boundaries); then the
 uniform layer height that gives the same worst cusp (worst cusp / the largest |n_z| anywhere),
 sliced too. "within cusp" is the share of the height in layers whose cusp is within C (0.1% over
@@ -21,6 +21,8 @@ import time
 
 import numpy as np
 
+#: Grid spacing (mm) of the normals the cusps are measured with: 4x finer than the planner's at eps 0.05.
+MEASURE_SPACING = 0.025
 DEFAULT_MODELS = ["teapot", "sphere", "../shared/models/propeller.rle@0.1"]
 
 
@@ -58,7 +60,7 @@ def run(model_spec, args):
     t0 = time.perf_counter()
     plan = plan_layers(model, params, box)
     plan_s = time.perf_counter() - t0
-    fine = slope_profile(model, args.min / 2, args.min / (2 * BINS_PER_LAYER), box, bound=False)
+    fine = slope_profile(model, MEASURE_SPACING, args.min / (2 * BINS_PER_LAYER), box, bound=False)
     cusps = layer_cusps(fine, plan)
     worst = float(cusps.max())
     t0 = time.perf_counter()

@@ -237,7 +237,7 @@ def test_mesh_and_cloud_normals():
     p = np.array([(x, y, z) for z in (0, 3) for y in (0, 4) for x in (0, 5)], float)
     quads = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
     tri = np.array([[p[a], p[b], p[c]] for a, b, c, d in quads] + [[p[a], p[c], p[d]] for a, b, c, d in quads])
-    lo, hi, nz = triangle_quads(tri)
+    lo, hi, nz, _ = triangle_quads(tri)
     assert sorted(np.round(nz, 12).tolist()) == [0.0] * 8 + [1.0] * 4
     prof = slope_profile(Model(triangles=tri, source="mesh"), spacing=0.1, step=0.01)
     np.testing.assert_allclose(prof.flats, [0.0, 3.0])
@@ -333,3 +333,12 @@ def test_coarse_bound_covers_the_fine_normals():
     assert np.all(coarse.worst >= fine.worst - 1e-9)
     unbounded = slope_profile(knob, 0.1, 0.01, box, bound=False)
     assert np.any(unbounded.worst < fine.worst - 0.01)  # what the bound is for
+
+
+def test_horizontal_tangents_are_not_flats():
+    # on a fine grid the quads at a curved surface's horizontal tangents (the teapot's knob top,
+    # the lid's rim) have almost no z extent: only faces whose normals are all vertical are flat
+    teapot = load_model("teapot")
+    lid = Model(teapot.surfaces[16:28], source="lid")
+    prof = slope_profile(lid, 0.025, 0.01, teapot.bbox(), bound=False)
+    assert len(prof.flats) == 0

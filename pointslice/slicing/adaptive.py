@@ -45,8 +45,12 @@ from numba import njit
 
 #: A plane beside a flat face lies this fraction of min(eps, thinnest layer) from it.
 SNAP_FRACTION = 0.1
-#: A quad or facet within this angle of horizontal (degrees), with no z extent, is a flat face.
-FLAT_DEGREES = 1.0
+#: A quad whose every corner's normal (or a facet whose normal) lies within this angle of z
+#: (degrees), with no z extent, is on a flat face: a horizontal tangent point of a curved surface
+#: (a dome's top, a rim) tilts its quads' corners by the curvature times the grid spacing.
+FLAT_DEGREES = 0.01
+#: Cloud points: within this angle of z (degrees), a scan's normals being noisy.
+CLOUD_FLAT_DEGREES = 3.0
 #: ... "no z extent": within this fraction of the model's size.
 FLAT_ZTOL = 1e-7
 #: Bins of the slope profile per thinnest layer.
@@ -190,7 +194,9 @@ def surface_quads(model, spacing, block_nodes=BLOCK_NODES, bound=True):
         Each quad's z range (of its four corners).
     nz : (m,) float64
         The largest ``|n_z|`` over the quad (exact derivatives at its corners; 1 where the
-        normal is undefined at every corner, a pole).
+        normal is undefined at a corner, a pole).
+    level : (m,) float64
+        The smallest ``|n_z|`` of its corners (1 on a flat face).
     """
     from ..model import Model
     from ..sampling.density import _bernstein_cached, _inside_region, plan_sampling
@@ -214,7 +220,8 @@ def surface_quads(model, spacing, block_nodes=BLOCK_NODES, bound=True):
 
 
 def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):
-    """(zlo, zhi, |n_z|) of the grid quads of the sub-patches ``rs`` of one PatchSet (``bound``:
+    """(zlo, zhi, |n_z|, corners' smallest |n_z|) of the grid quads of the sub-patches ``rs`` of
+    one PatchSet (``bound``:
     the corners' largest |n_z| raised by half their normals' spread, else the corners' own)."""
     (a, b), (p, q), (bs, bt, ds, dt) = nodes, degree, basis
     net = ps.control[rs].reshape(len(rs), p + 1, -1)
@@ -232,7 +239,10 @@ def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):
     norm = np.linalg.norm(n, axis=-1)
     scale = np.linalg.norm(su, axis=-1) * np.linalg.norm(sv, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        unit = np.where((norm > 1e-9 * scale)[..., None], n / norm[..., None], np.nan)
+        # a collapsed edge (a pole, a cap's centre) has a derivative of (nearly) zero: its normal
+        # is noise; measured against the sub-patch's largest |S_u| |S_v|, not the point's own
+        ok = norm > 1e-9 * scale.max(axis=(1, 2), keepdims=True)
+        unit = np.where(ok[..., None], n / norm[..., None], np.nan)
     nz = np.abs(unit[..., 2])
     z = pt[..., 2]
     keep = np.ones((len(rs), a, b), bool)
@@ -245,7 +255,8 @@ def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):
 
     cz, cn = corners(z), corners(nz)
     inside = corners(keep).any(-1)
-    worst = np.where(np.isnan(cn).all(-1), 1.0, np.where(np.isnan(cn), -1.0, cn).max(-1))
+    # a quad at a collapsed edge takes 1: the surface's normal there (a pole's) may be vertical
+    worst = np.where(np.isnan(cn).any(-1), 1.0, cn.max(-1))
     if bound:
         # between its corners the normal can lean nearer z than any corner's (over a dome's top,
         # or where it turns fast, as on the teapot's knob): by up to half the angle the corners'
@@ -256,16 +267,18 @@ def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):
         spread = np.arccos(np.clip(np.where(np.isnan(dots), 1.0, dots), -1.0, 1.0)).max(-1)
         lean = np.arccos(np.clip(worst, 0.0, 1.0))
         worst = np.cos(np.maximum(lean - spread / 2, 0.0))
-    return cz.min(-1)[inside], cz.max(-1)[inside], worst[inside]
+    level = np.where(np.isnan(cn), 1.0, cn).min(-1)  # the corners' smallest |n_z|
+    return cz.min(-1)[inside], cz.max(-1)[inside], worst[inside], level[inside]
 
 
 def triangle_quads(triangles):
-    """A mesh's facets as (zlo, zhi, |n_z|); facets of no area are left out."""
+    """A mesh's facets as (zlo, zhi, |n_z|, |n_z|); facets of no area are left out."""
     t = np.asarray(triangles, float)
     n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 0
-    return t[ok, :, 2].min(1), t[ok, :, 2].max(1), np.abs(n[ok, 2]) / norm[ok]
+    nz = np.abs(n[ok, 2]) / norm[ok]
+    return t[ok, :, 2].min(1), t[ok, :, 2].max(1), nz, nz
 
 
 def cloud_quads(points, neighbours=CLOUD_NEIGHBOURS):
@@ -332,8 +345,8 @@ def slope_profile(model, spacing, step, bbox=None, bound=True):
     blocks = surface_quads(model, spacing, bound=bound) if model.surfaces else iter(())
     if model.triangles is not None:
         blocks = itertools.chain(blocks, [triangle_quads(model.triangles)])
-    for lo, hi, nz in blocks:
-        add(lo, hi, nz, (hi - lo <= ztol) & (nz >= cos_flat))
+    for lo, hi, nz, level in blocks:
+        add(lo, hi, nz, (hi - lo <= ztol) & (level >= cos_flat))
     if model.points is not None:
         lo, hi, nz = cloud_quads(model.points)
         add(lo, hi, nz, *_cloud_flats(model.points[:, 2], lo, hi, nz, ztol))
@@ -343,7 +356,7 @@ def slope_profile(model, spacing, step, bbox=None, bound=True):
 
 def _cloud_flats(z, lo, hi, nz, ztol):
     """(mask, heights) of the cloud points on flat faces: nearly level normals, many at one height."""
-    level = nz >= np.cos(np.radians(3 * FLAT_DEGREES))
+    level = nz >= np.cos(np.radians(CLOUD_FLAT_DEGREES))
     tol = max(float(np.median(hi - lo)) if len(lo) else 0.0, ztol) / 10 + ztol
     zc = np.sort(z[level])
     cuts = np.flatnonzero(np.diff(zc) > tol) + 1

@@ -25,10 +25,10 @@ from pointslice.model.rhino import (
     read_3dm,
     rebuild_loop,
     sample_trims,
-    signed_area,
     surface_topology,
 )
 from pointslice.model.trims import trim_region
+from pointslice.planar import shoelace_area
 
 r = pytest.importorskip("rhino3dm", reason="needs the rhino extra: pip install 'pointslice[rhino]'")
 
@@ -137,7 +137,7 @@ def assert_loops_valid(loops):
         uv = res.uv
         assert len(uv) >= 3
         assert shapely.LinearRing(uv).is_simple, face
-        assert (signed_area(uv) > 0) == outer, face  # outer counter-clockwise, holes clockwise
+        assert (shoelace_area(uv) > 0) == outer, face  # outer counter-clockwise, holes clockwise
 
 
 def assert_sections(res, area_at, max_rel=0.01):
@@ -194,7 +194,7 @@ def test_sphere_poles_and_seam_in_several_places(tmp_path):
         loops = rebuilt_loops(path)
         assert_loops_valid(loops)
         (_, _, res), = loops  # one face: singular trim, seam, singular trim, seam
-        assert abs(signed_area(res.uv)) == pytest.approx(2 * np.pi * np.pi * rad**2, rel=1e-3)  # the whole domain
+        assert abs(shoelace_area(res.uv)) == pytest.approx(2 * np.pi * np.pi * rad**2, rel=1e-3)  # the whole domain
         out = slice_model(str(path), layer_height=0.7, epsilon=EPS, jobs=1)
         assert_sections(out, lambda h: np.pi * max(rad**2 - h**2, 0.0))
     # a reversed face (normals inward) keeps its loops in the surface's own sense
@@ -387,7 +387,7 @@ def test_a_wrong_way_loop_is_reported_and_reversed(tmp_path):
     model, notes = solid_model(tmp_path, "flipped", [(side, brep)], caps)
     assert len(notes) == 1 and LoopProblem.ORIENTATION.value in notes[0]
     (loop,) = model.surfaces[-1].trims
-    assert signed_area(loop) > 0  # taken the right way round
+    assert shoelace_area(loop) > 0  # taken the right way round
     out = slice_model(model, layer_height=0.9, epsilon=EPS, jobs=1)
     assert_sections(out, area)
 
@@ -446,7 +446,7 @@ def test_hole_in_a_curved_face():
     brep.face.Loops = [outer, inner]
     loops, notes = face_loops(brep, brep.face, surf, TOL)
     assert not notes, notes
-    assert len(loops) == 2 and signed_area(loops[0]) > 0 > signed_area(loops[1])
+    assert len(loops) == 2 and shoelace_area(loops[0]) > 0 > shoelace_area(loops[1])
     pa, pb = surf.evaluate([ua, ub], [va, va])
     angle = np.mod(np.arctan2(pb[1], pb[0]) - np.arctan2(pa[1], pa[0]), 2 * np.pi)
     want = 2 * np.pi * rad * 3.0 - rad * angle * (vb - va)

@@ -20,6 +20,8 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
+from ..planar import shoelace_area
+
 #: Loops whose normal votes agree on less than this share of their length take their sign
 #: from their nesting depth instead.
 CONSISTENT_VOTE = 0.5
@@ -515,9 +517,6 @@ def _chain_group(pieces, join, group, accept=None):
     return out
 
 
-def _signed_area(p):
-    x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def _inside(loop, pts):
@@ -564,7 +563,7 @@ def loop_signs(chains):
         -1 where the outermost loops' normals point inwards (then every vote is read reversed).
     """
     loops = [c.points for c in chains]
-    areas = np.array([_signed_area(p) for p in loops])
+    areas = np.array([shoelace_area(p) for p in loops])
     votes = np.array([c.vote / c.weight if c.weight > 0 else 0.0 for c in chains])
     signs = np.sign(votes) * np.sign(areas)
     depth = _depths(loops)
@@ -655,7 +654,7 @@ def _tube_ends(region, opened, flip):
         if not ok or c.weight == 0 or len(c.points) < 3:
             continue
         loop = np.vstack([c.points, c.points[:1]])
-        if flip * np.sign(c.vote) * np.sign(_signed_area(loop)) > 0:
+        if flip * np.sign(c.vote) * np.sign(shoelace_area(loop)) > 0:
             add.append(polygons_of(shapely.Polygon(loop)))
     return polygons_of(shapely.union_all([region, *add])) if add else region
 

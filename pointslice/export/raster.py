@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..planar import shoelace_area
 from .atomic import atomic_write
 from .common import check_positive, rings
-from .regions import signed_area
 
 
 def rasterise(result, layer, pixel, origin, shape, antialias=True):
@@ -42,7 +42,7 @@ def rasterise(result, layer, pixel, origin, shape, antialias=True):
     img = Image.new("L", (shape[1], shape[0]), 0)
     draw = ImageDraw.Draw(img)
     # a ring inside another is smaller: drawing by decreasing area nests outers, holes, islands
-    for ring in sorted(closed, key=lambda r: -abs(signed_area(r.points))):
+    for ring in sorted(closed, key=lambda r: -abs(shoelace_area(r.points))):
         px = (ring.points[:, 0] - origin[0]) / pixel
         py = shape[0] - (ring.points[:, 1] - origin[1]) / pixel  # image rows grow downwards
         draw.polygon(list(zip(px.tolist(), py.tolist())), fill=255 if ring.role == "outer" else 0)

@@ -23,7 +23,7 @@ from ..slicing.nesting import (  # noqa: F401  (re-exported for the exporters)
     polygonal,
     polyline,
     roles,
-    signed_area,
+    shoelace_area,
     valid_regions,
 )
 from ..tol import polyline_tolerance, tol
@@ -117,7 +117,7 @@ def validate_layer(layer, eps):
             lines.append(ring)
             simple = ring.is_simple
             # a figure eight's lobes cancel in the signed area: count each lobe's own
-            area = abs(signed_area(p)) if simple else _lobes_area(p)
+            area = abs(shoelace_area(p)) if simple else _lobes_area(p)
             if area < 0.5 * ZERO_WIDTH * eps * ring.length:
                 problems.append(Problem(Defect.ZERO_AREA, (i,), _where(ring),
                                         f"area {area:.3g} mm^2, perimeter {ring.length:.3g} mm"))

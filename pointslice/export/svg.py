@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..planar import shoelace_area
 from .atomic import atomic_write
 from .bezier import bezier_segments, svg_path
 from .common import rings
-from .regions import signed_area
 from .text import safe_xml
 
 SVG_TYPE = {"outer": "contour", "hole": "hole", "open": "open"}
@@ -25,7 +25,7 @@ def _svg_layer(result, layer, x0, y1, k):
         return np.column_stack([p[:, 0] - x0, y1 - p[:, 1]])  # y grows downwards in SVG
 
     out = [f'<g id="layer{k}" slic3r:z="{layer.z:.6f}">']
-    ordered = sorted(rings(result, layer), key=lambda r: -abs(signed_area(r.points)) if r.role != "open" else 0.0)
+    ordered = sorted(rings(result, layer), key=lambda r: -abs(shoelace_area(r.points)) if r.role != "open" else 0.0)
     for ring in ordered:
         c = layer.contours[ring.index]
         if c.degree > 3:  # SVG has no quartic: the polyline within eps / 20

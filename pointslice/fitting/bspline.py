@@ -30,6 +30,7 @@ from numba import njit
 from scipy.sparse.linalg import spsolve
 
 from ..basis import basis_rows
+from ..planar import line_crossing, line_through, shoelace_area
 from ..tol import tol
 from .codes import FitMode, Mark
 
@@ -225,20 +226,13 @@ def _sides(q, c, closed, skip, window):
 def _crossing(before, after, spacing):
     """Where the lines through two runs of samples cross: (point, |sin| of their angle,
     both runs straight), or None when the lines are nearly parallel (no crease to find)."""
-    lines, straight = [], True
-    for seg in (before, after):
-        centre = seg.mean(axis=0)
-        _, sv, vt = np.linalg.svd(seg - centre)
-        lines.append((centre, vt[0]))
-        # the side's samples off its line: small on the flat faces of a crease
-        straight &= sv[-1] / np.sqrt(len(seg)) < 0.05 * spacing
-    (p1, d1), (p2, d2) = lines
-    mat = np.column_stack([d1, -d2])
-    sin = abs(np.linalg.det(mat))
-    if sin < 0.1:
+    (p1, d1, r1), (p2, d2, r2) = line_through(before), line_through(after)
+    # the side's samples off its line: small on the flat faces of a crease
+    straight = r1 < 0.05 * spacing and r2 < 0.05 * spacing
+    hit = line_crossing(p1, d1, p2, d2, 0.1)
+    if hit is None:
         return None
-    s1, _ = np.linalg.solve(mat, p2 - p1)
-    return p1 + s1 * d1, sin, bool(straight)
+    return hit[0], hit[1], bool(straight)
 
 
 def _sharpen(q, corners, closed, window=CORNER_WINDOW):
@@ -247,7 +241,7 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
     cell, the intersection of the two faces' traces does better."""
     q = q.copy()
     # closed chains come counter-clockwise (or clockwise): a reflex corner turns the other way
-    orient = np.sign(_shoelace(q)) if closed else 0.0
+    orient = np.sign(shoelace_area(q)) if closed else 0.0
     for c in corners:
         before, after = _sides(q, c, closed, 0, window)
         if len(before) < 2 or len(after) < 2:
@@ -678,7 +672,7 @@ def cut_loops(q, closed, max_area, rounds=64):
             outer = np.arange(j + 1, i + n + 1) % n
             for side in (inner, outer) if closed else (inner,):
                 loop = np.vstack([x[:1], q[side]])
-                if len(side) < n - 2 and abs(_shoelace(loop)) < max_area:
+                if len(side) < n - 2 and abs(shoelace_area(loop)) < max_area:
                     if cut is None or len(side) < len(cut[0]):
                         cut = (side, x[0])
         if cut is None:
@@ -694,8 +688,6 @@ def cut_loops(q, closed, max_area, rounds=64):
     return q, keep
 
 
-def _shoelace(p):
-    return 0.5 * float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(np.roll(p[:, 0], -1), p[:, 1]))
 
 
 def fit_chain_unchecked(points, closed, tolerance, degree=3, hard_tolerance=None, corner_angle=None, marks=None,

@@ -36,6 +36,7 @@ import numpy as np
 import shapely
 
 from ..errors import ModelError, require
+from ..planar import shoelace_area
 from .model import Model
 from .surface import Surface, project_points
 
@@ -499,10 +500,6 @@ def _shape_failed(res: RebuiltLoop):
     return any(p in shape for p, _ in res.problems)
 
 
-def signed_area(uv):
-    """Shoelace area of a closed polygon: positive counter-clockwise."""
-    x, y = uv[:, 0], uv[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def check_loop(uv, outer: bool, topo: Topology | None = None):
@@ -512,7 +509,7 @@ def check_loop(uv, outer: bool, topo: Topology | None = None):
     out = []
     if not shapely.LinearRing(uv).is_simple:
         out.append((LoopProblem.CROSSING, ""))
-    area = signed_area(uv)
+    area = shoelace_area(uv)
     scale = 1.0 if topo is None else float(np.prod(topo.period))
     if abs(area) <= 1e-12 * scale:
         out.append((LoopProblem.DEGENERATE, "zero area"))
@@ -525,7 +522,7 @@ def covers_domain(uv, topo: Topology):
     """Whether a polygon is the whole domain (its area, and every side reached)."""
     if len(uv) < 3:
         return False
-    area = abs(signed_area(uv))
+    area = abs(shoelace_area(uv))
     full = float(np.prod(topo.period))
     tol = 1e-6 * topo.period
     reach = (uv.min(axis=0) <= topo.domain[:, 0] + tol) & (uv.max(axis=0) >= topo.domain[:, 1] - tol)

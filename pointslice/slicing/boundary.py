@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csgraph
 
+from ..planar import shoelace_area
 from ..tol import tol
 
 # clockwise in (row, col) with rows growing downwards: W, NW, N, NE, E, SE, S, SW
@@ -166,10 +167,6 @@ def dedupe_closed(chain):
     return chain[keep]
 
 
-def enclosed_area(chain):
-    """Shoelace area of a closed chain, in cells (positive when counter-clockwise in x, y)."""
-    x, y = chain[:, 0].astype(float), chain[:, 1].astype(float)
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def longest_path(graph, nodes):
@@ -208,7 +205,7 @@ def order_curve(cells):
     border, distinct = _trace(cells)
     border = dedupe_closed(border)
     extent = (cells.max(axis=0) - cells.min(axis=0)).max()
-    area = abs(enclosed_area(border))
+    area = abs(shoelace_area(border))
     if extent <= SMALL_EXTENT or area > OPEN_AREA_PER_CELL * distinct:
         return remove_corners(border), True
     lo = cells.min(axis=0)
@@ -252,7 +249,7 @@ def unfold_flat(xy, chain, marks, closed):
         idx = np.sort(first)
         return xy[idx], chain[idx], None if marks is None else marks[idx], False
     perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
-    if abs(enclosed_area(xy)) >= 0.5 * FLAT_WIDTH * perimeter:
+    if abs(shoelace_area(xy)) >= 0.5 * FLAT_WIDTH * perimeter:
         return xy, chain, marks, closed
     # the chain walks out and back (a cell visited twice is refined to the same point): from
     # a tip, where the samples either side coincide, its samples in order of first visit

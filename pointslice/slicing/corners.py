@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..fitting.codes import Mark
+from ..planar import line_crossing, line_through
 from ..tol import tol
 from .cells import LayerCells
 from .refine import ABOVE, COUNT, MIN_POINTS, MIN_SLOPE
@@ -95,11 +96,6 @@ def _trace_points(rows, third, cell_points):
     return np.vstack(out)
 
 
-def line_through(pts):
-    """The least-squares line through points: (centre, unit direction, rms distance off it)."""
-    centre = pts.mean(axis=0)
-    _, sv, vt = np.linalg.svd(pts - centre)
-    return centre, vt[0], sv[-1] / np.sqrt(len(pts))
 
 
 def _third_points(c, before, after, cell_xy, lookup, pairs, cell_points):
@@ -137,11 +133,10 @@ def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
     (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
     if max(r1, r2) > 0.1:
         return None
-    mat = np.column_stack([d1, -d2])
-    if abs(np.linalg.det(mat)) < 0.2:
+    hit = line_crossing(p1, d1, p2, d2, 0.2)
+    if hit is None:
         return None
-    s, _ = np.linalg.solve(mat, p2 - p1)
-    x = p1 + s * d1
+    x = hit[0]
     u1 = d1 if np.dot(xy[before].mean(axis=0) - x, d1) > 0 else -d1
     u2 = d2 if np.dot(xy[after].mean(axis=0) - x, d2) > 0 else -d2
     half = 0.5 * np.arccos(np.clip(np.dot(u1, u2), -1, 1))

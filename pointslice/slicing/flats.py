@@ -302,10 +302,10 @@ def sliver_loop(chain, closed, members, cells, cell_points):
         not a sliver.
     """
     if closed:
-        from .boundary import enclosed_area
+        from ..planar import shoelace_area
 
         # cheap first: a band w cells wide encloses about (w - 1) / 2 cells per border cell
-        if abs(enclosed_area(chain)) > MAX_AREA_PER_BORDER_CELL * len(chain):
+        if abs(shoelace_area(chain)) > MAX_AREA_PER_BORDER_CELL * len(chain):
             return None
         centres = _band_path(members)
         if centres is None:

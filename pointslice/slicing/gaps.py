@@ -262,12 +262,13 @@ def _flat(xy):
     """Whether a closed run of samples encloses no area: its mean width (2 area / perimeter)
     is under :data:`.boundary.FLAT_WIDTH` of its sample spacing (a flat ring that
     :func:`.boundary.unfold_flat` opened must not be closed again by the join)."""
-    from .boundary import FLAT_WIDTH, enclosed_area
+    from ..planar import shoelace_area
+    from .boundary import FLAT_WIDTH
 
     seg = np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1)
     if len(xy) < 3:
         return True
-    return abs(enclosed_area(xy)) < 0.5 * FLAT_WIDTH * float(np.median(seg)) * float(seg.sum())
+    return abs(shoelace_area(xy)) < 0.5 * FLAT_WIDTH * float(np.median(seg)) * float(seg.sum())
 
 
 def join(pieces, width):

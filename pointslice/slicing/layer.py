@@ -11,8 +11,9 @@ import shapely
 
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
+from ..planar import shoelace_area
 from ..tol import polyline_tolerance, tol
-from .boundary import enclosed_area, order_curve, unfold_flat
+from .boundary import order_curve, unfold_flat
 from .cells import LayerCells, classify, separate
 from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
@@ -312,7 +313,7 @@ def _by_cell(point_cell, m):
 
 def _fit_piece(piece: Piece, eps, **fit):
     """(Contour, Piece): a closed piece turned counter-clockwise, and its fitted B-spline."""
-    if piece.closed and enclosed_area(piece.xy) < 0:
+    if piece.closed and shoelace_area(piece.xy) < 0:
         piece = Piece(piece.xy[::-1], True, None if piece.marks is None else piece.marks[::-1], piece.cells[::-1])
     return fit_chain(piece.xy, piece.closed, hard_tolerance=eps, marks=piece.marks, **fit), piece
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from ..planar import shoelace_area
+
 
 @dataclass(frozen=True, eq=False)
 class Ring:
@@ -52,9 +54,6 @@ def polyline(contour, tolerance):
     return pts
 
 
-def signed_area(p):
-    x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def layer_rings(layer, tolerance):
@@ -64,7 +63,7 @@ def layer_rings(layer, tolerance):
     polys = [shapely.Polygon(p) for _, p in closed]
     # depth of each ring: how many other rings contain it (tested at one of its points; a
     # point-in-ring test, which no degenerate or self-crossing ring can make raise)
-    areas = np.array([abs(signed_area(p)) for _, p in closed])
+    areas = np.array([abs(shoelace_area(p)) for _, p in closed])
     first = np.array([p[0] for _, p in closed]).reshape(-1, 2)
     depth = np.zeros(len(closed), int)
     inside = {}
@@ -77,7 +76,7 @@ def layer_rings(layer, tolerance):
     rings = []
     for k, (i, p) in enumerate(closed):
         hole = depth[k] % 2 == 1
-        area = signed_area(p)
+        area = shoelace_area(p)
         if (hole and area > 0) or (not hole and area < 0):
             p = p[::-1]
         parent = -1

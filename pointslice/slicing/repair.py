@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..planar import line_crossing, line_through, shoelace_area
 from ..tol import tol
-from .boundary import enclosed_area
 from .cells import BLACK, LayerCells
-from .corners import line_through, splice
+from .corners import splice
 
 MAX_DROPPED_RUN = tol.layer.max_dropped_run
 FOLD_RADIUS = tol.layer.fold_radius
@@ -62,7 +62,7 @@ def spikes(xy, closed, min_sep=6):
         idx = np.arange(a, a + m + 1) % n
         if drop[idx].all():
             continue
-        if abs(enclosed_area(xy[idx])) <= SPIKE_WIDTH * m:
+        if abs(shoelace_area(xy[idx])) <= SPIKE_WIDTH * m:
             drop[idx] = True  # the base pair too: both lie on the sheet, off the solid
     return drop
 
@@ -101,11 +101,10 @@ def bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
         if drop[idx_before].any() or drop[idx_after].any():
             continue
         (p1, d1, r1), (p2, d2, r2) = line_through(xy[idx_before]), line_through(xy[idx_after])
-        mat = np.column_stack([d1, -d2])
-        if abs(np.linalg.det(mat)) < 0.2 or max(r1, r2) > 0.1:
+        hit = line_crossing(p1, d1, p2, d2, 0.2)
+        if hit is None or max(r1, r2) > 0.1:
             continue
-        t, _ = np.linalg.solve(mat, p2 - p1)
-        x = p1 + t * d1
+        x = hit[0]
         run = chain[np.arange(a, b) % n] + 0.5
         if np.all(x >= run.min(axis=0) - 1.0) and np.all(x <= run.max(axis=0) + 1.0) and _is_black(cells, x):
             extra[a] = x

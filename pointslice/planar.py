@@ -1,0 +1,31 @@
+"""Plane geometry the stages share: the shoelace area, and lines fitted through samples and
+where two of them cross (the corner between two sides)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def shoelace_area(p):
+    """Signed area of the closed polygon through the rows of ``p`` (k, 2): positive when
+    counter-clockwise in x, y; in the points' units squared."""
+    x, y = p[:, 0].astype(float), p[:, 1].astype(float)
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def line_through(pts):
+    """The least-squares line through points: (centre, unit direction, rms distance off it)."""
+    centre = pts.mean(axis=0)
+    _, sv, vt = np.linalg.svd(pts - centre)
+    return centre, vt[0], sv[-1] / np.sqrt(len(pts))
+
+
+def line_crossing(p1, d1, p2, d2, min_sin):
+    """Where the lines p1 + s d1 and p2 + t d2 (unit directions) cross: (point, |sin| of their
+    angle), or None when |sin| < ``min_sin`` (nearly parallel: no corner to find)."""
+    mat = np.column_stack([d1, -d2])
+    sin = abs(np.linalg.det(mat))
+    if sin < min_sin:
+        return None
+    s, _ = np.linalg.solve(mat, p2 - p1)
+    return p1 + s * d1, sin

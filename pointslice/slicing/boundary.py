@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csgraph
 
+from ..planar import shoelace_area
 from ..tol import tol
 
 # clockwise in (row, col) with rows growing downwards: W, NW, N, NE, E, SE, S, SW
@@ -166,10 +167,6 @@ def dedupe_closed(chain):
     return chain[keep]
 
 
-def enclosed_area(chain):
-    """Shoelace area of a closed chain, in cells (positive when counter-clockwise in x, y)."""
-    x, y = chain[:, 0].astype(float), chain[:, 1].astype(float)
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def longest_path(graph, nodes):
@@ -208,7 +205,7 @@ def order_curve(cells):
     border, distinct = _trace(cells)
     border = dedupe_closed(border)
     extent = (cells.max(axis=0) - cells.min(axis=0)).max()
-    area = abs(enclosed_area(border))
+    area = abs(shoelace_area(border))
     if extent <= SMALL_EXTENT or area > OPEN_AREA_PER_CELL * distinct:
         return remove_corners(border), True
     lo = cells.min(axis=0)
@@ -248,7 +245,7 @@ def unfold_flat(xy, chain, marks, closed):
     if not closed:
         return xy, chain, marks, closed
     perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
-    area = abs(enclosed_area(xy))
+    area = abs(shoelace_area(xy))
     if area >= 0.5 * FLAT_WIDTH * perimeter and area > 1e-6:
         # a ring (the common case), without the row-wise unique below: a chain of one or two
         # distinct points (1e-9 apart at most) encloses far less than this

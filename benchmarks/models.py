@@ -1,6 +1,6 @@
 """Every surface model in ../shared/models against its exact section: one markdown table.
 
-    python benchmarks/models.py [--models a,b,...] [--layers 40] [--jobs 1] [--json FILE]
+    python benchmarks/models.py [--models a,b,...] [--layers 40] [--z Z1,Z2] [--jobs 1] [--json FILE]
 
 Each model is sliced at lambda 0.1 mm, eps 0.05 mm on ``--layers`` evenly spread planes
 (only those planes: :func:`pointslice.evaluation.planes.slice_planes`) and each layer is
@@ -53,7 +53,7 @@ def _kind(shape):
     return "shell" if some(TopAbs_SHELL) else "faces"
 
 
-def run_model(name, layers):
+def run_model(name, layers, heights=None):
     """Slice and check one model; a dict of its row and its per-layer figures."""
     from pointslice.evaluation.accuracy import exact_statistics, placed_file_shape, surfaces_to_shape
     from pointslice.evaluation.planes import slice_planes
@@ -63,7 +63,7 @@ def run_model(name, layers):
     path = MODELS_DIR / src
     model = str(path) if path.exists() else src
     t0 = time.perf_counter()
-    res = slice_planes(model, SliceParams(LAYER_HEIGHT, EPSILON, jobs=1), count=layers, scale=scale)
+    res = slice_planes(model, SliceParams(LAYER_HEIGHT, EPSILON, jobs=1), count=layers, scale=scale, heights=heights)
     t1 = time.perf_counter()
     shape = placed_file_shape(res) if path.exists() else surfaces_to_shape(res.model)
     stats = exact_statistics(res, shape)
@@ -115,6 +115,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--models", default=",".join(MODELS), help=f"comma-separated, of {', '.join(MODELS)}")
     ap.add_argument("--layers", type=int, default=40, help="evenly spread layers per model (default 40)")
+    ap.add_argument("--z", help="comma-separated heights (mm): only the planes nearest these (overrides --layers)")
     ap.add_argument("--jobs", type=int, default=1, help="models at once (default 1)")
     ap.add_argument("--json", help="also write every layer's figures here")
     args = ap.parse_args(argv)
@@ -122,14 +123,15 @@ def main(argv=None):
     bad = [n for n in names if n not in MODELS]
     if bad:
         ap.error(f"unknown model(s) {bad}; known: {', '.join(MODELS)}")
+    heights = [float(v) for v in args.z.split(",")] if args.z else None
     rows = []
     if args.jobs <= 1:
         for n in names:
-            rows.append(run_model(n, args.layers))
+            rows.append(run_model(n, args.layers, heights))
             print(f"{n}: {rows[-1]['slice_s'] + rows[-1]['check_s']:.0f} s", file=sys.stderr)
     else:
         with ProcessPoolExecutor(args.jobs) as pool:
-            rows = list(pool.map(run_model, names, [args.layers] * len(names)))
+            rows = list(pool.map(run_model, names, [args.layers] * len(names), [heights] * len(names)))
     print(f"lambda {LAYER_HEIGHT} mm, eps {EPSILON} mm, {args.layers} evenly spread layers per model\n")
     print(table(rows))
     print("\nWorst layers (eps):\n")

@@ -23,8 +23,9 @@ def spread(n_layers, count):
     return np.unique(np.linspace(0, n_layers - 1, count).round().astype(np.int64))
 
 
-def slice_planes(model, params: SliceParams, count=40, scale=1.0, units=None, indices=None):
-    """Slice ``count`` evenly spread planes of a model (or the planes ``indices``).
+def slice_planes(model, params: SliceParams, count=40, scale=1.0, units=None, indices=None, heights=None):
+    """Slice ``count`` evenly spread planes of a model (or the planes ``indices``, or the
+    planes nearest the ``heights`` in mm).
 
     Returns
     -------
@@ -35,6 +36,8 @@ def slice_planes(model, params: SliceParams, count=40, scale=1.0, units=None, in
     model, params, plan, bbox, z, warnings = api.prepare(model, params, scale, False, units)
     if count < 0:
         raise ParameterError(f"--layers must be 0 (all) or positive, got {count}")
+    if heights is not None:
+        indices = np.unique(np.abs(np.asarray(z)[None, :] - np.asarray(heights, float)[:, None]).argmin(axis=1))
     picks = spread(len(z), count) if indices is None else np.asarray(indices, np.int64)
     if len(picks) and (picks.min() < 0 or picks.max() >= len(z)):
         raise ParameterError(f"layers {picks.tolist()}: the model has layers 0 to {len(z) - 1}")

@@ -89,6 +89,38 @@ def _is_black(cells: LayerCells, x, margin=0.1):
     return bool(np.any((found >= 0) & (cells.colour[np.maximum(found, 0)] == BLACK)))
 
 
+#: samples either side of a dropped run fitted as parabolas, where that many are refined
+CURVED_SIDE = 6
+#: cells: a crossing this close to a BLACK cell is a crease's (an acute tip's last cell holds
+#: too few points above the plane to be BLACK: screw.step's top layer)
+TIP_MARGIN = 0.6
+
+
+def _curves_cross(before, after, x, iterations=8):
+    """Where the parabolas through the samples ``before`` and ``after`` a run cross, found by
+    Newton steps from the crossing ``x`` of their lines; ``x`` where the steps fail."""
+    fits = []
+    for pts in (before, after):
+        c, d, _ = line_through(pts)
+        nrm = np.array([-d[1], d[0]])
+        fits.append((c, d, nrm, np.polyfit((pts - c) @ d, (pts - c) @ nrm, 2)))
+    s = np.array([(x - c) @ d for c, d, _, _ in fits])
+    for _ in range(iterations):
+        at, jac = [], []
+        for (c, d, nrm, coef), si in zip(fits, s):
+            at.append(c + si * d + np.polyval(coef, si) * nrm)
+            jac.append(d + np.polyval(np.polyder(coef), si) * nrm)
+        mat = np.column_stack([jac[0], -jac[1]])
+        if abs(np.linalg.det(mat)) < 0.2:
+            return x
+        step = np.linalg.solve(mat, at[1] - at[0])
+        s = s + step
+        if np.abs(step).max() < 1e-9:
+            break
+    point = fits[0][0] + s[0] * fits[0][1] + np.polyval(fits[0][3], s[0]) * fits[0][2]
+    return point if np.linalg.norm(point - x) < 1.0 else x
+
+
 def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
     """Remove the short runs ``drop`` of unrefined samples; where the refined samples on either
     side lie on two lines that cross within the run's cells (a crease, or two surfaces passing
@@ -101,12 +133,15 @@ def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
     xy is in grid units (cells), so the tests below are in cells.
     """
     n = len(xy)
+    if closed and drop[0] and drop[-1] and not drop.all():
+        # a run wrapping around the chain's start (screw.step's top layer, a cap's tip):
+        # start the loop on a kept sample instead, so that every run gets its crossing
+        shift = int(np.argmin(drop))
+        xy, chain, drop = np.roll(xy, -shift, 0), np.roll(chain, -shift, 0), np.roll(drop, -shift)
     keep = ~drop
     extra = {}  # index of the first sample of a run -> the crease point replacing the run
     edges = np.diff(np.r_[0, drop.astype(np.int8), 0])
     starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
-    if closed and drop[0] and drop[-1] and len(starts) > 1:  # a run wrapping around the end
-        starts, ends = starts[1:], ends[1:]  # the wrapped run is left to plain dropping
     for a, b in zip(starts, ends):
         idx_before = np.arange(a - side, a)
         idx_after = np.arange(b, b + side)
@@ -121,8 +156,17 @@ def _bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
             continue
         t, _ = np.linalg.solve(mat, p2 - p1)
         x = p1 + t * d1
+        # a curved side (a cap's arc meeting a slot's wall at an acute tip) bends away from its
+        # line: the two sides' parabolas cross where the tip is
+        # (not the sample next to the run: its box holds the other side's points too)
+        far_before, far_after = np.arange(a - 1 - CURVED_SIDE, a - 1), np.arange(b + 1, b + 1 + CURVED_SIDE)
+        if closed or (far_before.min() >= 0 and far_after.max() < n):
+            far_before, far_after = far_before % n, far_after % n
+            if not drop[far_before].any() and not drop[far_after].any():
+                x = _curves_cross(xy[far_before], xy[far_after], x)
         run = chain[np.arange(a, b) % n] + 0.5
-        if np.all(x >= run.min(axis=0) - 1.0) and np.all(x <= run.max(axis=0) + 1.0) and _is_black(cells, x):
+        if np.all(x >= run.min(axis=0) - 1.0 - TIP_MARGIN) and np.all(x <= run.max(axis=0) + 1.0 + TIP_MARGIN) \
+                and _is_black(cells, x, TIP_MARGIN):
             extra[a] = x
     if not extra:
         return xy[keep], chain[keep]

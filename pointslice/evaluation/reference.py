@@ -25,6 +25,8 @@ CONSISTENT_VOTE = 0.5
 #: Snap grid for noding the loops (mm): edges of neighbouring faces meet only to within OCC's
 #: tolerance.
 SNAP = 1e-5
+#: The widest gap (mm) between a solid's section ends that its edges' tolerance may close.
+TOLERANCE_REACH = 0.5
 
 
 @dataclass(frozen=True)
@@ -340,6 +342,42 @@ class ExactSections:
             BRepBndLib.Add_s(f, box, False)
             zr[i] = box.CornerMin().Z(), box.CornerMax().Z()
         self.z_range = zr
+        self._tolerant = None
+
+    def tolerance_at(self, point, z, join):
+        """The largest tolerance of the shape's edges and vertices within their tolerance (plus
+        ``join``) of the point ``(x, y)`` in the plane ``z``, mm (0 where none is).
+
+        OpenCascade's faces meet only to within their edges' tolerance: a swept solid's faces
+        (spring.igs, edge tolerances up to 0.08 mm) cut by a plane give section edges whose
+        ends lie that far apart where they cross a shared edge.
+        """
+        from OCP.BRep import BRep_Tool
+        from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+        from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+        from OCP.gp import gp_Pnt
+        from OCP.TopAbs import TopAbs_EDGE
+        from OCP.TopExp import TopExp_Explorer
+        from OCP.TopoDS import TopoDS
+
+        if self._tolerant is None:
+            self._tolerant = []
+            ex = TopExp_Explorer(self.shape, TopAbs_EDGE)
+            while ex.More():
+                edge = TopoDS.Edge(ex.Current())
+                ex.Next()
+                tol = BRep_Tool.Tolerance_s(edge)
+                if tol > SNAP:
+                    self._tolerant.append((edge, tol))
+        v = BRepBuilderAPI_MakeVertex(gp_Pnt(float(point[0]), float(point[1]), float(z))).Vertex()
+        best = 0.0
+        for edge, tol in self._tolerant:
+            if tol <= best:
+                continue
+            d = BRepExtrema_DistShapeShape(v, edge)
+            if d.IsDone() and d.Value() <= tol + join:
+                best = tol
+        return best
 
     def pieces(self, z, whole=False):
         """The section edges of every face the plane reaches, as :class:`Piece`s.
@@ -439,7 +477,8 @@ class ExactSections:
         pieces = self.pieces(zc)
         if any(not c.closed for c in chain_pieces(pieces, join)):
             pieces = self.pieces(zc, whole=True)
-        return build_reference(z, pieces, join, lambda a, b: self.on_faces(a, b, zc, 2 * join))
+        return build_reference(z, pieces, join, lambda a, b: self.on_faces(a, b, zc, 2 * join),
+                               tolerance=lambda p: self.tolerance_at(p, zc, join))
 
     def on_faces(self, a, b, z, tol):
         """Whether the chord from ``a`` to ``b`` in the plane ``z`` stays within ``tol`` of
@@ -597,17 +636,43 @@ def bridge_chains(chains, reach, accept):
     return closed + out
 
 
-def build_reference(z, pieces, join, accept=None, reach=np.inf):
+def within_tolerance(chains, join, tolerance, reach):
+    """Join the ends of a solid's open chains that lie within ``join`` plus the shape's own
+    tolerance at each end (``tolerance(point)``, mm) of each other, nearest first, at most
+    ``reach`` apart: the faces meet there as far as OpenCascade's edges say they do."""
+    opened = [c for c in chains if not c.closed and c.group >= 0]
+    if not opened:
+        return chains
+    rest = [c for c in chains if c.closed or c.group < 0]
+    known = {}
+
+    def tol(p):
+        key = (float(p[0]), float(p[1]))
+        if key not in known:
+            known[key] = tolerance(p)
+        return known[key]
+
+    out = []
+    for g in sorted({c.group for c in opened}):
+        mine = [Piece(c.points, c.vote, c.weight, g) for c in opened if c.group == g]
+        out += _chain_group(mine, reach, g, lambda a, b: np.linalg.norm(a - b) <= join + tol(a) + tol(b))
+    return rest + out
+
+
+def build_reference(z, pieces, join, accept=None, reach=np.inf, tolerance=None):
     """:class:`Reference` from the section pieces of one plane.
 
     ``accept(a, b)``: whether the ends ``a`` and ``b`` of open chains may be joined by a
     straight chord (an unsewn model whose faces meet within eps: hammer.iges at z 192.15,
     under a face 0.8 degrees off the plane, where the faces' sections end 12.9 mm apart);
-    ``reach`` bounds the chord's length.
+    ``reach`` bounds the chord's length. ``tolerance(point)``: the shape's own tolerance
+    there (mm), within which a solid's open chains are joined (:func:`within_tolerance`).
     """
     import shapely
 
     chains = chain_pieces(pieces, join)
+    if tolerance is not None and any(not c.closed and c.group >= 0 for c in chains):
+        chains = within_tolerance(chains, join, tolerance, TOLERANCE_REACH)
     if accept is not None and any(not c.closed for c in chains):
         chains = bridge_chains(chains, min(reach, 1e6), accept)
     closed = [c for c in chains if c.closed and len(c.points) >= 4]

@@ -1,0 +1,77 @@
+"""Issue 13's worst layers of the shared models, against OpenCascade's exact union section.
+
+Each test slices only the planes it names (``slice_planes(heights=...)``) at lambda 0.1 mm,
+eps 0.05 mm, the settings of ``benchmarks/models.py``, and checks the bounds issue 13 asks for:
+region distance <= eps / 2 and curve distance <= eps, every contour closed on a closed solid.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
+if not MODELS.is_dir():
+    MODELS = Path("../shared/models").resolve()
+
+pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
+pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
+
+from pointslice.evaluation.accuracy import exact_statistics, placed_file_shape  # noqa: E402
+from pointslice.evaluation.planes import slice_planes  # noqa: E402
+from pointslice.evaluation.reference import ExactSections, Piece, build_reference  # noqa: E402
+from pointslice.params import SliceParams  # noqa: E402
+
+EPS = 0.05
+
+
+def need(name):
+    path = MODELS / name
+    if not path.exists():
+        pytest.skip(f"{path} not present")
+    return path
+
+
+def checked(name, scale, heights):
+    """(result, ExactStatistics) of the planes nearest ``heights``."""
+    res = slice_planes(str(need(name)), SliceParams(0.1, EPS, jobs=1), scale=scale, heights=heights)
+    return res, exact_statistics(res, placed_file_shape(res))
+
+
+def test_screw_cap_tips_and_slot_corner():
+    # z 42.25, the top layer: the cap's 34-degree tips where its dome meets the slot's walls
+    # (they were cut 0.16 mm short: the dropped run at a tip wrapped around the chain's start,
+    # and the sides' lines cross past the tip); z 40.45: the slot's corner, which an earlier
+    # fix of the tips moved 1.4 eps
+    res, stats = checked("screw.step", 1.0, [42.25, 40.45])
+    assert len(stats.layers) == 2 and not stats.incomplete
+    for row in stats.layers:
+        assert row.open_contours == 0
+        assert row.region <= EPS / 2, row
+        assert row.curve <= EPS, row
+
+
+def test_within_tolerance_joins_a_solid_chain_across_its_edges_tolerance():
+    # a square cut in two pieces whose ends lie 0.03 mm apart at one corner
+    a = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    b = np.array([[1.0, 1.0], [0.0, 1.0], [0.0, 0.03]])
+    pieces = [Piece(a, 2.0, 2.0, 0), Piece(b, 2.0, 2.0, 0)]
+    tight = build_reference(0.0, pieces, 0.025, tolerance=lambda p: 0.0)
+    assert tight.loops == 0 and tight.solid_open == 1
+    loose = build_reference(0.0, pieces, 0.025, tolerance=lambda p: 0.004 if np.linalg.norm(p) < 0.1 else 0.0)
+    assert loose.loops == 1 and loose.solid_open == 0
+    assert abs(loose.region.area - 1.0) < 1e-6  # closed along x = 0 by the chord
+
+
+def test_spring_reference_closes_within_its_edges_tolerance():
+    # spring.igs: OpenCascade's face sections end 0.025-0.028 mm apart where they cross the
+    # sweep's seam (its edges' tolerance reaches 0.08 mm); the reference closes them there and
+    # keeps the same section as a layer where they meet within eps / 2
+    res = slice_planes(str(need("spring.igs")), SliceParams(0.1, EPS, jobs=1), heights=[0.05])
+    sections = ExactSections(placed_file_shape(res))
+    plain = sections.reference(30.5, EPS / 2)
+    assert plain.solid_open == 0
+    for z in (24.15, 37.15, 50.15):
+        ref = sections.reference(z, EPS / 2)
+        assert ref.solid_open == 0 and ref.loops == plain.loops
+        assert abs(ref.region.area - plain.region.area) < 1e-3 * plain.region.area

@@ -75,3 +75,28 @@ def test_spring_reference_closes_within_its_edges_tolerance():
         ref = sections.reference(z, EPS / 2)
         assert ref.solid_open == 0 and ref.loops == plain.loops
         assert abs(ref.region.area - plain.region.area) < 1e-3 * plain.region.area
+
+
+def test_bridge_never_closes_a_face_on_itself():
+    # faces in no solid: open ends are bridged by a chord that stays on the model, but not
+    # two ends of one face's own section (the chord would run along its free edge)
+    from pointslice.evaluation.reference import Chain, bridge_chains
+
+    arc = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 0.0]])
+    same = Chain(arc, False, 1.0, 1.0, -1, 2.0, (3, 3))
+    assert not any(c.closed for c in bridge_chains([same], 10.0, lambda a, b: True))
+    two = [Chain(arc[:2], False, 1.0, 1.0, -1, 1.1, (3, 3)), Chain(arc[1:][::-1] + [0.0, 0.001], False, 1.0, 1.0, -1, 1.1, (4, 4))]
+    joined = bridge_chains(two, 10.0, lambda a, b: True)
+    assert len(joined) == 1 and joined[0].closed
+
+
+def test_lens_apex_is_an_open_curve_like_the_sheet():
+    # sunglasses_lens.igs z 19.95: the plane cuts the sheet near its apex in an arc whose ends
+    # lie on the sheet's trimmed edge; the reference had closed it along that edge (a region
+    # where the sheet encloses nothing); now it is the arc, and the candidate's open curve
+    # follows it
+    res, stats = checked("sunglasses_lens.igs", 1.0, [19.95])
+    (row,) = stats.layers
+    assert row.reference_loops == 0 and row.reference_open == 1
+    assert row.curve <= EPS, row
+    assert row.region == 0.0

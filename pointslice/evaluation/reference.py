@@ -14,7 +14,7 @@ fall inside it and are not part of its outline. The candidate's contours are nev
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -34,18 +34,22 @@ class Piece:
     """One section edge as a polyline.
 
     ``vote``: the length-weighted share of it with the material on its left (+) or right (-),
-    from the face's normal; ``group``: the solid it bounds (-1: a face in no solid).
+    from the face's normal; ``group``: the solid it bounds (-1: a face in no solid);
+    ``faces``: the faces (indices in :class:`ExactSections`) its start and its end lie on
+    (-1: not known).
     """
 
     points: np.ndarray  # (k, 2) float64
     vote: float
     weight: float
     group: int
+    faces: tuple = (-1, -1)
 
 
 @dataclass(frozen=True)
 class Chain:
-    """Pieces joined end to end. ``gap``: distance between its ends (0 for a loop)."""
+    """Pieces joined end to end. ``gap``: distance between its ends (0 for a loop);
+    ``faces``: the faces its first and last points lie on (-1: not known)."""
 
     points: np.ndarray  # (k, 2) float64
     closed: bool
@@ -53,6 +57,7 @@ class Chain:
     weight: float
     group: int
     gap: float
+    faces: tuple = (-1, -1)
 
 
 @dataclass(frozen=True)
@@ -404,7 +409,7 @@ class ExactSections:
             other = self._edge_pieces(shape_edges.get(self.index.FindIndex(face), []), face, group)
             if _length(other) > 1.001 * _length(own) + 1e-6:
                 own = other
-            out += own
+            out += [replace(p, faces=(int(i), int(i))) for p in own]
         return out
 
     def _edge_pieces(self, edges, face, group):
@@ -509,15 +514,20 @@ def chain_pieces(pieces, join):
     return chains
 
 
-def _chain_group(pieces, join, group, accept=None):
+def _chain_group(pieces, join, group, accept=None, distinct_faces=False):
+    """Chains of one group's pieces; with ``distinct_faces``, two ends on one and the same face
+    are never joined (a chord from a face to itself runs along its own free edge)."""
     n = len(pieces)
     if n == 0:
         return []
     ends = np.array([[p.points[0], p.points[-1]] for p in pieces]).reshape(-1, 2)  # 2i start, 2i+1 end
+    end_face = np.array([p.faces for p in pieces], int).reshape(-1)
     pairs = np.array(sorted(cKDTree(ends).query_pairs(join)), int).reshape(-1, 2)
     d = np.linalg.norm(ends[pairs[:, 0]] - ends[pairs[:, 1]], axis=1)
     link = np.full(2 * n, -1)
     for a, b in pairs[np.argsort(d, kind="stable")]:
+        if distinct_faces and end_face[a] >= 0 and end_face[a] == end_face[b]:
+            continue
         if link[a] < 0 and link[b] < 0 and (accept is None or accept(ends[a], ends[b])):
             link[a], link[b] = b, a
     seen = np.zeros(n, bool)
@@ -529,6 +539,7 @@ def _chain_group(pieces, join, group, accept=None):
             continue
         parts, vote, weight, e = [], 0.0, 0.0, e0
         closed = False
+        first_face = end_face[e0]
         while True:
             i = e // 2
             seen[i] = True
@@ -538,6 +549,7 @@ def _chain_group(pieces, join, group, accept=None):
             vote += p.vote if forward else -p.vote
             weight += p.weight
             other = e + 1 if forward else e - 1
+            last_face = end_face[other]
             nxt = link[other]
             if nxt < 0:
                 break
@@ -549,7 +561,8 @@ def _chain_group(pieces, join, group, accept=None):
         gap = float(np.linalg.norm(pts[0] - pts[-1]))
         if closed:
             pts = np.vstack([pts, pts[:1]])
-        out.append(Chain(pts, closed, vote, weight, group, 0.0 if closed else gap))
+        out.append(Chain(pts, closed, vote, weight, group, 0.0 if closed else gap,
+                         (int(first_face), int(last_face))))
     return out
 
 
@@ -623,7 +636,10 @@ def loop_signs(chains):
 def bridge_chains(chains, reach, accept):
     """Join the ends of open chains of faces in no solid (nearest first, up to ``reach``
     apart) where ``accept`` says the straight chord between them lies on the model (within eps
-    of its faces)."""
+    of its faces), and the two ends lie on different faces: a chord from a face's section back
+    to the same face runs along that face's own free edge, where a sheet ends (the apex of
+    sunglasses_lens.igs at z 19.95: the plane cuts the sheet in an arc whose ends lie on its
+    trimmed edge, and the sheet's edge is no part of the section)."""
     # only faces in no solid: a solid's section is closed unless OpenCascade missed a piece,
     # and a chord over a face lying within eps of the plane (spring.igs's ground end at
     # z 0.05) stays near the faces wherever it runs
@@ -631,8 +647,8 @@ def bridge_chains(chains, reach, accept):
     opened = [c for c in chains if not c.closed and c.group < 0]
     out = []
     for g in sorted({c.group for c in opened}):
-        mine = [Piece(c.points, c.vote, c.weight, g) for c in opened if c.group == g]
-        out += _chain_group(mine, reach, g, accept)
+        mine = [Piece(c.points, c.vote, c.weight, g, c.faces) for c in opened if c.group == g]
+        out += _chain_group(mine, reach, g, accept, distinct_faces=True)
     return closed + out
 
 
@@ -654,7 +670,7 @@ def within_tolerance(chains, join, tolerance, reach):
 
     out = []
     for g in sorted({c.group for c in opened}):
-        mine = [Piece(c.points, c.vote, c.weight, g) for c in opened if c.group == g]
+        mine = [Piece(c.points, c.vote, c.weight, g, c.faces) for c in opened if c.group == g]
         out += _chain_group(mine, reach, g, lambda a, b: np.linalg.norm(a - b) <= join + tol(a) + tol(b))
     return rest + out
 

@@ -100,3 +100,13 @@ def test_lens_apex_is_an_open_curve_like_the_sheet():
     assert row.reference_loops == 0 and row.reference_open == 1
     assert row.curve <= EPS, row
     assert row.region == 0.0
+
+
+def test_bearing_bottom_reference_is_not_closed_along_free_edges():
+    # bearing.iges x1000 z 0.05 (faces not sewn): the faces' sections end on their own trims
+    # around six triangular holes; chords from each face back to itself had closed three of
+    # them into loops (curve distance 802 eps, the reference's, not the slice's)
+    res, stats = checked("bearing.iges", 1000.0, [0.05])
+    (row,) = stats.layers
+    assert row.curve <= EPS, row
+    assert row.region <= EPS / 2, row

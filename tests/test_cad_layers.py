@@ -110,3 +110,14 @@ def test_bearing_bottom_reference_is_not_closed_along_free_edges():
     (row,) = stats.layers
     assert row.curve <= EPS, row
     assert row.region <= EPS / 2, row
+
+
+def test_hammer_face_nearly_on_the_plane():
+    # hammer.iges x0.005 z 192.15: a face 0.8 degrees off the plane crosses it between a RED
+    # and a BLUE cell, both BLACK; the chain ran through the one it does not cross, whose
+    # height fit found the crossing 0.9 cells away and was refused (region 0.89 eps)
+    res, stats = checked("hammer.iges", 0.005, [192.15])
+    (row,) = stats.layers
+    assert row.open_contours == 0
+    assert row.region <= EPS / 2, row
+    assert row.curve <= EPS, row

@@ -16,7 +16,7 @@ from .cells import BLACK, LayerCells, classify, separate
 from .corners import line_through, mark_creases, round_fillets, splice, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, contour_ends, extend_ends, join, true_gaps
-from .refine import _OFFSETS, _surface_moments, bend, cell_moments, height_crossing, refine
+from .refine import _OFFSETS, CELL_MARGIN, _surface_moments, bend, cell_moments, height_crossing, refine
 
 MAX_DROPPED_RUN = 8
 #: samples closer than this (cells) but far apart along the chain: the chain folds back on itself
@@ -398,7 +398,12 @@ def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
     for k in np.nonzero(~ok)[0]:
         g, h, _ = cell_points(cells.rows(chain[k] + _OFFSETS))
         centre = chain[k] + 0.5
-        shift = height_crossing(g - centre, h)
+        # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes
+        # both BLACK, and the chain may run through the one the surface does not cross
+        # (hammer.iges z 192.15, a face 0.8 degrees off the plane: 0.9 cells off)
+        shift = height_crossing(g - centre, h, reach=1.0)
+        if shift is not None and np.abs(shift).max() > 0.5 + CELL_MARGIN and not _is_black(cells, centre + shift, 0.0):
+            shift = None
         if shift is not None:
             xy[k] = centre + shift
             ok[k] = True

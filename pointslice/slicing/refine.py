@@ -398,7 +398,7 @@ MIN_GRADIENT = 1e-3  # cells per cell: flatter, and the zero set is not a curve
 CELL_MARGIN = 0.1
 
 
-def height_crossing(pts, dz):
+def height_crossing(pts, dz, reach=0.5 + CELL_MARGIN):
     """Where the plane fit fails because the surface is nearly parallel to the plane: fit its
     height over the plane as a quadratic z(x, y) and step from the cell centre to the
     quadratic's zero set (Newton along the gradient).
@@ -413,6 +413,9 @@ def height_crossing(pts, dz):
         The 3 x 3 neighbourhood's points relative to the centre cell's centre, cells.
     dz : (k,) float64
         Their heights over the plane, cells.
+
+    reach : float
+        How far (cells, in x and in y) from the cell centre the crossing may lie.
 
     Returns
     -------
@@ -439,6 +442,6 @@ def height_crossing(pts, dz):
             break
     # farther, and the crossing found is another part of the surface than the cell's own (a
     # face a fraction of a degree off the plane crosses it anywhere a micrometre puts it)
-    if abs(f) > 1e-6 or np.abs(p).max() > 0.5 + CELL_MARGIN:
+    if abs(f) > 1e-6 or np.abs(p).max() > reach:
         return None
     return p

@@ -14,7 +14,7 @@ fall inside it and are not part of its outline. The candidate's contours are nev
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -28,6 +28,8 @@ CONSISTENT_VOTE = 0.5
 #: Snap grid for noding the loops (mm): edges of neighbouring faces meet only to within OCC's
 #: tolerance.
 SNAP = 1e-5
+#: The widest gap (mm) between a solid's section ends that its edges' tolerance may close.
+TOLERANCE_REACH = 0.5
 
 
 @dataclass(frozen=True)
@@ -35,18 +37,22 @@ class Piece:
     """One section edge as a polyline.
 
     ``vote``: the length-weighted share of it with the material on its left (+) or right (-),
-    from the face's normal; ``group``: the solid it bounds (-1: a face in no solid).
+    from the face's normal; ``group``: the solid it bounds (-1: a face in no solid);
+    ``faces``: the faces (indices in :class:`ExactSections`) its start and its end lie on
+    (-1: not known).
     """
 
     points: np.ndarray  # (k, 2) float64
     vote: float
     weight: float
     group: int
+    faces: tuple = (-1, -1)
 
 
 @dataclass(frozen=True)
 class Chain:
-    """Pieces joined end to end. ``gap``: distance between its ends (0 for a loop)."""
+    """Pieces joined end to end. ``gap``: distance between its ends (0 for a loop);
+    ``faces``: the faces its first and last points lie on (-1: not known)."""
 
     points: np.ndarray  # (k, 2) float64
     closed: bool
@@ -54,6 +60,7 @@ class Chain:
     weight: float
     group: int
     gap: float
+    faces: tuple = (-1, -1)
 
 
 @dataclass(frozen=True)
@@ -343,6 +350,42 @@ class ExactSections:
             BRepBndLib.Add_s(f, box, False)
             zr[i] = box.CornerMin().Z(), box.CornerMax().Z()
         self.z_range = zr
+        self._tolerant = None
+
+    def tolerance_at(self, point, z, join):
+        """The largest tolerance of the shape's edges and vertices within their tolerance (plus
+        ``join``) of the point ``(x, y)`` in the plane ``z``, mm (0 where none is).
+
+        OpenCascade's faces meet only to within their edges' tolerance: a swept solid's faces
+        (spring.igs, edge tolerances up to 0.08 mm) cut by a plane give section edges whose
+        ends lie that far apart where they cross a shared edge.
+        """
+        from OCP.BRep import BRep_Tool
+        from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+        from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+        from OCP.gp import gp_Pnt
+        from OCP.TopAbs import TopAbs_EDGE
+        from OCP.TopExp import TopExp_Explorer
+        from OCP.TopoDS import TopoDS
+
+        if self._tolerant is None:
+            self._tolerant = []
+            ex = TopExp_Explorer(self.shape, TopAbs_EDGE)
+            while ex.More():
+                edge = TopoDS.Edge(ex.Current())
+                ex.Next()
+                tol = BRep_Tool.Tolerance_s(edge)
+                if tol > SNAP:
+                    self._tolerant.append((edge, tol))
+        v = BRepBuilderAPI_MakeVertex(gp_Pnt(float(point[0]), float(point[1]), float(z))).Vertex()
+        best = 0.0
+        for edge, tol in self._tolerant:
+            if tol <= best:
+                continue
+            d = BRepExtrema_DistShapeShape(v, edge)
+            if d.IsDone() and d.Value() <= tol + join:
+                best = tol
+        return best
 
     def pieces(self, z, whole=False):
         """The section edges of every face the plane reaches, as :class:`Piece`s.
@@ -369,7 +412,7 @@ class ExactSections:
             other = self._edge_pieces(shape_edges.get(self.index.FindIndex(face), []), face, group)
             if _length(other) > 1.001 * _length(own) + 1e-6:
                 own = other
-            out += own
+            out += [replace(p, faces=(int(i), int(i))) for p in own]
         return out
 
     def _edge_pieces(self, edges, face, group):
@@ -442,7 +485,8 @@ class ExactSections:
         pieces = self.pieces(zc)
         if any(not c.closed for c in chain_pieces(pieces, join)):
             pieces = self.pieces(zc, whole=True)
-        return build_reference(z, pieces, join, lambda a, b: self.on_faces(a, b, zc, 2 * join))
+        return build_reference(z, pieces, join, lambda a, b: self.on_faces(a, b, zc, 2 * join),
+                               tolerance=lambda p: self.tolerance_at(p, zc, join))
 
     def on_faces(self, a, b, z, tol):
         """Whether the chord from ``a`` to ``b`` in the plane ``z`` stays within ``tol`` of
@@ -473,15 +517,20 @@ def chain_pieces(pieces, join):
     return chains
 
 
-def _chain_group(pieces, join, group, accept=None):
+def _chain_group(pieces, join, group, accept=None, distinct_faces=False):
+    """Chains of one group's pieces; with ``distinct_faces``, two ends on one and the same face
+    are never joined (a chord from a face to itself runs along its own free edge)."""
     n = len(pieces)
     if n == 0:
         return []
     ends = np.array([[p.points[0], p.points[-1]] for p in pieces]).reshape(-1, 2)  # 2i start, 2i+1 end
+    end_face = np.array([p.faces for p in pieces], int).reshape(-1)
     pairs = np.array(sorted(cKDTree(ends).query_pairs(join)), int).reshape(-1, 2)
     d = np.linalg.norm(ends[pairs[:, 0]] - ends[pairs[:, 1]], axis=1)
     link = np.full(2 * n, -1)
     for a, b in pairs[np.argsort(d, kind="stable")]:
+        if distinct_faces and end_face[a] >= 0 and end_face[a] == end_face[b]:
+            continue
         if link[a] < 0 and link[b] < 0 and (accept is None or accept(ends[a], ends[b])):
             link[a], link[b] = b, a
     seen = np.zeros(n, bool)
@@ -493,6 +542,7 @@ def _chain_group(pieces, join, group, accept=None):
             continue
         parts, vote, weight, e = [], 0.0, 0.0, e0
         closed = False
+        first_face = end_face[e0]
         while True:
             i = e // 2
             seen[i] = True
@@ -502,6 +552,7 @@ def _chain_group(pieces, join, group, accept=None):
             vote += p.vote if forward else -p.vote
             weight += p.weight
             other = e + 1 if forward else e - 1
+            last_face = end_face[other]
             nxt = link[other]
             if nxt < 0:
                 break
@@ -513,7 +564,8 @@ def _chain_group(pieces, join, group, accept=None):
         gap = float(np.linalg.norm(pts[0] - pts[-1]))
         if closed:
             pts = np.vstack([pts, pts[:1]])
-        out.append(Chain(pts, closed, vote, weight, group, 0.0 if closed else gap))
+        out.append(Chain(pts, closed, vote, weight, group, 0.0 if closed else gap,
+                         (int(first_face), int(last_face))))
     return out
 
 
@@ -582,7 +634,10 @@ def loop_signs(chains):
 def bridge_chains(chains, reach, accept):
     """Join the ends of open chains of faces in no solid (nearest first, up to ``reach``
     apart) where ``accept`` says the straight chord between them lies on the model (within eps
-    of its faces)."""
+    of its faces), and the two ends lie on different faces: a chord from a face's section back
+    to the same face runs along that face's own free edge, where a sheet ends (the apex of
+    sunglasses_lens.igs at z 19.95: the plane cuts the sheet in an arc whose ends lie on its
+    trimmed edge, and the sheet's edge is no part of the section)."""
     # only faces in no solid: a solid's section is closed unless OpenCascade missed a piece,
     # and a chord over a face lying within eps of the plane (spring.igs's ground end at
     # z 0.05) stays near the faces wherever it runs
@@ -590,20 +645,46 @@ def bridge_chains(chains, reach, accept):
     opened = [c for c in chains if not c.closed and c.group < 0]
     out = []
     for g in sorted({c.group for c in opened}):
-        mine = [Piece(c.points, c.vote, c.weight, g) for c in opened if c.group == g]
-        out += _chain_group(mine, reach, g, accept)
+        mine = [Piece(c.points, c.vote, c.weight, g, c.faces) for c in opened if c.group == g]
+        out += _chain_group(mine, reach, g, accept, distinct_faces=True)
     return closed + out
 
 
-def build_reference(z, pieces, join, accept=None, reach=np.inf):
+def within_tolerance(chains, join, tolerance, reach):
+    """Join the ends of a solid's open chains that lie within ``join`` plus the shape's own
+    tolerance at each end (``tolerance(point)``, mm) of each other, nearest first, at most
+    ``reach`` apart: the faces meet there as far as OpenCascade's edges say they do."""
+    opened = [c for c in chains if not c.closed and c.group >= 0]
+    if not opened:
+        return chains
+    rest = [c for c in chains if c.closed or c.group < 0]
+    known = {}
+
+    def tol(p):
+        key = (float(p[0]), float(p[1]))
+        if key not in known:
+            known[key] = tolerance(p)
+        return known[key]
+
+    out = []
+    for g in sorted({c.group for c in opened}):
+        mine = [Piece(c.points, c.vote, c.weight, g, c.faces) for c in opened if c.group == g]
+        out += _chain_group(mine, reach, g, lambda a, b: np.linalg.norm(a - b) <= join + tol(a) + tol(b))
+    return rest + out
+
+
+def build_reference(z, pieces, join, accept=None, reach=np.inf, tolerance=None):
     """:class:`Reference` from the section pieces of one plane.
 
     ``accept(a, b)``: whether the ends ``a`` and ``b`` of open chains may be joined by a
     straight chord (an unsewn model whose faces meet within eps: hammer.iges at z 192.15,
     under a face 0.8 degrees off the plane, where the faces' sections end 12.9 mm apart);
-    ``reach`` bounds the chord's length.
+    ``reach`` bounds the chord's length. ``tolerance(point)``: the shape's own tolerance
+    there (mm), within which a solid's open chains are joined (:func:`within_tolerance`).
     """
     chains = chain_pieces(pieces, join)
+    if tolerance is not None and any(not c.closed and c.group >= 0 for c in chains):
+        chains = within_tolerance(chains, join, tolerance, TOLERANCE_REACH)
     if accept is not None and any(not c.closed for c in chains):
         chains = bridge_chains(chains, min(reach, 1e6), accept)
     closed = [c for c in chains if c.closed and len(c.points) >= 4]

@@ -19,8 +19,8 @@ from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join, true_gaps
 from .nesting import layer_polygons, roles
-from .refine import OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
-from .repair import repair_chain
+from .refine import CELL_MARGIN, OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
+from .repair import is_black, repair_chain
 
 ON_PLANE = tol.layer.on_plane
 NEARLY_CLOSED = tol.layer.nearly_closed
@@ -310,7 +310,12 @@ def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
     for k in np.nonzero(~ok)[0]:
         g, h, _ = cell_points(cells.rows(chain[k] + OFFSETS))
         centre = chain[k] + 0.5
-        shift = height_crossing(g - centre, h)
+        # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes
+        # both BLACK, and the chain may run through the one the surface does not cross
+        # (hammer.iges z 192.15, a face 0.8 degrees off the plane: 0.9 cells off)
+        shift = height_crossing(g - centre, h, reach=1.0)
+        if shift is not None and np.abs(shift).max() > 0.5 + CELL_MARGIN and not is_black(cells, centre + shift, 0.0):
+            shift = None
         if shift is not None:
             xy[k] = centre + shift
             ok[k] = True

@@ -1,6 +1,6 @@
 """The worker process of one part: ``python -m pointslice.batch.child MIB slice MODEL -o DIR ...``.
 
-Sets the address-space cap (RLIMIT_AS) before anything large is imported, asks to be killed with
+Loads numpy, numba and shapely, sets the address-space cap (RLIMIT_AS), asks to be killed with
 its parent (so a Dask worker that dies takes its part down with it), then runs the ``slice``
 command itself: the batch slices exactly as ``pointslice slice`` does.
 """
@@ -29,6 +29,13 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     mib = float(argv.pop(0))
     _die_with_parent()
+    # the libraries every slice needs, loaded before the cap: their mapping of shared objects
+    # under a small cap would fail as a load error ("could not load libllvmlite.so") rather
+    # than as the MemoryError of the part's own work that the cap is there to catch
+    import numba  # noqa: F401
+    import numpy  # noqa: F401
+    import shapely  # noqa: F401
+
     if mib > 0:
         cap = int(mib * 2**20)
         resource.setrlimit(resource.RLIMIT_AS, (cap, cap))

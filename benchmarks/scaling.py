@@ -3,8 +3,8 @@
 Spheres of radius 5, 10, 20, 40, 80 mm (eps 0.05) and the teapot at eps 0.05, 0.025, 0.0125
 (lambda 0.1 mm throughout). Each case runs in a fresh process (its peak memory is its own: the
 largest resident set of the process or any worker). Throughput per core is the points sampled
-per CPU second (user + system, summed over the process and its workers); layers per second are
-over the wall time.
+per CPU second of the slice (user + system, summed over the process and its workers, the imports
+left out); layers per second are over the slice's wall time.
 
 A case whose estimated point count (the sampling plan's bound, from the bounding box alone) is
 above ``--max-points`` is not run: the table gives its estimate from the largest measured
@@ -30,11 +30,12 @@ def measure(model, eps, jobs, radius=None):
     from pointslice.model.builtin import sphere
 
     source = sphere(radius) if radius is not None else model
+    before = resource.getrusage(resource.RUSAGE_SELF)  # the imports are not the slice's work
     t0 = time.perf_counter()
     r = slice_model(source, layer_height=0.1, epsilon=eps, jobs=jobs)
     wall = time.perf_counter() - t0
     own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
-    cpu = own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    cpu = own.ru_utime + own.ru_stime - before.ru_utime - before.ru_stime + kids.ru_utime + kids.ru_stime
     return {"points": r.n_points, "layers": len(r.layers), "wall_s": wall, "cpu_s": cpu,
             "peak_mib": max(own.ru_maxrss, kids.ru_maxrss) / 1024, "stages": r.times}
 
@@ -111,8 +112,9 @@ def main():
             cpu = pts * ref["cpu_s"] / ref["points"]
             print(f"{r['case']:<20} {e['est_points']:>12,.0f} {pts:>12,.0f} {e['layers']:>6} "
                   f"{cpu / cores:>8.0f} {cpu:>8.0f} {'':>8} {'':>11} {'':>8} {'':>9}  est (not run)")
-    if len(measured) > 1:
-        lo, hi = min(measured, key=lambda r: r["points"]), max(measured, key=lambda r: r["points"])
+    spheres = [r for r in measured if r["case"].startswith("sphere")]
+    if len(spheres) > 1:
+        lo, hi = min(spheres, key=lambda r: r["points"]), max(spheres, key=lambda r: r["points"])
         print(f"\nfrom {lo['case']} to {hi['case']}: points x{hi['points'] / lo['points']:.1f}, "
               f"CPU s x{hi['cpu_s'] / lo['cpu_s']:.1f}, peak memory {lo['peak_mib']:.0f} -> {hi['peak_mib']:.0f} MiB "
               f"({100 * (hi['peak_mib'] / lo['peak_mib'] - 1):+.0f}%)")

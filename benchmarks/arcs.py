@@ -5,7 +5,8 @@ without (generic-fdm profile); OpenCascade tessellates it to STL at a deflection
 (as ``benchmarks/compare.py``) and PrusaSlicer 2.5 slices the STL with the same layers,
 widths, bed and centre. Every file is read back by gcodeparser (arcs recomputed from their
 I/J centres); on every ``--every``-th layer each external-perimeter move is sampled every
-0.01 mm and its distance to the exact contours (the B-splines sampled every 0.002 mm) is
+0.01 mm and its distance to the layer's exact region boundary (the B-splines sampled every
+0.002 mm, nested and united as the layer's region) is
 compared with the wall's offset (the median of those distances over the file: w/2 for
 pointslice, PrusaSlicer's own external perimeter spacing for it). The table gives the file
 size, the moves (G0/G1/G2/G3 with X or Y), the arcs, and the deviation |distance - offset|
@@ -87,13 +88,19 @@ def read_walls(path, kind="External perimeter"):
 def exact_distances(result, plan, shift, walls, every):
     """Distances from the wall samples to the exact contours of the slices printed at the
     walls' heights (every ``every``-th printed layer)."""
+    import shapely
     from scipy.spatial import cKDTree
+
+    from pointslice.export.regions import layer_polygons
 
     out = []
     for i, (k, ztop, _) in enumerate(plan):
         if i % every or round(ztop, 4) not in walls:
             continue
-        curve = np.vstack([c.sample(spacing=0.002) for c in result.layers[k].contours]) + shift[:2]
+        # the region's boundary (contours nested and united: where two crossing contours
+        # meet, the parts of one inside the other are no boundary), every 0.002 mm
+        region = layer_polygons(result.layers[k], 2.5e-6)
+        curve = shapely.get_coordinates(shapely.segmentize(region.boundary, 0.002)) + shift[:2]
         pts = np.vstack(walls[round(ztop, 4)])
         d, _ = cKDTree(curve).query(pts)
         out.append(d)

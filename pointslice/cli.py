@@ -469,7 +469,9 @@ def cmd_figures(args):
 
     outdir = Path(args.output)
     _check_writable(outdir)
-    params = SliceParams(layer_height=args.layer_height, epsilon=args.epsilon, refine=args.refine, jobs=args.jobs)
+    params = SliceParams(layer_height=args.layer_height, epsilon=args.epsilon, refine=args.refine, jobs=args.jobs,
+                         adaptive=args.adaptive, min_layer_height=args.min_layer_height,
+                         max_layer_height=args.max_layer_height)
     if args.layers:
         picks = args.layers
     else:
@@ -483,6 +485,12 @@ def cmd_figures(args):
         raise PointsliceError(f"--layers: {bad} not in 0..{len(result.layers) - 1}")
     with _Bar("figures", "figure") as update:
         paths = write_figures(result, outdir, list(picks), at=args.at, formats=args.format, progress=update)
+    if result.layer_plan is not None and result.layer_plan.variable:
+        from .evaluation.figures import layer_height_figure
+
+        # adaptive layers: their thickness against z beside the part's side view
+        name = Path(str(result.model.source)).stem or "model"
+        paths.append(layer_height_figure([(name, result.model, result.layer_plan)], outdir / "layer_heights.png"))
     print(f"{len(paths)} figures of layers {list(picks)} -> {outdir}")
     return 0
 
@@ -596,6 +604,12 @@ def build_parser():
                    help="centre the layer pictures' windows here, mm (default: a gap, else the worst fit error)")
     g.add_argument("--format", type=_picture_formats("--format"), default=("png",), metavar="png,svg",
                    help="picture formats (default png)")
+    g.add_argument("--adaptive", type=_positive("--adaptive"), default=None, metavar="CUSP",
+                   help="adaptive layer heights as for slice; adds layer_heights.png (thickness against z)")
+    g.add_argument("--min-layer-height", type=_positive("--min-layer-height"), default=DEFAULTS.min_layer_height,
+                   metavar="MM", help=f"thinnest adaptive layer (default {DEFAULTS.min_layer_height:g})")
+    g.add_argument("--max-layer-height", type=_positive("--max-layer-height"), default=DEFAULTS.max_layer_height,
+                   metavar="MM", help=f"thickest adaptive layer (default {DEFAULTS.max_layer_height:g})")
     g.set_defaults(func=cmd_figures)
     v = sub.add_parser("view", help="write DIR/preview.html: the layers in a browser page (slider, zoom, 3-D stack)")
     v.add_argument("folder", metavar="DIR", help="a folder pointslice slice wrote (with layers.json)")

@@ -342,3 +342,16 @@ def test_horizontal_tangents_are_not_flats():
     lid = Model(teapot.surfaces[16:28], source="lid")
     prof = slope_profile(lid, 0.025, 0.01, teapot.bbox(), bound=False)
     assert len(prof.flats) == 0
+
+
+def test_figures_draw_the_layer_heights(tmp_path):
+    """``figures --adaptive`` adds the thickness-against-z picture; uniform figures do not."""
+    from PIL import Image
+
+    out = tmp_path / "fig"
+    assert main(["figures", "sphere", "--adaptive", "0.05", "--epsilon", "0.2", "--layers", "3", "-q", "-o", str(out)]) == 0
+    with Image.open(out / "layer_heights.png") as im:
+        assert im.size[0] > 400 and im.size[1] > 200
+    plain = tmp_path / "plain"
+    assert main(["figures", "sphere", "--epsilon", "0.2", "--layer-height", "0.5", "--layers", "3", "-q", "-o", str(plain)]) == 0
+    assert not (plain / "layer_heights.png").exists()

@@ -424,7 +424,8 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
     return SamplingPlan(spacing=float(spacing), patches=tuple(sets), triangles=tri, cloud=cloud)
 
 
-def _bernstein_cached(cache, n, degree):
+def bernstein_cached(cache, n, degree):
+    """Bernstein basis (:func:`bernstein`) at ``n`` even steps over [0, 1], kept in ``cache``."""
     key = (degree, int(n))
     if key not in cache:
         cache[key] = bernstein(np.linspace(0, 1, n), degree)
@@ -475,8 +476,8 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         sizes, group = np.unique(nodes, axis=0, return_inverse=True)
         for gi, (a, b) in enumerate(sizes):
             rs = sel[group.ravel() == gi]
-            bs = _bernstein_cached(cache, a, p)
-            bt = _bernstein_cached(cache, b, q)
+            bs = bernstein_cached(cache, a, p)
+            bt = bernstein_cached(cache, b, q)
             h = np.matmul(bs, ps.control[rs].reshape(len(rs), p + 1, -1))  # (g, a, (q+1) 4)
             h = np.matmul(h.reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
             pts = (h[:, :, :3] / h[:, :, 3:]).transpose(0, 1, 3, 2).reshape(len(rs), a * b, 3)
@@ -485,7 +486,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
                 if cut.any():
                     keep = np.ones((len(rs), a * b), bool)
                     for j in np.nonzero(cut)[0]:
-                        keep[j] = _inside_region(ps.region, ps.rects[rs[j]], a, b)
+                        keep[j] = inside_region(ps.region, ps.rects[rs[j]], a, b)
                     chunks.append(pts[keep])
                     owners.append((len(chunks[-1]), ps.surface))
                     continue
@@ -525,7 +526,7 @@ def _classify_rects(surf: Surface, rects):
     return {"trim_state": state.astype(np.int8), "region": region}
 
 
-def _inside_region(region, rect, a, b):
+def inside_region(region, rect, a, b):
     """Mask of the (a x b) grid nodes of ``rect`` inside the trimmed region (row-major)."""
     u = np.linspace(rect[0], rect[1], a)
     v = np.linspace(rect[2], rect[3], b)

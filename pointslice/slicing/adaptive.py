@@ -199,7 +199,7 @@ def surface_quads(model, spacing, block_nodes=BLOCK_NODES, bound=True):
         The smallest ``|n_z|`` of its corners (1 on a flat face).
     """
     from ..model import Model
-    from ..sampling.density import _bernstein_cached, _inside_region, plan_sampling
+    from ..sampling.density import bernstein_cached, inside_region, plan_sampling
 
     plan = plan_sampling(Model(model.surfaces, source=model.source), spacing)
     cache = {}
@@ -210,13 +210,13 @@ def surface_quads(model, spacing, block_nodes=BLOCK_NODES, bound=True):
             continue
         sizes, group = np.unique(ps.nodes[sel], axis=0, return_inverse=True)
         for gi, (a, b) in enumerate(sizes):
-            bs, bt = _bernstein_cached(cache, a, p), _bernstein_cached(cache, b, q)
+            bs, bt = bernstein_cached(cache, a, p), bernstein_cached(cache, b, q)
             ds, dt = _bernstein_derivative(np.linspace(0, 1, a), p), _bernstein_derivative(np.linspace(0, 1, b), q)
             members = sel[group.ravel() == gi]
             per = max(1, block_nodes // int(a * b))
             for start in range(0, len(members), per):
                 rs = members[start : start + per]
-                yield _patch_quads(ps, rs, (a, b), (p, q), (bs, bt, ds, dt), _inside_region, bound)
+                yield _patch_quads(ps, rs, (a, b), (p, q), (bs, bt, ds, dt), inside_region, bound)
 
 
 def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):

@@ -76,12 +76,12 @@ if Path(name).suffix.lower() in (".step", ".stp", ".iges", ".igs", ".brep", ".rl
     mark("OpenCascade reading")
     surfaces, _ = occ.shape_to_surfaces(shape, name, [])
     mark("conversion to NURBS")
-from pointslice.api import _chunks, _warm_up, prepare
+from pointslice.api import prepare, warm_up
 from pointslice.params import SliceParams
 params = SliceParams()
 model, params, plan, bbox, z, _ = prepare(name, params, scale)
 mark("load again, place and plan the sampling")
-_warm_up()
+warm_up()
 mark("numba kernels from the cache")
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor

@@ -115,7 +115,9 @@ def layer_chunks(plan: SamplingPlan, z, eps, budget):
 _STATE: dict = {}
 
 
-def _init(model, plan, params, grid, z, single_thread=False, parent_pid=None):
+def init_worker(model, plan, params, grid, z, single_thread=False, parent_pid=None):
+    """Set this process up to slice chunks (:func:`run_chunk`): in a pool worker (its
+    initializer) or, with :func:`release_worker` after, in the calling process."""
     if parent_pid is not None:
         # a worker dies with the run, even when the run is killed with SIGKILL
         from .faults import worker_setup
@@ -129,6 +131,12 @@ def _init(model, plan, params, grid, z, single_thread=False, parent_pid=None):
 
         _STATE["limits"] = threadpool_limits(1)
     _STATE.update(model=model, plan=plan, params=params, grid=grid, z=z, bodies=body_index(model))
+
+
+
+def release_worker():
+    """Forget the state :func:`init_worker` set in this process (the model, plan and grid)."""
+    _STATE.clear()
 
 
 @njit(cache=True)
@@ -183,7 +191,7 @@ def _slab_kernel(z, lo, hi, base, lam, reach, zmin, zmax):
     return index, starts, n_in
 
 
-def _slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None, uniform=True):
+def slabs(pts, planes, lam, eps, zmin=-np.inf, zmax=np.inf, ids=None, uniform=True):
     """Each plane's slab of points, [z_i - eps, z_i + eps), grouped plane by plane.
 
     A point in two slabs (eps > lambda / 2) is in both groups; within a group the points keep
@@ -228,7 +236,9 @@ def _gather_rows(pts, ids, index):
     return out, out_ids
 
 
-def _run_chunk(span):
+def run_chunk(span):
+    """Slice the layers [lo, hi) of ``span`` in a process set up by :func:`init_worker`:
+    (layers, debug, points in the slabs, StageTimes)."""
     st = _STATE
     if "parent" in st:
         from .faults import check_parent
@@ -243,7 +253,7 @@ def _run_chunk(span):
     zlo, zhi = z[lo] - eps, z[hi - 1] + eps
     pts, ids = sample(st["model"], st["plan"], zlo, zhi, clip=False, with_ids=True)
     uniform = params.adaptive is None and not params.snap_flats
-    pts, starts, n_in, ids = _slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi, ids, uniform)
+    pts, starts, n_in, ids = slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi, ids, uniform)
     times.sampling += time.perf_counter() - t0
     layers, debug = [], {}
     for i in range(lo, hi):
@@ -259,7 +269,7 @@ def _run_chunk(span):
     return layers, debug, n_in, times
 
 
-def _warm_up():
+def warm_up():
     """Compile (or load from cache) the numba kernels, and import what the workers use, before
     they fork (or each worker would do it again): each module warms up its own."""
     from .fitting import bspline
@@ -267,9 +277,9 @@ def _warm_up():
 
     for module in (boundary, refine, cells, bspline):
         module.warm_up()
-    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
-    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)
-    _slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32))
+    slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
+    slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)
+    slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32))
 
 
 def cloud_epsilon(points):
@@ -468,7 +478,7 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
     model, params, plan, bbox, z, warnings, layer_plan = prepare_layers(model, params, scale, center, units)
     grid = Grid.around(bbox, params.epsilon)
     spans, _ = layer_chunks(plan, z, params.epsilon, params.chunk_points)
-    _warm_up()
+    warm_up()
     times = StageTimes()
     results = {}
     debug: dict[int, LayerDebug] = {}
@@ -493,24 +503,24 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
     if jobs <= 1:
         from threadpoolctl import threadpool_limits
 
-        _init(model, plan, params, grid, z)
+        init_worker(model, plan, params, grid, z)
         # one BLAS thread, as in each worker: the same arithmetic, so --jobs 1 and --jobs N give
         # the same bits (a threaded BLAS sums in another order: the teapot's large curves
         # differed in the 14th digit)
         try:
             with threadpool_limits(1):
                 for span in spans:
-                    collect(_run_chunk(span))
+                    collect(run_chunk(span))
         finally:
-            _STATE.clear()
+            release_worker()
     else:
         from .faults import kill_pool
 
         ctx = mp.get_context("fork")
-        pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_init,
+        pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=init_worker,
                                    initargs=(model, plan, params, grid, z, True, os.getpid()))
         try:
-            futures = [pool.submit(_run_chunk, s) for s in spans]
+            futures = [pool.submit(run_chunk, s) for s in spans]
             for f in futures:
                 collect(f.result())
         except BrokenProcessPool:

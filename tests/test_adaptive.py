@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pointslice import slice_model
-from pointslice.api import _slabs, plane_heights
+from pointslice.api import plane_heights, slabs
 from pointslice.cli import main
 from pointslice.errors import ParameterError
 from pointslice.export.layers_json import result_to_dict
@@ -214,8 +214,8 @@ def test_general_slab_kernel_matches_the_uniform_one():
     pts = rng.uniform(0, 10, (20000, 3))
     planes = plane_heights(0.0, 10.0, 0.1)
     for eps in (0.03, 0.05, 0.12):
-        a = _slabs(pts, planes, 0.1, eps, 1.0, 9.0)
-        b = _slabs(pts, planes, 0.1, eps, 1.0, 9.0, uniform=False)
+        a = slabs(pts, planes, 0.1, eps, 1.0, 9.0)
+        b = slabs(pts, planes, 0.1, eps, 1.0, 9.0, uniform=False)
         for x, y in zip(a, b):
             np.testing.assert_array_equal(x, y)
 

@@ -171,7 +171,7 @@ def test_flat_face_exactly_on_a_slicing_plane():
 @given(st.floats(0.02, 0.4), st.floats(0.05, 0.5), st.integers(1, 30), st.integers(0, 2**32 - 1))
 def test_layer_buckets_hold_every_slab_point(lam, eps_ratio, k, seed):
     # the grouping must give each plane exactly the points a mask of its slab selects, in order
-    from pointslice.api import _slabs
+    from pointslice.api import slabs
 
     eps = eps_ratio * lam * 2
     rng = np.random.default_rng(seed)
@@ -181,7 +181,7 @@ def test_layer_buckets_hold_every_slab_point(lam, eps_ratio, k, seed):
     edge = np.repeat(planes, 4) + np.tile([-eps, eps, 0, -eps * (1 - 1e-15)], k)
     pts[: len(edge), 2] = edge
     zmin, zmax = planes[0] - eps, planes[-1] + eps
-    out, starts, n_in = _slabs(pts, planes, lam, eps, zmin, zmax)
+    out, starts, n_in = slabs(pts, planes, lam, eps, zmin, zmax)
     assert n_in == int(((pts[:, 2] >= zmin) & (pts[:, 2] <= zmax)).sum())
     for i, zi in enumerate(planes):
         want = pts[(pts[:, 2] >= zi - eps) & (pts[:, 2] < zi + eps)]

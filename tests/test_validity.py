@@ -23,11 +23,11 @@ def slice_planes(model, planes, layer_height=0.1, epsilon=EPS, scale=1.0):
     """Only the layers ``planes`` (indices) of a model, each sliced as the whole run would."""
     params = SliceParams(layer_height=layer_height, epsilon=epsilon, jobs=1)
     model, params, plan, bbox, z, _ = api.prepare(model, params, scale)
-    api._init(model, plan, params, Grid.around(bbox, epsilon), z)
+    api.init_worker(model, plan, params, Grid.around(bbox, epsilon), z)
     try:
-        return [layer for i in planes for layer in api._run_chunk((i, i + 1))[0]], z
+        return [layer for i in planes for layer in api.run_chunk((i, i + 1))[0]], z
     finally:
-        api._STATE.clear()
+        api.release_worker()
 
 
 def dense_simple(contour, spacing=0.002):

@@ -100,19 +100,19 @@ def run_slab(job: SlabJob, spans):
 
     model, params, plan, bbox, z, warnings = job.prepare()
     grid = Grid.around(bbox, params.epsilon)
-    api._warm_up()
+    api.warm_up()
     layers, n_points, times = [], 0, StageTimes()
     with _STATE_LOCK:
-        api._init(model, plan, params, grid, z)
+        api.init_worker(model, plan, params, grid, z)
         try:
             with threadpool_limits(1):  # the serial path's arithmetic, bit for bit
                 for span in spans:
-                    chunk_layers, _, n, t = api._run_chunk(tuple(span))
+                    chunk_layers, _, n, t = api.run_chunk(tuple(span))
                     layers += chunk_layers
                     n_points += n
                     times.add(t)
         finally:
-            api._STATE.clear()
+            api.release_worker()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {"layers": layers, "n_points": n_points, "times": times, "warnings": warnings, "peak_mib": peak}
 

@@ -42,23 +42,23 @@ def slice_planes(model, params: SliceParams, count=40, scale=1.0, units=None, in
     if len(picks) and (picks.min() < 0 or picks.max() >= len(z)):
         raise ParameterError(f"layers {picks.tolist()}: the model has layers 0 to {len(z) - 1}")
     grid = api.Grid.around(bbox, params.epsilon)
-    api._warm_up()
+    api.warm_up()
     spans = [(int(i), int(i) + 1) for i in picks]
     results, n_points = [], 0
     jobs = min(params.workers, len(spans))
     if jobs <= 1:
         from threadpoolctl import threadpool_limits
 
-        api._init(model, plan, params, grid, z)
+        api.init_worker(model, plan, params, grid, z)
         try:
             with threadpool_limits(1):
-                results = [api._run_chunk(s) for s in spans]
+                results = [api.run_chunk(s) for s in spans]
         finally:
-            api._STATE.clear()
+            api.release_worker()
     else:
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork"), initializer=api._init,
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork"), initializer=api.init_worker,
                                  initargs=(model, plan, params, grid, z, True)) as pool:
-            results = list(pool.map(api._run_chunk, spans))
+            results = list(pool.map(api.run_chunk, spans))
     layers = tuple(layer for res in results for layer in res[0])
     n_points = sum(res[2] for res in results)
     return api.SliceResult(params, model, bbox, layers, n_points, {}, {}, warnings)

@@ -526,6 +526,15 @@ def _slicing_options(p):
     p.add_argument("--jobs", type=int, default=DEFAULTS.jobs)
 
 
+def _adaptive_options(p, help_adaptive):
+    """--adaptive and its layer-height bounds, which ``slice`` and ``figures`` share."""
+    p.add_argument("--adaptive", type=_positive("--adaptive"), default=None, metavar="CUSP", help=help_adaptive)
+    p.add_argument("--min-layer-height", type=_positive("--min-layer-height"), default=DEFAULTS.min_layer_height,
+                   metavar="MM", help=f"thinnest adaptive layer (default {DEFAULTS.min_layer_height:g})")
+    p.add_argument("--max-layer-height", type=_positive("--max-layer-height"), default=DEFAULTS.max_layer_height,
+                   metavar="MM", help=f"thickest adaptive layer (default {DEFAULTS.max_layer_height:g})")
+
+
 def build_parser():
     ap = _Parser(
         prog="pointslice",
@@ -551,14 +560,9 @@ def build_parser():
                    help=f"keep turns sharper than this many degrees as corners (default {DEFAULTS.corner_angle:g}, 0: off)")
     s.add_argument("--close-gaps", type=_number("--close-gaps", 0.0, low_open=False), default=DEFAULTS.close_gaps, metavar="W",
                    help="close open curves whose ends are at most W mm apart, and say which layers")
-    s.add_argument("--adaptive", type=_positive("--adaptive"), default=None, metavar="CUSP",
-                   help="adaptive layer heights: each layer as thick as keeps its cusp (stair-step) height "
-                        "t |cos theta| within CUSP mm, between --min-layer-height and --max-layer-height; "
-                        "flat faces become layer boundaries (not with --format sl1: one layer height per archive)")
-    s.add_argument("--min-layer-height", type=_positive("--min-layer-height"), default=DEFAULTS.min_layer_height, metavar="MM",
-                   help=f"thinnest adaptive layer (default {DEFAULTS.min_layer_height:g})")
-    s.add_argument("--max-layer-height", type=_positive("--max-layer-height"), default=DEFAULTS.max_layer_height, metavar="MM",
-                   help=f"thickest adaptive layer (default {DEFAULTS.max_layer_height:g})")
+    _adaptive_options(s, "adaptive layer heights: each layer as thick as keeps its cusp (stair-step) height "
+                         "t |cos theta| within CUSP mm, between --min-layer-height and --max-layer-height; "
+                         "flat faces become layer boundaries (not with --format sl1: one layer height per archive)")
     s.add_argument("--snap-flats", action="store_true",
                    help="uniform layers, with a plane just below each horizontal face (always so with --adaptive)")
     s.add_argument("--jobs", type=int, default=DEFAULTS.jobs, help="worker processes (default 0: all cores)")
@@ -604,12 +608,7 @@ def build_parser():
                    help="centre the layer pictures' windows here, mm (default: a gap, else the worst fit error)")
     g.add_argument("--format", type=_picture_formats("--format"), default=("png",), metavar="png,svg",
                    help="picture formats (default png)")
-    g.add_argument("--adaptive", type=_positive("--adaptive"), default=None, metavar="CUSP",
-                   help="adaptive layer heights as for slice; adds layer_heights.png (thickness against z)")
-    g.add_argument("--min-layer-height", type=_positive("--min-layer-height"), default=DEFAULTS.min_layer_height,
-                   metavar="MM", help=f"thinnest adaptive layer (default {DEFAULTS.min_layer_height:g})")
-    g.add_argument("--max-layer-height", type=_positive("--max-layer-height"), default=DEFAULTS.max_layer_height,
-                   metavar="MM", help=f"thickest adaptive layer (default {DEFAULTS.max_layer_height:g})")
+    _adaptive_options(g, "adaptive layer heights as for slice; adds layer_heights.png (thickness against z)")
     g.set_defaults(func=cmd_figures)
     v = sub.add_parser("view", help="write DIR/preview.html: the layers in a browser page (slider, zoom, 3-D stack)")
     v.add_argument("folder", metavar="DIR", help="a folder pointslice slice wrote (with layers.json)")

@@ -49,3 +49,12 @@ def rings(result, layer):
 def check_positive(name, v):
     if not (v > 0):
         raise ParameterError(f"{name} must be positive, got {v}")
+
+
+def layer_span(result):
+    """(thickest layer, mm; whether the layers vary) of a result: its layer plan's where it has
+    one (adaptive or snapped layers), else its one layer height."""
+    plan = getattr(result, "layer_plan", None)
+    if plan is None:
+        return result.params.layer_height, False
+    return float(plan.thickness.max(initial=0)), bool(plan.variable)

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..errors import ParameterError
 from . import outputs
 from .cli_format import write_cli, write_cli_binary
-from .common import ExportOptions, check_positive
+from .common import ExportOptions, check_positive, layer_span
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
 from .html import write_html
@@ -78,14 +78,6 @@ def check(bbox, formats, options, layer_height=None, variable=False):
         check_build_volume(bbox, prof, options.center_on_bed, layer_height)
 
 
-def _layers_of(result):
-    """(thickest layer, whether they vary) of a result."""
-    plan = getattr(result, "layer_plan", None)
-    if plan is None:
-        return result.params.layer_height, False
-    return float(plan.thickness.max(initial=0)), bool(plan.variable)
-
-
 def export(result, outdir, formats, options, progress=None, done=0, total=None):
     """Write every format; returns {format: [paths]}. Checks come first, so a bad part writes nothing.
 
@@ -93,7 +85,7 @@ def export(result, outdir, formats, options, progress=None, done=0, total=None):
     name) and once after the last (label ``"done"``); ``done``/``total`` let a caller count
     files of its own into the same bar.
     """
-    check(result.bbox, formats, options, *_layers_of(result))
+    check(result.bbox, formats, options, *layer_span(result))
     total = len(formats) if total is None else total
     out = {}
     for k, name in enumerate(formats):
@@ -121,7 +113,7 @@ def write_outputs(result, outdir, formats, options, parameters=None, progress=No
         Stale files removed (relative to ``outdir``).
     """
     outdir = Path(outdir)
-    check(result.bbox, formats, options, *_layers_of(result))
+    check(result.bbox, formats, options, *layer_span(result))
     previous = outputs.begin(outdir)
     total = len(formats) + 1
     if progress is not None:

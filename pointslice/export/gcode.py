@@ -30,7 +30,7 @@ from ..errors import ParameterError
 from ..tol import polyline_tolerance
 from .arcs import arc_sweep, fit_arcs
 from .atomic import atomic_write
-from .common import check_positive, rings
+from .common import check_positive, layer_span, rings
 from .regions import layer_polygons
 from .text import safe_text
 from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
@@ -327,9 +327,7 @@ def gcode_lines(result, prof, center_on_bed=True):
 
 def write_gcode(result, outdir, options):
     prof = options.profile
-    plan = getattr(result, "layer_plan", None)
-    thickest = result.params.layer_height if plan is None else float(plan.thickness.max(initial=0))
-    check_build_volume(result.bbox, prof, options.center_on_bed, thickest)
+    check_build_volume(result.bbox, prof, options.center_on_bed, layer_span(result)[0])
     lines, _ = gcode_lines(result, prof, options.center_on_bed)
     out = Path(outdir) / "layers.gcode"
     with atomic_write(out) as fh:

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .atomic import atomic_write
+from .common import layer_span
 from .raster import map_layers, png_bytes, rasterise
 from .text import safe_text
 
@@ -86,8 +87,7 @@ def config_ini(result, prof, job, n, used_ml, print_time, now=None):
 
 
 def write_sl1(result, outdir, options):
-    plan = getattr(result, "layer_plan", None)
-    refuse_variable(plan is not None and plan.variable)
+    refuse_variable(layer_span(result)[1])
     prof = options.profile
     pixel = prof.display_size[0] / prof.display_pixels[0]
     origin, shape = display_fit(result.bbox, prof, pixel)

@@ -115,6 +115,21 @@ def _arc_ok(p, i, j, tol, out):
     return True
 
 
+#: what :func:`_piece` found the samples i..j to be
+MISS, LINE, ARC = 0, 1, 2
+
+
+@njit(cache=True)
+def _piece(p, i, j, tol, buf):
+    """Whether samples i..j fit one line (preferred) or one arc (its centre and sense in
+    ``buf``) within ``tol``: MISS, LINE or ARC."""
+    if _line_ok(p, i, j, tol):
+        return LINE
+    if _arc_ok(p, i, j, tol, buf):
+        return ARC
+    return MISS
+
+
 @njit(cache=True)
 def _fit(p, tol):
     n = len(p)
@@ -133,14 +148,13 @@ def _fit(p, tol):
         # doubling: the longest piece that fits, then bisection between it and the first miss
         while True:
             j = min(i + step, n - 1)
-            if _line_ok(p, i, j, tol):
-                good, good_arc = j, False
-            elif _arc_ok(p, i, j, tol, buf):
-                good, good_arc = j, True
-                best[:] = buf
-            else:
+            kind = _piece(p, i, j, tol, buf)
+            if kind == MISS:
                 bad = j
                 break
+            good, good_arc = j, kind == ARC
+            if good_arc:
+                best[:] = buf
             if j == n - 1:
                 break
             step *= 2
@@ -148,13 +162,13 @@ def _fit(p, tol):
             lo, hi = good, bad
             while hi - lo > 1:
                 j = (lo + hi) // 2
-                if _line_ok(p, i, j, tol):
-                    lo, good_arc = j, False
-                elif _arc_ok(p, i, j, tol, buf):
-                    lo, good_arc = j, True
-                    best[:] = buf
-                else:
+                kind = _piece(p, i, j, tol, buf)
+                if kind == MISS:
                     hi = j
+                    continue
+                lo, good_arc = j, kind == ARC
+                if good_arc:
+                    best[:] = buf
             good = lo
         # the arc found last may belong to a shorter end: refit at the chosen one
         if good_arc and not _arc_ok(p, i, good, tol, best):

@@ -6,7 +6,7 @@ without (generic-fdm profile); OpenCascade tessellates it to STL at a deflection
 widths, bed and centre. Every file is read back by gcodeparser (arcs recomputed from their
 I/J centres); on every ``--every``-th layer each external-perimeter move is sampled every
 0.01 mm and its distance to the layer's exact region boundary (the B-splines sampled every
-0.002 mm, nested and united as the layer's region) is
+0.002 mm and at their corners, nested and united as the layer's region) is
 compared with the wall's offset (the median of those distances over the file: w/2 for
 pointslice, PrusaSlicer's own external perimeter spacing for it). The table gives the file
 size, the moves (G0/G1/G2/G3 with X or Y), the arcs, and the deviation |distance - offset|
@@ -91,15 +91,17 @@ def exact_distances(result, plan, shift, walls, every):
     import shapely
     from scipy.spatial import cKDTree
 
-    from pointslice.export.regions import layer_polygons
+    from pointslice.export.regions import layer_polygons, wall_rings
 
     out = []
     for i, (k, ztop, _) in enumerate(plan):
         if i % every or round(ztop, 4) not in walls:
             continue
         # the region's boundary (contours nested and united: where two crossing contours
-        # meet, the parts of one inside the other are no boundary), every 0.002 mm
-        region = layer_polygons(result.layers[k], 2.5e-6)
+        # meet, the parts of one inside the other are no boundary), every 0.002 mm and at the
+        # curves' corners (knots of full multiplicity)
+        layer = result.layers[k]
+        region = layer_polygons(layer, 2.5e-6, rings=wall_rings(layer, 2.5e-6))
         curve = shapely.get_coordinates(shapely.segmentize(region.boundary, 0.002)) + shift[:2]
         pts = np.vstack(walls[round(ztop, 4)])
         d, _ = cKDTree(curve).query(pts)

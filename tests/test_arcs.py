@@ -3,6 +3,7 @@ arc from its G-code (gcodeparser, a parser written by others) against the analyt
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from pointslice import Model, slice_model
 from pointslice.export.arcs import fit_arcs
@@ -135,3 +136,84 @@ def test_sparse_samples_on_lines_are_not_an_arc():
     # a square's four corners and back: four lines
     sq = np.array([[0, 0], [5, 0], [5, 5], [0, 5], [0, 0]], float)
     assert not fit_arcs(sq, 0.002).arc.any()
+
+
+# two discs, radii 5 and 3, centres 7.5 apart: their union's boundary has two notches where
+# the circles cross at 37 degrees (the outside wedge), corners of the contour that evenly
+# spaced samples cut by a chord
+DISCS = ((0.0, 0.0, 5.0), (7.5, 0.0, 3.0))
+
+
+def _union_outline(step):
+    """Samples every ``step`` of the union's boundary, from the analytic circles (the notch
+    points, where they cross, included)."""
+    (x1, _, r1), (x2, _, r2) = DISCS
+    xc = (x2**2 + r1**2 - r2**2) / (2 * x2)  # the crossing points (xc, +-yc)
+    yc = np.sqrt(r1**2 - xc**2)
+    a1 = np.arctan2(yc, xc - x1)  # big circle: from the lower notch round the left side
+    a2 = np.arctan2(yc, xc - x2)  # small circle: from the upper notch round the right side
+    t1 = np.linspace(a1, 2 * np.pi - a1, int(2 * (np.pi - a1) * r1 / step))
+    t2 = np.linspace(-a2, a2, int(2 * a2 * r2 / step))
+    big = np.column_stack([x1 + r1 * np.cos(t1), r1 * np.sin(t1)])  # upper notch to lower
+    small = np.column_stack([x2 + r2 * np.cos(t2), r2 * np.sin(t2)])
+    return np.vstack([big, small[1:-1]])
+
+
+@pytest.fixture(scope="module")
+def discs_result():
+    import shapely
+
+    from pointslice.api import SliceResult
+    from pointslice.fitting.bspline import fit_chain
+    from pointslice.params import SliceParams
+    from pointslice.slicing.layer import Layer
+
+    contour = fit_chain(_union_outline(0.01), True, 2e-4, corner_angle=40)
+    u, mult = np.unique(contour.knots, return_counts=True)
+    assert (mult[1:-1] >= contour.degree).sum() >= 1  # the notches are corners of the curve
+    layers = tuple(Layer(i, LAM * (i + 0.5), (contour,)) for i in range(3))
+    bbox = np.array([[-5.0, -5.0, 0.0], [10.5, 5.0, 3 * LAM]])
+    result = SliceResult(SliceParams(layer_height=LAM, epsilon=EPS), Model([], source="discs", points=bbox), bbox, layers,
+                         0, {}, {})
+    # the exact region: shapely's union of the two circles at 2048 segments a quarter (chords
+    # within 2e-6 mm of the circles), its boundary every 0.001 mm
+    exact = shapely.union_all([shapely.Point(x, y).buffer(r, quad_segs=2048) for x, y, r in DISCS])
+    tree = cKDTree(shapely.get_coordinates(shapely.segmentize(exact.boundary, 0.001)))
+    fit_dev = shapely.distance(exact.boundary, shapely.points(contour.sample(count=4000))).max()
+    return result, tree, fit_dev
+
+
+@pytest.mark.parametrize("arcs", [True, False])
+def test_walls_go_into_the_notches_of_a_union(discs_result, arcs, tmp_path):
+    from dataclasses import replace
+
+    result, tree, fit_dev = discs_result
+    assert fit_dev < 5e-4
+    prof = replace(PROFILE, arcs=arcs)
+    (path,) = export(result, tmp_path, ["gcode"], ExportOptions(prof))["gcode"]
+    arc_moves, lines = _wall_arcs(path)
+    pts = []
+    for start, end, c, cw, _, kind in arc_moves:
+        if kind == "External perimeter":
+            start, end, c = np.array(start), np.array(end), np.array(c)
+            r = np.hypot(*(start - c))
+            a0 = np.arctan2(*(start - c)[::-1])
+            turn = np.mod(np.arctan2(*(end - c)[::-1]) - a0, 2 * np.pi)
+            turn = turn - 2 * np.pi if cw else turn
+            t = a0 + turn * np.linspace(0, 1, max(int(abs(turn) * r / 0.005), 2))
+            pts.append(c + r * np.column_stack([np.cos(t), np.sin(t)]))
+    for start, end, _, kind in lines:
+        if kind == "External perimeter":
+            n = max(int(np.hypot(*np.subtract(end, start)) / 0.005), 2)
+            pts.append(np.linspace(start, end, n))
+    assert pts and (arcs or not arc_moves)
+    pts = np.vstack(pts) - np.array(PROFILE.bed_centre) + (bbox_centre := result.bbox[:, :2].mean(axis=0))
+    assert np.allclose(bbox_centre, [2.75, 0.0])
+    d = tree.query(pts)[0]
+    # every wall point at w/2 from the union's boundary, within eps/10 (and the contour's own
+    # distance from the circles): at the notches too, where the wall is an arc about the
+    # notch point
+    w = prof.extrusion_width
+    notch = np.hypot(pts[:, 0] - 4.8167, np.abs(pts[:, 1]) - 1.3437) < 2 * w
+    assert notch.sum() > 10
+    assert np.abs(d - w / 2).max() <= prof.arc_tolerance * EPS + fit_dev, np.abs(d - w / 2).max()

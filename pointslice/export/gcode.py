@@ -27,11 +27,10 @@ import numpy as np
 import shapely
 
 from ..errors import ParameterError
-from ..tol import polyline_tolerance
 from .arcs import arc_sweep, fit_arcs
 from .atomic import atomic_write
-from .common import check_positive, layer_span, rings
-from .regions import layer_polygons
+from .common import check_positive, layer_span
+from .regions import layer_polygons, wall_rings
 from .text import safe_text
 from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
 
@@ -200,12 +199,10 @@ def _regions(result, plan, shift, tol, sample_tol, thin_tol):
     ``thin_tol`` (for the walls), and simplified within ``tol`` (for the infill), both moved
     by ``shift``."""
     out, exact = [], []
-    eps = result.params.epsilon
     for k, _, _ in plan:
         layer = result.layers[k]
-        # the exporters' shared rings (eps/20) where the wall tolerance is theirs
-        known = rings(result, layer) if abs(sample_tol - polyline_tolerance(eps)) < 1e-12 else None
-        region = layer_polygons(layer, sample_tol, rings=known)
+        # the contours' corners kept among the samples: an inset follows a corner cut by a chord
+        region = layer_polygons(layer, sample_tol, rings=wall_rings(layer, sample_tol))
         region = shapely.affinity.translate(region, shift[0], shift[1])
         thin = shapely.simplify(region, thin_tol, preserve_topology=False)
         exact.append(thin if shapely.is_valid(thin) else region)

@@ -13,6 +13,7 @@ import enum
 import re
 from dataclasses import dataclass
 
+import numpy as np
 import shapely
 
 from ..fitting.bspline import check_points
@@ -39,6 +40,38 @@ class Defect(enum.Enum):
 
 
 ZERO_WIDTH = tol.export.zero_width
+
+
+def corner_polyline(contour, tolerance):
+    """(k, 2) points along a contour within ``tolerance`` of the curve, its corners among them.
+
+    As :func:`polyline` (the same spacing, sqrt(8 tol r) for radii r >= 0.2 mm), but the
+    parameters of the curve's corners (knots of multiplicity >= degree, where the curve is
+    only C0: two faces or two bodies meeting) are sampled too. Evenly spaced samples cut a
+    corner by a chord: up to a quarter of the spacing deep on a right angle, more on an acute
+    notch, which an inset then follows (the walls where the teapot's handle and spout meet
+    its body were 0.008 mm off at a 0.02 mm spacing).
+    """
+    k = contour.degree
+    t = np.asarray(contour.knots, np.float64)
+    t0, t1 = t[k], t[-k - 1]
+    if not t1 > t0:
+        return polyline(contour, tolerance)
+    spacing = min(np.sqrt(8 * tolerance * 0.2) if tolerance > 0 else 0.01, 0.05)
+    length = np.linalg.norm(np.diff(contour.control_points, axis=0), axis=1).sum()
+    count = int(np.clip(length / spacing, 16, 200000))
+    knots, mult = np.unique(t[(t > t0) & (t < t1)], return_counts=True)
+    u = np.union1d(np.linspace(t0, t1, count), knots[mult >= k])
+    pts = np.asarray(contour.spline()(u), np.float64)
+    if contour.closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
+        pts = pts[:-1]
+    return pts
+
+
+def wall_rings(layer, tolerance):
+    """The layer's rings (:func:`layer_rings`) drawn by :func:`corner_polyline`: for the
+    walls, which are offsets of them."""
+    return layer_rings(layer, tolerance, sample=corner_polyline)
 
 
 @dataclass(frozen=True)

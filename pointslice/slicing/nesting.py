@@ -56,9 +56,10 @@ def polyline(contour, tolerance):
 
 
 
-def layer_rings(layer, tolerance):
-    """Rings of a layer with roles and parents, via shapely's containment of the polygons."""
-    closed = [(i, polyline(c, tolerance)) for i, c in enumerate(layer.contours) if c.closed]
+def layer_rings(layer, tolerance, sample=polyline):
+    """Rings of a layer with roles and parents, via shapely's containment of the polygons
+    (each contour drawn by ``sample(contour, tolerance)``)."""
+    closed = [(i, sample(c, tolerance)) for i, c in enumerate(layer.contours) if c.closed]
     closed = [(i, p) for i, p in closed if len(p) >= 3]
     polys = [shapely.Polygon(p) for _, p in closed]
     # depth of each ring: how many other rings contain it (tested at one of its points; a
@@ -88,7 +89,7 @@ def layer_rings(layer, tolerance):
         rings.append(Ring(p, "hole" if hole else "outer", i, parent))
     for i, c in enumerate(layer.contours):
         if not c.closed:
-            rings.append(Ring(polyline(c, tolerance), "open", i))
+            rings.append(Ring(sample(c, tolerance), "open", i))
     return rings
 
 

@@ -7,7 +7,8 @@
 - Travels longer than ``retract_before_travel`` retract and lift (z-hop); paths are visited in
   nearest-neighbour order; speeds, temperatures and the fan follow the profile.
 - The walls are offsets of the exact B-spline contours: the contours sampled within
-  ``arc_tolerance`` x eps / 20 (every 0.02 mm by default), thinned within eps/100, offset by
+  ``arc_tolerance`` x eps / 20 (every 0.02 mm by default, and at their corners, where
+  evenly spaced samples would cut the notch between two bodies), thinned within eps/100, offset by
   shapely (round joins, which is the exact offset of the samples: every wall point lies at
   the wall's distance from the sampled curve), then covered by G2/G3 arcs and G1 lines within
   0.4 ``arc_tolerance`` x eps (:mod:`.arcs`); the sum stays within ``arc_tolerance`` x eps

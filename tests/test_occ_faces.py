@@ -48,7 +48,7 @@ def pierced_torus():
 @pytest.fixture
 def no_conversion(monkeypatch):
     """NurbsConvert and the faces' own B-splines made to fail: every face takes the fallback."""
-    def fail(face):
+    def fail(face, *args):
         raise ValueError("conversion disabled for the test")
 
     monkeypatch.setattr(occ, "_convert", fail)

@@ -191,6 +191,7 @@ def _wire_polygon(wire, face):
     from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d
     from OCP.BRepTools import BRepTools_WireExplorer
     from OCP.GCPnts import GCPnts_AbscissaPoint
+    from OCP.gp import gp_Pnt2d
     from OCP.TopAbs import TopAbs_REVERSED
 
     pts = []
@@ -207,9 +208,8 @@ def _wire_polygon(wire, face):
         ts = np.linspace(t0, t1, n)
         if edge.Orientation() == TopAbs_REVERSED:
             ts = ts[::-1]
-        for t in ts[:-1]:
-            p = c2.Value(float(t))
-            pts.append((p.X(), p.Y()))
+        # one call per point is what OCP offers; map and Coord keep the Python around it thin
+        pts.extend(map(gp_Pnt2d.Coord, map(c2.Value, ts[:-1].tolist())))
         ex.Next()
     return np.array(pts, dtype=np.float64).reshape(-1, 2)
 
@@ -245,14 +245,16 @@ def _area(face):
         return float("nan")
 
 
-def _convert(face):
+def _convert(face, area=float("nan")):
     """NurbsConvert of one face, checked: (converted face, Geom_BSplineSurface).
 
     NurbsConvert folds a periodic face's parameter range into [0, period): a face whose range
     starts at or past the period (the second turn of the bottle's helical thread crest, split
     at 2 pi) comes out as a sliver of its last few micro-radians. Such a face is turned about
     the surface's axis until its range lies inside the period, its p-curves moved to match,
-    and converted again.
+    and converted again. Only a face that can be turned is checked here (``area`` is
+    OpenCascade's area of ``face``, measured where nan): a loss on any other face is the
+    trimmed-area check's to catch, which is stricter, and the next route follows either way.
     """
     from OCP.BRepBuilderAPI import BRepBuilderAPI_NurbsConvert
     from OCP.TopoDS import TopoDS
@@ -262,18 +264,39 @@ def _convert(face):
         bs = _bspline_of(conv)
         if bs is None:
             raise ValueError("no B-spline surface after conversion")
-        # the converted face keeps the area (its parameters may legitimately change)
-        a, b = _area(f), _area(conv)
-        return conv, bs, not (np.isfinite(a) and np.isfinite(b)) or b >= 0.98 * a
+        return conv, bs
 
-    conv, bs, ok = attempt(face)
-    if not ok:
+    conv, bs = attempt(face)
+    if _turnable(face) is None:
+        return conv, bs
+    a = area if np.isfinite(area) else _area(face)
+    if not _kept_area(conv, a):
         turned = _turned_into_period(face)
         if turned is not None:
-            conv, bs, ok = attempt(turned)
-        if not ok:
+            conv, bs = attempt(turned)  # the same face turned: the same area
+        if turned is None or not _kept_area(conv, a):
             raise ValueError("the conversion lost part of the face's parameter range")
     return conv, bs
+
+
+def _kept_area(conv, area):
+    """Whether a converted face keeps the area (its parameters may legitimately change)."""
+    b = _area(conv)
+    return not (np.isfinite(area) and np.isfinite(b)) or b >= 0.98 * area
+
+
+def _turnable(face):
+    """(basis surface, its location) of a face whose surface could be turned in u, else None."""
+    from OCP.BRep import BRep_Tool
+    from OCP.Geom import Geom_ElementarySurface, Geom_RectangularTrimmedSurface, Geom_SurfaceOfRevolution
+    from OCP.TopLoc import TopLoc_Location
+
+    loc = TopLoc_Location()
+    surf = BRep_Tool.Surface_s(face, loc)
+    basis = surf.BasisSurface() if isinstance(surf, Geom_RectangularTrimmedSurface) else surf
+    if not isinstance(basis, (Geom_ElementarySurface, Geom_SurfaceOfRevolution)) or not basis.IsUPeriodic():
+        return None
+    return basis, loc
 
 
 def _turned_into_period(face):
@@ -281,19 +304,17 @@ def _turned_into_period(face):
     from OCP.BRep import BRep_Builder, BRep_Tool
     from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
     from OCP.BRepTools import BRepTools
-    from OCP.Geom import Geom_ElementarySurface, Geom_RectangularTrimmedSurface, Geom_SurfaceOfRevolution
+    from OCP.Geom import Geom_RectangularTrimmedSurface
     from OCP.gp import gp_Vec2d
     from OCP.TopAbs import TopAbs_EDGE
     from OCP.TopExp import TopExp_Explorer
-    from OCP.TopLoc import TopLoc_Location
     from OCP.TopoDS import TopoDS
 
     copy = TopoDS.Face(BRepBuilderAPI_Copy(face).Shape())
-    loc = TopLoc_Location()
-    surf = BRep_Tool.Surface_s(copy, loc)
-    basis = surf.BasisSurface() if isinstance(surf, Geom_RectangularTrimmedSurface) else surf
-    if not isinstance(basis, (Geom_ElementarySurface, Geom_SurfaceOfRevolution)) or not basis.IsUPeriodic():
+    found = _turnable(copy)
+    if found is None:
         return None
+    basis, loc = found
     period = basis.UPeriod()
     u0, u1, v0, v1 = BRepTools.UVBounds_s(copy)
     if u1 - u0 >= period - 1e-9:
@@ -339,10 +360,10 @@ def _diagonal(shape):
     return d if np.isfinite(d) and d > 0 else 1.0
 
 
-def _candidates(face, name, tolerance):
+def _candidates(face, name, tolerance, area):
     """Surfaces for one face, best first, each lazily: (route, make() -> (Surface, deviation))."""
     def converted():
-        conv, bs = _convert(face)
+        conv, bs = _convert(face, area)
         deg, ku, kv, ctrl, w = _surface_arrays(bs)
         loops, _ = repaired_loops(_trims(conv))
         return Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=name), 0.0
@@ -384,7 +405,7 @@ def face_surface(face, index, tolerance):
     name = f"face {index}: {kind}"
     ref = face_area(face)
     best, errors = None, []
-    for route, make in _candidates(face, name, tolerance):
+    for route, make in _candidates(face, name, tolerance, ref):
         try:
             surf, dev = make()
         except Exception as exc:  # OCC's exceptions are not Python's; try the next route

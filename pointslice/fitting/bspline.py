@@ -92,7 +92,8 @@ class Contour:
             count = int(np.clip(length / (spacing or 0.01), 16, 200000))
         u = np.linspace(t0, t1, count)
         vals, first = basis_rows(u, np.asarray(self.knots, np.float64), self.degree)
-        return _apply(vals, first[:, None] + np.arange(self.degree + 1), np.asarray(self.control_points, np.float64))
+        return _apply(vals, first[:, None] + np.arange(self.degree + 1),
+                      np.ascontiguousarray(self.control_points, np.float64))
 
 
 def _spread_knots(base, fixed, min_span):
@@ -613,7 +614,7 @@ def check_points(contour, spacing):
     count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
     u = np.unique(np.r_[per_span, np.linspace(t0, t1, count), t1])
     vals, first = basis_rows(u, t, k)
-    pts = _apply(vals, first[:, None] + np.arange(k + 1), np.asarray(contour.control_points, np.float64))
+    pts = _apply(vals, first[:, None] + np.arange(k + 1), np.ascontiguousarray(contour.control_points, np.float64))
     return _distinct(pts, contour.closed)
 
 
@@ -785,7 +786,8 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
     for _ in range(MAX_ROUNDS):
         vals, cols, n, t = _design(u, base, degree, mode, corner_u)
         c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC)
-        err = np.linalg.norm(_apply(vals, cols, c) - q, axis=1)
+        # C order, as every caller passes: one compiled signature (the solve may give F order)
+        err = np.linalg.norm(_apply(vals, cols, np.ascontiguousarray(c)) - q, axis=1)
         # between samples too: the curve at mid-parameters against the chord between them
         # (catches a swing out of a span that its samples alone would not show)
         mid_err = _between_error(t, c, degree, mode, u, q, total, corners)

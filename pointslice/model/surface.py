@@ -304,3 +304,11 @@ def project_points(surface: Surface, points, grid=48, iterations=15):
         active = active[moved > 1e-9]
     d = np.linalg.norm(surface.evaluate(u, v) - pts, axis=1)
     return u, v, d
+
+
+def warm_up():
+    """Compile (or load from numba's cache) the evaluation's kernels on a bilinear patch."""
+    knots = np.array([0.0, 0.0, 1.0, 1.0])
+    at = np.array([0.5])
+    Surface((1, 1), knots, knots, np.zeros((2, 2, 3)), np.ones((2, 2))).evaluate(at, at)
+    basis_rows(at, knots, 1, np.array([1], np.int64))  # spans given, as the sampling plan calls it

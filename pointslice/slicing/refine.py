@@ -455,3 +455,8 @@ def warm_up():
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
                    np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
+    # the per-surface fits, as a layer of several surfaces calls them
+    by_surface = surface_moments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0),
+                                 np.zeros(0), 0)
+    _by_surface_kernel(np.zeros((0, 9), np.int64), np.zeros(0, np.int64), *by_surface, OFFSETS.astype(np.float64),
+                       np.zeros((0, 2)), np.zeros(0, bool))

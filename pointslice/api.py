@@ -269,9 +269,10 @@ def run_chunk(span):
     return layers, debug, n_in, times
 
 
-#: the kernels' modules in two groups of about equal compile time (5 to 6 s each on the
-#: development machine), for :func:`start_warm_up`; ``api`` is this module (the slabs)
-WARM_UP_GROUPS = (("refine", "bspline"), ("surface", "cells", "boundary", "api"))
+#: the kernels' modules in two groups of about equal compile time (5 to 7 s each on the
+#: development machine), for :func:`start_warm_up`; ``api`` is this module (the slabs). The
+#: surface evaluation is left to the caller: reading a CAD file needs it first (area checks)
+WARM_UP_GROUPS = (("refine", "bspline"), ("cells", "boundary", "api"))
 #: seconds a compile child may take before it is stopped (the kernels then compile here)
 WARM_UP_TIMEOUT_S = 600
 #: children of :func:`start_warm_up` not waited for yet

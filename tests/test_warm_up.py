@@ -10,7 +10,8 @@ from pointslice.errors import ModelError
 
 def test_groups_cover_every_module():
     names = [n for group in api.WARM_UP_GROUPS for n in group]
-    assert sorted(names) == sorted(api._warm_up_modules()) and len(set(names)) == len(names)
+    # all but the surface evaluation, which the reading of the model compiles first
+    assert sorted(names + ["surface"]) == sorted(api._warm_up_modules()) and len(set(names)) == len(names)
 
 
 def test_warm_cache_starts_no_child():

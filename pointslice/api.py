@@ -269,104 +269,18 @@ def run_chunk(span):
     return layers, debug, n_in, times
 
 
-#: the kernels' modules in two groups of about equal compile time (5 to 7 s each on the
-#: development machine), for :func:`start_warm_up`; ``api`` is this module (the slabs). The
-#: surface evaluation is left to the caller: reading a CAD file needs it first (area checks)
-WARM_UP_GROUPS = (("refine", "bspline"), ("cells", "boundary", "api"))
-#: seconds a compile child may take before it is stopped (the kernels then compile here)
-WARM_UP_TIMEOUT_S = 600
-#: children of :func:`start_warm_up` not waited for yet
-_compiling: list = []
-
-
-def _warm_up_modules():
+def warm_up():
+    """Compile (or load from cache) the numba kernels, and import what the workers use, before
+    they fork (or each worker would do it again): each module warms up its own."""
     from .fitting import bspline
     from .model import surface
     from .slicing import boundary, cells, refine
 
-    return {"surface": surface, "boundary": boundary, "refine": refine, "cells": cells, "bspline": bspline,
-            "api": _Slabs}
-
-
-class _Slabs:
-    """This module's kernels, warmed as the other modules' are."""
-
-    @staticmethod
-    def warm_up():
-        slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
-        slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)
-        slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32))
-
-
-def warm_up():
-    """Compile (or load from cache) the numba kernels, and import what the workers use, before
-    they fork (or each worker would do it again): each module warms up its own.
-
-    The children of :func:`start_warm_up` are waited for first; what they compiled then loads
-    from numba's cache.
-    """
-    while _compiling:
-        child = _compiling.pop()
-        child.join(WARM_UP_TIMEOUT_S)
-        if child.is_alive():  # stuck: compile here instead
-            child.terminate()
-            child.join()
-    for module in _warm_up_modules().values():
+    for module in (surface, boundary, refine, cells, bspline):
         module.warm_up()
-
-
-def stop_warm_up():
-    """Stop the children of :func:`start_warm_up` (the slice was refused or interrupted)."""
-    while _compiling:
-        _compiling.pop().terminate()
-
-
-def _cache_is_cold():
-    """Whether numba's disk cache lacks some kernel (a first run after install, or an edit)."""
-    import inspect
-
-    from numba.core.registry import CPUDispatcher
-
-    try:
-        for module in _warm_up_modules().values():
-            source = inspect.getmodule(module.warm_up)
-            for _, kernel in inspect.getmembers(source, lambda k: isinstance(k, CPUDispatcher)):
-                if kernel._cache is not None and not kernel._cache._cache_file._load_index():
-                    return True
-    except Exception:  # numba's cache internals moved: assume warm, compile as before
-        return False
-    return False
-
-
-def _warm_group(names, parent_pid):
-    from .faults import worker_setup
-
-    worker_setup(parent_pid)
-    modules = _warm_up_modules()
-    for name in names:
-        modules[name].warm_up()
-
-
-def start_warm_up(workers):
-    """On a cold numba cache, compile the kernels in forked children while the caller reads
-    the model: up to ``workers`` of :data:`WARM_UP_GROUPS` at once, each child writing numba's
-    cache, for :func:`warm_up` to wait for. A first run after install otherwise spends about
-    10 s compiling on one core. Nothing is started where the cache is warm, ``workers`` is 1,
-    the platform cannot fork, or children are running already.
-
-    Returns
-    -------
-    int
-        The number of children started.
-    """
-    if _compiling or workers < 2 or "fork" not in mp.get_all_start_methods() or not _cache_is_cold():
-        return 0
-    ctx = mp.get_context("fork")
-    for group in WARM_UP_GROUPS[:workers]:
-        child = ctx.Process(target=_warm_group, args=(group, os.getpid()), daemon=True)
-        child.start()
-        _compiling.append(child)
-    return len(_compiling)
+    slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
+    slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)
+    slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, ids=np.zeros(1, np.int32))
 
 
 def cloud_epsilon(points):
@@ -562,15 +476,10 @@ def slice_model(model=None, layer_height=0.1, epsilon=0.05, *, params: SlicePara
     """
     if params is None:
         params = SliceParams(layer_height=layer_height, epsilon=epsilon, **options)
-    start_warm_up(params.workers)
-    try:
-        model, params, plan, bbox, z, warnings, layer_plan = prepare_layers(model, params, scale, center, units)
-        grid = Grid.around(bbox, params.epsilon)
-        spans, _ = layer_chunks(plan, z, params.epsilon, params.chunk_points)
-        warm_up()
-    except BaseException:  # a refused model or Ctrl-C: the compiling children go too
-        stop_warm_up()
-        raise
+    model, params, plan, bbox, z, warnings, layer_plan = prepare_layers(model, params, scale, center, units)
+    grid = Grid.around(bbox, params.epsilon)
+    spans, _ = layer_chunks(plan, z, params.epsilon, params.chunk_points)
+    warm_up()
     times = StageTimes()
     results = {}
     debug: dict[int, LayerDebug] = {}

@@ -245,7 +245,7 @@ def _slice_params(args, epsilon, debug_layers):
 
 def _slice(args, made):
     from . import slice_model
-    from .api import estimate_work, start_warm_up
+    from .api import estimate_work
     from .model import load_model
 
     # every option is checked before a folder is made or the model read
@@ -260,8 +260,6 @@ def _slice(args, made):
     debug_dir = Path(args.debug) if args.debug else None
     if debug_dir:
         _check_writable(debug_dir, made)
-    # a first run compiles numba's kernels meanwhile (forked children; nothing on a warm cache)
-    start_warm_up(params.workers)
     # read once; slice_model is given the model as placed here
     model = load_model(args.model, scale=args.scale, center=args.center, units=args.units)
     if args.epsilon == "auto":

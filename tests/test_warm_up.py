@@ -1,40 +1,29 @@
-"""The numba warm-up: on a cold cache the kernels compile in forked children."""
+"""The numba warm-up before the workers fork: every kernel a slice runs is compiled by it."""
 
-import multiprocessing as mp
-
-import pytest
+import numpy as np
 
 from pointslice import api
-from pointslice.errors import ModelError
+from pointslice.basis import basis_rows
+from pointslice.fitting import bspline
+from pointslice.model import surface
+from pointslice.slicing import refine
 
 
-def test_groups_cover_every_module():
-    names = [n for group in api.WARM_UP_GROUPS for n in group]
-    # all but the surface evaluation, which the reading of the model compiles first
-    assert sorted(names + ["surface"]) == sorted(api._warm_up_modules()) and len(set(names)) == len(names)
-
-
-def test_warm_cache_starts_no_child():
-    api.warm_up()  # compiles or loads, and writes numba's cache
-    assert not api._cache_is_cold()
-    assert api.start_warm_up(2) == 0
-
-
-@pytest.mark.skipif("fork" not in mp.get_all_start_methods(), reason="needs fork")
-def test_cold_cache_compiles_in_children(monkeypatch):
-    monkeypatch.setattr(api, "_cache_is_cold", lambda: True)
-    assert api.start_warm_up(1) == 0  # one worker asked for: no second process
-    assert api.start_warm_up(2) == len(api.WARM_UP_GROUPS)
-    children = list(api._compiling)
-    assert api.start_warm_up(2) == 0  # not twice
+def test_warm_up_compiles_what_the_workers_run():
     api.warm_up()
-    assert not api._compiling
-    assert [c.exitcode for c in children] == [0] * len(children)
+    # the per-surface plane fits (layers of several surfaces), the surface evaluation and the
+    # sampling plan's basis rows (spans given or not): each worker compiled these after the fork
+    for kernel in (refine.surface_moments, refine._by_surface_kernel, surface._tensor_points):
+        assert kernel.signatures, kernel
+    assert len(basis_rows.signatures) == 2
 
 
-@pytest.mark.skipif("fork" not in mp.get_all_start_methods(), reason="needs fork")
-def test_refused_slice_stops_the_children(monkeypatch):
-    monkeypatch.setattr(api, "_cache_is_cold", lambda: True)
-    with pytest.raises(ModelError):
-        api.slice_model("no such model", jobs=2)
-    assert not api._compiling
+def test_fit_compiles_one_apply_signature():
+    api.warm_up()
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    # the solve gives its control points in F order; the curve's own ones may be either
+    curve = bspline.fit_chain(np.column_stack([3 * np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2,
+                              corner_angle=40.0)
+    curve.sample(count=50)
+    bspline.check_points(curve, 0.01)
+    assert len(bspline._apply.signatures) == 1

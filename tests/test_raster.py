@@ -131,3 +131,33 @@ def test_antialias_must_be_a_bool(tmp_path, capsys):
     prof.write_text("antialias = 3\n")
     assert main(["slice", "sphere", "-o", str(tmp_path / "bad"), "--jobs", "1", "--profile", str(prof)]) == 2
     assert "antialias must be true or false" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_png_stream_decodes_to_the_mask(seed):
+    """coverage_png's own deflate stream: zlib (which checks the Adler-32) and Pillow read back
+    exactly coverage_mask's pixels, for rings inside, across and outside the image's edges."""
+    import io
+    import zlib
+
+    from PIL import Image
+
+    from pointslice.export.raster import coverage_png
+
+    rng = np.random.default_rng(seed)
+    th = np.sort(rng.uniform(0, 2 * np.pi, 40))
+    r = rng.uniform(2, 6, 40)
+    ring = np.c_[r * np.cos(th) + rng.uniform(-3, 3), r * np.sin(th) + rng.uniform(-3, 3)]  # star-shaped, CCW
+    hole = np.c_[0.8 * np.cos(th), 0.8 * np.sin(th)][::-1] + ring.mean(axis=0)
+    rings = [ring] if seed % 2 else [ring, hole]
+    shape = (int(rng.integers(1, 60)), int(rng.integers(1, 400)))  # rows longer than a 258-byte repeat too
+    pixel, origin = rng.uniform(0.05, 0.4), rng.uniform(-6, 0, 2)
+    data = coverage_png(rings, pixel, origin, shape)
+    want = coverage_mask(rings, pixel, origin, shape)
+    assert np.array_equal(np.asarray(Image.open(io.BytesIO(data))), want)
+    idat = data.index(b"IDAT")
+    n = int.from_bytes(data[idat - 4:idat], "big")
+    raw = np.frombuffer(zlib.decompress(data[idat + 4:idat + 4 + n]), np.uint8).reshape(shape[0], shape[1] + 1)
+    assert not raw[:, 0].any() and np.array_equal(raw[:, 1:], want)
+    blank = coverage_png([ring + 1000], pixel, origin, shape)  # nothing in the image
+    assert not np.asarray(Image.open(io.BytesIO(blank))).any()

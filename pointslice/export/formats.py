@@ -9,6 +9,7 @@ samples B-splines to polylines within ``eps / 20`` where the format has no splin
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 from ..errors import ParameterError
@@ -27,18 +28,37 @@ from .threemf import write_3mf
 
 __all__ = ["EXPORTERS", "ExportOptions", "check", "export", "parse_formats", "rasterise", "write_outputs"]
 
+
+
+def _one_blas_thread(write):
+    """``write`` run with one BLAS thread, as the slicing runs: the same arithmetic as the
+    slicing's (the rings' areas are summed by ``np.dot``), and a two-thread OpenBLAS dot of a
+    ring's 25k samples took 8 ms on a loaded 2-core machine against 6 us on one thread."""
+
+    @functools.wraps(write)
+    def run(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1):
+            return write(*args, **kwargs)
+
+    return run
+
+
 EXPORTERS = {
     "json": None,  # layers.json, always written
-    "cli": write_cli,
-    "cli-binary": write_cli_binary,
-    "svg": write_svg,
-    "dxf": write_dxf,
-    "png": write_png,
-    "sl1": write_sl1,
-    "gcode": write_gcode,
-    "3dm": write_3dm,
-    "3mf": write_3mf,
-    "html": write_html,
+    **{name: _one_blas_thread(write) for name, write in {
+        "cli": write_cli,
+        "cli-binary": write_cli_binary,
+        "svg": write_svg,
+        "dxf": write_dxf,
+        "png": write_png,
+        "sl1": write_sl1,
+        "gcode": write_gcode,
+        "3dm": write_3dm,
+        "3mf": write_3mf,
+        "html": write_html,
+    }.items()},
 }
 
 

@@ -213,6 +213,7 @@ def _regions(result, plan, shift, tol, sample_tol, thin_tol):
         # that one only where the fast one made rings cross
         fast = shapely.simplify(region, tol, preserve_topology=False)
         out.append(fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True))
+    shapely.prepare(out)  # each is a cover of the skins of the layers around it (solid_part)
     return out, exact
 
 
@@ -244,6 +245,7 @@ def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
         return
     writer.emit(f";TYPE:{kind}")
     inside = area.buffer(1e-6)
+    shapely.prepare(inside)  # many hops against one polygon
     # the hops between consecutive paths are known once the order is: tested all at once
     starts = np.array([p.points[0] for p in paths])
     ends = np.array([p.points[-1] for p in paths])

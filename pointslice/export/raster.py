@@ -99,6 +99,183 @@ def coverage(rings_xy, pixel, origin, shape, as_uint8=False):
     return out
 
 
+def coverage_png(rings_xy, pixel, origin, shape):
+    """The PNG of :func:`coverage_mask`, pixel for pixel, without the mask: each row's runs
+    of one grey level (between the cells the edges cross the running sum is constant) go
+    straight into a deflate stream of fixed-Huffman literals and distance-1 repeats, so the
+    cost follows the edges, not the 4 Mpx of a layer (20 ms a teapot layer to 2)."""
+    h, w = int(shape[0]), int(shape[1])
+    rings_xy = [np.asarray(r, float) for r in rings_xy if len(r) >= 3]
+    empty = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
+    (row, col, here, dv), r0, c0, win = empty, 0, 0, (0, 0)
+    if rings_xy and h > 0 and w > 0:
+        a = np.concatenate([(r - origin) / pixel for r in rings_xy])
+        c0, r0 = np.clip(np.floor(a.min(axis=0)).astype(np.int64), 0, [w, h])
+        c1, r1 = np.clip(np.ceil(a.max(axis=0)).astype(np.int64), 0, [w, h])
+        if c1 > c0 and r1 > r0:
+            win = (r1 - r0, c1 - c0)
+            row, col, here, dv = _pieces([(r - origin) / pixel - (c0, r0) for r in rings_xy], win)
+            # by row, then column, each cell's pieces in their order (as _accumulate sums them)
+            order = np.lexsort((col, row))
+            row, col, here, dv = row[order], col[order], here[order], dv[order]
+    buf = np.empty(max(h, 0) * (max(w, 0) + 1) * 9 // 8 + 64, np.uint8)  # every byte a 9-bit literal, at worst
+    n, adler = _deflate_rows(row, col, here, dv, max(h, 0), max(w, 0), int(r0), int(c0), int(win[0]), int(win[1]), buf)
+    data = b"\x78\x01" + buf[:n].tobytes() + struct.pack(">I", adler)
+    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", struct.pack(">IIBBBBB", max(w, 0), max(h, 0), 8, 0, 0, 0, 0))
+            + _chunk(b"IDAT", data) + _chunk(b"IEND", b""))
+
+
+def _length_table():
+    """Deflate's length symbols: for each match length 3..258, (symbol, extra bits, their value)."""
+    base = [3, 4, 5, 6, 7, 8, 9, 10, 11, 13, 15, 17, 19, 23, 27, 31, 35, 43, 51, 59, 67, 83, 99, 115,
+            131, 163, 195, 227, 258]
+    extra = [0] * 8 + [1] * 4 + [2] * 4 + [3] * 4 + [4] * 4 + [5] * 4 + [0]
+    table = np.zeros((259, 3), np.int64)
+    for i, (b, e) in enumerate(zip(base, extra)):
+        top = 259 if i == len(base) - 1 else base[i + 1]
+        for n in range(b, top):
+            table[n] = (257 + i, e, n - b)
+    return table
+
+
+_LENGTHS = _length_table()
+
+
+@njit(cache=True, nogil=True)
+def _reverse(code, n):
+    out = 0
+    for _ in range(n):
+        out = (out << 1) | (code & 1)
+        code >>= 1
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _put(buf, state, bits, n):
+    """Append ``n`` bits (LSB first) to ``buf``; state = [position, accumulator, bit count]."""
+    acc = state[1] | (bits << state[2])
+    nb = state[2] + n
+    pos = state[0]
+    while nb >= 8:
+        buf[pos] = acc & 0xFF
+        acc >>= 8
+        nb -= 8
+        pos += 1
+    state[0], state[1], state[2] = pos, acc, nb
+
+
+@njit(cache=True, nogil=True)
+def _literal(buf, state, b):
+    if b < 144:
+        _put(buf, state, _reverse(0x30 + b, 8), 8)
+    else:
+        _put(buf, state, _reverse(0x190 + b - 144, 9), 9)
+
+
+@njit(cache=True, nogil=True)
+def _match(buf, state, n, lengths):
+    """A repeat of the byte before, ``n`` (3..258) long: its length code, then distance 1."""
+    sym, extra, value = lengths[n, 0], lengths[n, 1], lengths[n, 2]
+    if sym < 280:
+        _put(buf, state, _reverse(sym - 256, 7), 7)
+    else:
+        _put(buf, state, _reverse(0xC0 + sym - 280, 8), 8)
+    if extra:
+        _put(buf, state, value, extra)
+    _put(buf, state, 0, 5)  # distance code 0 (distance 1), no extra bits
+
+
+@njit(cache=True, nogil=True)
+def _run(buf, state, adler, b, n, lengths):
+    """``n`` bytes of value ``b`` (the byte before differs): one literal, then repeats;
+    ``adler`` = [a, b] of the Adler-32 checksum, updated."""
+    m = 65521
+    adler[1] = (adler[1] + n * adler[0] + b * (n * (n + 1) // 2)) % m
+    adler[0] = (adler[0] + n * b) % m
+    _literal(buf, state, b)
+    r = n - 1
+    while r >= 258:
+        _match(buf, state, 258, lengths)
+        r -= 258
+    if r >= 3:
+        _match(buf, state, r, lengths)
+    else:
+        for _ in range(r):
+            _literal(buf, state, b)
+
+
+@njit(cache=True, nogil=True)
+def _grey(x):
+    return math.floor(min(max(x, 0.0), 1.0) * 255.0 + 0.5)
+
+
+@njit(cache=True, nogil=True)
+def _deflate_rows(row, col, here, dv, h, w, r0, c0, wh, ww, buf):
+    """The deflate stream (one final fixed-Huffman block) of the PNG rows (a 0 filter byte,
+    then ``w`` pixels each, top row first) of the coverage the pieces give (sorted by row,
+    then column; window ``wh`` x ``ww`` at row ``r0``, column ``c0`` from the bottom left),
+    the grey levels computed as :func:`_accumulate` does; (bytes written, Adler-32)."""
+    state = np.zeros(3, np.int64)
+    adler = np.array([1, 0], np.int64)
+    _put(buf, state, 1, 1)  # the final block
+    _put(buf, state, 1, 2)  # fixed Huffman codes
+    lengths = _LENGTHS
+    # the row-start index of each window row's pieces
+    start = np.zeros(wh + 1, np.int64)
+    for k in range(len(row)):
+        start[row[k] + 1] += 1
+    for v in range(wh):
+        start[v + 1] += start[v]
+    cur, count = -1, 0  # the run being gathered: its value, its length
+
+    for o in range(h):
+        # each (value, length) piece of the row, merged into runs as it comes
+        vals = [(0, 1)]  # the filter byte
+        v = h - 1 - o - r0  # the window row
+        if 0 <= v < wh and start[v + 1] > start[v]:
+            vals.append((0, c0))
+            run = 0.0
+            j = 0
+            k = start[v]
+            e = start[v + 1]
+            while k < e and col[k] < 0:  # left of the grid: in full for the row
+                run += dv[k]
+                k += 1
+            while k < e:
+                c = col[k]
+                cell = 0.0
+                height = 0.0
+                while k < e and col[k] == c:
+                    cell += here[k]
+                    height += dv[k]
+                    k += 1
+                if c > j:
+                    vals.append((_grey(-(0.0 + run)), c - j))
+                vals.append((_grey(-(cell + run)), 1))
+                run += height
+                j = c + 1
+            if ww > j:
+                vals.append((_grey(-(0.0 + run)), ww - j))
+            vals.append((0, w - c0 - ww))
+        else:
+            vals.append((0, w))
+        for b, n in vals:
+            if n <= 0:
+                continue
+            if b == cur:
+                count += n
+            else:
+                if count > 0:
+                    _run(buf, state, adler, cur, count, lengths)
+                cur, count = b, n
+    if count > 0:
+        _run(buf, state, adler, cur, count, lengths)
+    _put(buf, state, 0, 7)  # end of block (256)
+    if state[2] > 0:
+        _put(buf, state, 0, 8 - state[2])
+    return state[0], (adler[1] << 16) | adler[0]
+
+
 def _pieces(rings_uv, shape):
     """The pieces of the rings' edges cut at the grid lines (grid units, the grid's
     bottom-left at (0, 0)): (row, column, signed area to the cell's right side, height)."""
@@ -212,7 +389,10 @@ def write_png(result, outdir, options):
     paths = []
 
     def encode(layer):
-        return png_bytes(rasterise(result, layer, prof.pixel_size, origin, shape, prof.antialias))
+        if prof.antialias:
+            closed = [r.points for r in rings(result, layer) if r.role != "open"]
+            return coverage_png(closed, prof.pixel_size, origin, shape)
+        return png_bytes(rasterise(result, layer, prof.pixel_size, origin, shape, False))
 
     for k, data in enumerate(map_layers(encode, result.layers)):
         p = Path(outdir) / "png" / f"layer{k:05d}.png"

@@ -77,7 +77,9 @@ def infill_lines(region, spacing, angle):
     if not parts:
         return []
     # every segment must lie in the region: a last guard against overlay trouble
-    keep = shapely.covers(region.buffer(1e-4), np.array(parts, dtype=object))
+    guard = region.buffer(1e-4)
+    shapely.prepare(guard)  # many segments against one polygon
+    keep = shapely.covers(guard, np.array(parts, dtype=object))
     segs = [np.asarray(g.coords) for g, k in zip(parts, keep) if k]
     # serpentine order: every other line reversed, so the head does not fly back each time
     return [s if k % 2 == 0 else s[::-1] for k, s in enumerate(segs)]
@@ -130,6 +132,10 @@ def solid_part(core, covers, width):
         return core
     if any(c is None for c in covers):
         return core
+    if covers and np.all(shapely.covers(np.array(covers, dtype=object), core)):
+        # every layer around covers the core (most of a wall's height): nothing is bare, and
+        # the intersection of the layers, the difference and the opening would give nothing
+        return shapely.MultiPolygon()
     cover = shapely.intersection_all(covers) if covers else core
     bare = polygons_only(core.difference(cover))
     # an opening by half a width removes the slivers a bead could not fill

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write
-from .common import rings
+from .common import each_layer, rings
 from .text import safe_text
 
 CLI_DIR = {"hole": 0, "outer": 1, "open": 2}  # 0 clockwise, 1 counter-clockwise, 2 open
@@ -38,7 +38,7 @@ def write_cli(result, outdir, options):
     path = Path(outdir) / "layers.cli"
     with atomic_write(path) as fh:
         fh.write(_cli_header(result, False) + "\n$$GEOMETRYSTART\n")
-        for layer in result.layers:
+        for layer in each_layer(result.layers):
             fh.write(f"$$LAYER/{layer.z:.6f}\n")
             for ring in rings(result, layer):
                 p = _closed_points(ring)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextvars
 import weakref
 from dataclasses import dataclass
 
@@ -44,6 +45,26 @@ def rings(result, layer):
     if tol not in per_layer:
         per_layer[tol] = layer_rings(layer, tol)
     return per_layer[tol]
+
+
+#: The export driver's report for the format being written: (layers done, layers).
+_LAYER_PROGRESS = contextvars.ContextVar("pointslice_layer_progress", default=None)
+
+
+def layers_done(k, n):
+    """Tell the export driver that ``k`` of the ``n`` layers of the format in hand are
+    written (its bar then moves within a long format); at most about 50 reports a format."""
+    report = _LAYER_PROGRESS.get()
+    if report is not None and n > 0 and (k == n or k % max(n // 50, 1) == 0):
+        report(k, n)
+
+
+def each_layer(items):
+    """``items`` (one per layer), reporting :func:`layers_done` as each is taken."""
+    items = list(items)
+    for k, item in enumerate(items):
+        yield item
+        layers_done(k + 1, len(items))
 
 
 def check_positive(name, v):

@@ -15,7 +15,7 @@ from pathlib import Path
 from ..errors import ParameterError
 from . import outputs
 from .cli_format import write_cli, write_cli_binary
-from .common import ExportOptions, check_positive, layer_span
+from .common import _LAYER_PROGRESS, ExportOptions, check_positive, layer_span
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
 from .html import write_html
@@ -103,15 +103,26 @@ def export(result, outdir, formats, options, progress=None, done=0, total=None):
 
     ``progress(done, total, label)``, where given, is called before each format (label: its
     name) and once after the last (label ``"done"``); ``done``/``total`` let a caller count
-    files of its own into the same bar.
+    files of its own into the same bar. Within a format that writes layer by layer it is
+    called with fractional counts too (``done + k + layers done / layers``, about 50 times).
     """
     check(result.bbox, formats, options, *layer_span(result))
     total = len(formats) if total is None else total
     out = {}
     for k, name in enumerate(formats):
+        report = None
         if progress is not None:
             progress(done + k, total, name)
-        out[name] = EXPORTERS[name](result, outdir, options)
+
+            def report(i, n, base=done + k, name=name):
+                if i < n:  # the format's end is the next one's start
+                    progress(base + i / n, total, name)
+
+        token = _LAYER_PROGRESS.set(report)
+        try:
+            out[name] = EXPORTERS[name](result, outdir, options)
+        finally:
+            _LAYER_PROGRESS.reset(token)
     if progress is not None:
         progress(done + len(formats), total, "done")
     return out

@@ -30,7 +30,8 @@ from ..errors import ParameterError
 from ..tol import polyline_tolerance
 from .arcs import arc_sweep, fit_arcs
 from .atomic import atomic_write
-from .common import check_positive, layer_span, rings
+from .common import check_positive, layer_span, layers_done, rings
+from .raster import map_layers
 from .regions import layer_polygons
 from .text import safe_text
 from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
@@ -198,23 +199,25 @@ def wall_tolerances(prof, eps):
 def _regions(result, plan, shift, tol, sample_tol, thin_tol):
     """Per printed layer: the region as sampled within ``sample_tol`` and thinned within
     ``thin_tol`` (for the walls), and simplified within ``tol`` (for the infill), both moved
-    by ``shift``."""
-    out, exact = [], []
+    by ``shift``. Layer by layer on a thread per core (GEOS and the sampling kernels run
+    without the GIL)."""
     eps = result.params.epsilon
-    for k, _, _ in plan:
+
+    def one(k):
         layer = result.layers[k]
         # the exporters' shared rings (eps/20) where the wall tolerance is theirs
         known = rings(result, layer) if abs(sample_tol - polyline_tolerance(eps)) < 1e-12 else None
         region = layer_polygons(layer, sample_tol, rings=known)
         region = shapely.affinity.translate(region, shift[0], shift[1])
         thin = shapely.simplify(region, thin_tol, preserve_topology=False)
-        exact.append(thin if shapely.is_valid(thin) else region)
         # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
         # that one only where the fast one made rings cross
         fast = shapely.simplify(region, tol, preserve_topology=False)
-        out.append(fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True))
-    shapely.prepare(out)  # each is a cover of the skins of the layers around it (solid_part)
-    return out, exact
+        fast = fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True)
+        return fast, (thin if shapely.is_valid(thin) else region)
+
+    both = list(map_layers(one, [k for k, _, _ in plan]))
+    return [b[0] for b in both], [b[1] for b in both]
 
 
 def _layer_paths(regions, exact, i, prof, angle):
@@ -294,14 +297,16 @@ def gcode_lines(result, prof, center_on_bed=True):
              f"M190 S{prof.bed_temperature:g}", f"M109 S{prof.nozzle_temperature:g}",
              prof.start_gcode.rstrip(),
              "G21 ; millimetres", "G90 ; absolute coordinates", "M83 ; relative extrusion", "G92 E0")
-    for i, (_, z, height) in enumerate(plan):
+    # the layers' paths planned on a thread per core (no geometry is prepared that two of
+    # them share: GEOS builds a prepared geometry's index lazily), written in order
+    planned = map_layers(lambda i: _layer_paths(regions, exact, i, prof, 45 if i % 2 == 0 else -45), range(len(plan)))
+    for i, ((_, z, height), paths) in enumerate(zip(plan, planned)):
         first = i == 0
         e_per_mm = bead_area(w, height) / fil_area
         out.emit(";LAYER_CHANGE", f";Z:{z:.4f}", f";HEIGHT:{height:.4f}")
         if i == prof.disable_fan_first_layers and prof.fan_speed > 0:
             out.emit(f"M106 S{round(prof.fan_speed * 2.55)}")
-        angle = 45 if i % 2 == 0 else -45
-        walls, skins, (sparse, sparse_lines, spacing) = _layer_paths(regions, exact, i, prof, angle)
+        walls, skins, (sparse, sparse_lines, spacing) = paths
         walls, _ = order_paths(walls, out.pos if out.pos is not None else prof.bed_centre)
         out.emit(f";WIDTH:{w:g}")
         kind = None
@@ -319,6 +324,7 @@ def gcode_lines(result, prof, center_on_bed=True):
         for kind, area, lines in skins:
             _infill(out, area, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
         _infill(out, sparse, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
+        layers_done(i + 1, len(plan))
     if prof.retract_length > 0:
         out.emit(f"G1 E{-prof.retract_length:.5f} F{prof.retract_speed * 60:.0f}")
     top = plan[-1][1] if plan else 0.0

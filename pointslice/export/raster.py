@@ -12,7 +12,7 @@ from numba import njit
 
 from ..planar import shoelace_area
 from .atomic import atomic_write
-from .common import check_positive, rings
+from .common import check_positive, layers_done, rings
 
 
 def rasterise(result, layer, pixel, origin, shape, antialias=True):
@@ -399,6 +399,7 @@ def write_png(result, outdir, options):
         with atomic_write(p, "wb") as fh:
             fh.write(data)
         paths.append(p)
+        layers_done(k + 1, len(result.layers))
     return paths
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .atomic import atomic_write
-from .common import layer_span
+from .common import layer_span, layers_done
 from .raster import map_layers, png_bytes, rasterise
 from .text import safe_text
 
@@ -106,6 +106,7 @@ def write_sl1(result, outdir, options):
                 area += covered  # covered fractions
                 # the PNGs are deflated already: stored, not compressed again
                 z.writestr(f"{job}{k:05d}.png", data, compress_type=zipfile.ZIP_STORED)
+                layers_done(k + 1, n)
             used_ml = area * lam / 1000.0
             print_time = prof.exposure_time_first * min(prof.fade_layers, n) + prof.exposure_time * max(n - prof.fade_layers, 0) + 2.0 * n
             z.writestr("config.ini", config_ini(result, prof, job, n, used_ml, print_time))

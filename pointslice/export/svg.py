@@ -11,7 +11,7 @@ import numpy as np
 from ..planar import shoelace_area
 from .atomic import atomic_write
 from .bezier import bezier_segments, svg_path
-from .common import rings
+from .common import each_layer, rings
 from .text import safe_xml
 
 SVG_TYPE = {"outer": "contour", "hole": "hole", "open": "open"}
@@ -62,7 +62,7 @@ def write_svg(result, outdir, options):
     title = safe_xml(f"{Path(result.model.source).name or 'part'}: layers")
     paths = []
     path = Path(outdir) / "layers.svg"
-    body = "\n".join(_svg_layer(result, layer, x0, y1, k) for k, layer in enumerate(result.layers))
+    body = "\n".join(_svg_layer(result, layer, x0, y1, k) for k, layer in enumerate(each_layer(result.layers)))
     with atomic_write(path) as fh:
         fh.write(_svg_doc(body, w, h, title))
     paths.append(path)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import PointsliceError
 from .atomic import atomic_write
-from .common import rings
+from .common import each_layer, rings
 from .text import safe_xml
 
 CORE_NS = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
@@ -114,7 +114,7 @@ def model_xml(result):
     """The text of ``3D/3dmodel.model``."""
     tops = slice_tops(result)
     name = safe_xml(Path(result.model.source).stem or "part")
-    slices = "\n".join(_slice_xml(result, layer, t) for layer, t in zip(result.layers, tops))
+    slices = "\n".join(_slice_xml(result, layer, t) for layer, t in zip(each_layer(result.layers), tops))
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         f'<model unit="millimeter" xml:lang="en-US" xmlns="{CORE_NS}" xmlns:s="{SLICE_NS}" '

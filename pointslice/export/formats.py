@@ -9,12 +9,13 @@ samples B-splines to polylines within ``eps / 20`` where the format has no splin
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 from ..errors import ParameterError
 from . import outputs
 from .cli_format import write_cli, write_cli_binary
-from .common import ExportOptions, check_positive, layer_span
+from .common import _LAYER_PROGRESS, ExportOptions, check_positive, layer_span
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
 from .html import write_html
@@ -27,18 +28,37 @@ from .threemf import write_3mf
 
 __all__ = ["EXPORTERS", "ExportOptions", "check", "export", "parse_formats", "rasterise", "write_outputs"]
 
+
+
+def _one_blas_thread(write):
+    """``write`` run with one BLAS thread, as the slicing runs: the same arithmetic as the
+    slicing's (the rings' areas are summed by ``np.dot``), and a two-thread OpenBLAS dot of a
+    ring's 25k samples took 8 ms on a loaded 2-core machine against 6 us on one thread."""
+
+    @functools.wraps(write)
+    def run(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1):
+            return write(*args, **kwargs)
+
+    return run
+
+
 EXPORTERS = {
     "json": None,  # layers.json, always written
-    "cli": write_cli,
-    "cli-binary": write_cli_binary,
-    "svg": write_svg,
-    "dxf": write_dxf,
-    "png": write_png,
-    "sl1": write_sl1,
-    "gcode": write_gcode,
-    "3dm": write_3dm,
-    "3mf": write_3mf,
-    "html": write_html,
+    **{name: _one_blas_thread(write) for name, write in {
+        "cli": write_cli,
+        "cli-binary": write_cli_binary,
+        "svg": write_svg,
+        "dxf": write_dxf,
+        "png": write_png,
+        "sl1": write_sl1,
+        "gcode": write_gcode,
+        "3dm": write_3dm,
+        "3mf": write_3mf,
+        "html": write_html,
+    }.items()},
 }
 
 
@@ -83,15 +103,26 @@ def export(result, outdir, formats, options, progress=None, done=0, total=None):
 
     ``progress(done, total, label)``, where given, is called before each format (label: its
     name) and once after the last (label ``"done"``); ``done``/``total`` let a caller count
-    files of its own into the same bar.
+    files of its own into the same bar. Within a format that writes layer by layer it is
+    called with fractional counts too (``done + k + layers done / layers``, about 50 times).
     """
     check(result.bbox, formats, options, *layer_span(result))
     total = len(formats) if total is None else total
     out = {}
     for k, name in enumerate(formats):
+        report = None
         if progress is not None:
             progress(done + k, total, name)
-        out[name] = EXPORTERS[name](result, outdir, options)
+
+            def report(i, n, base=done + k, name=name):
+                if i < n:  # the format's end is the next one's start
+                    progress(base + i / n, total, name)
+
+        token = _LAYER_PROGRESS.set(report)
+        try:
+            out[name] = EXPORTERS[name](result, outdir, options)
+        finally:
+            _LAYER_PROGRESS.reset(token)
     if progress is not None:
         progress(done + len(formats), total, "done")
     return out

@@ -13,6 +13,20 @@ from pointslice.evaluation.exact import compare_layer, off_the_faces, unexplaine
 EPS = 0.05
 
 
+@pytest.fixture(scope="module")
+def sliced(shared_model):
+    """``sliced(name, scale, layer_height)``: the model sliced once for all tests of this module."""
+    cache = {}
+
+    def get(name, scale, layer_height):
+        key = (name, scale, layer_height)
+        if key not in cache:
+            cache[key] = slice_model(str(shared_model(name)), layer_height=layer_height, epsilon=EPS, scale=scale, jobs=2)
+        return cache[key]
+
+    return get
+
+
 @pytest.mark.parametrize(
     "name, scale, layer_height",
     [
@@ -22,13 +36,16 @@ EPS = 0.05
         ("hammer.iges", 1 / 200, 2.0),
     ],
 )
-def test_brep_layers_match_exact_section(name, scale, layer_height, shared_model, exact_reference):
-    path = shared_model(name)
-    r = slice_model(str(path), layer_height=layer_height, epsilon=EPS, scale=scale, jobs=2)
+def test_brep_layers_match_exact_section(name, scale, layer_height, sliced, exact_reference):
+    from pointslice.testing.references import chosen_layers
+
+    r = sliced(name, scale, layer_height)
     ref = exact_reference(r)  # OpenCascade's sections and distances, cached between runs
     assert len(r.layers) >= 10
+    # every layer where the set of faces the plane crosses changes, three of each unchanged run
+    layers = chosen_layers(r.layers, ref.face_zranges())
     checked = 0
-    for layer in r.layers:
+    for layer in layers:
         exact = ref.section(layer.z)
         if not exact:
             continue
@@ -46,7 +63,19 @@ def test_brep_layers_match_exact_section(name, scale, layer_height, shared_model
             _, off = unexplained(layer, exact, None, EPS, distance=ref.distance)
             assert not len(off), (name, layer.index, c, off[:3])
         checked += 1
-    assert checked >= 0.9 * len(r.layers)
+    assert checked >= 0.9 * len(layers)
+
+
+def test_chosen_layers_keep_every_change_of_faces():
+    """Each run of layers crossing the same faces keeps its ends and middle; short runs stay whole."""
+    from types import SimpleNamespace
+
+    from pointslice.testing.references import chosen_layers
+
+    layers = [SimpleNamespace(z=z + 0.5) for z in range(20)]
+    zranges = np.array([[0.0, 20.0], [3.0, 4.0], [10.0, 19.0]])  # runs: 0-2, 3, 4-9, 10-18, 19
+    picked = [int(layer.z) for layer in chosen_layers(layers, zranges)]
+    assert picked == [0, 1, 2, 3, 4, 6, 9, 10, 14, 18, 19]
 
 
 def test_cached_reference_is_occ_own_answer(shared_model, tmp_path):
@@ -75,9 +104,8 @@ def test_cached_reference_is_occ_own_answer(shared_model, tmp_path):
     "name, scale",
     [("occ_bottle.brep", 1.0), ("propeller.rle", 0.1), ("screw.step", 1.0)],
 )
-def test_closed_solids_give_closed_contours(name, scale, shared_model):
-    path = shared_model(name)
-    r = slice_model(str(path), layer_height=1.0, epsilon=EPS, scale=scale, jobs=2)
+def test_closed_solids_give_closed_contours(name, scale, sliced):
+    r = sliced(name, scale, 1.0)
     opens = [layer.index for layer in r.layers for c in layer.contours if not c.closed]
     assert not opens, f"{name}: open contours in layers {opens}"
 

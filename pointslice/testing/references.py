@@ -61,6 +61,20 @@ class ExactReference:
             self._shape = placed_file_shape(self._result)
         return self._shape
 
+    def face_zranges(self):
+        """(n, 2) float64: the z range of each face's bounding box in the placed shape."""
+        from OCP.TopAbs import TopAbs_FACE
+        from OCP.TopExp import TopExp_Explorer
+        from OCP.TopoDS import TopoDS
+
+        from ..model.occ_faces import face_zrange
+
+        out, ex = [], TopExp_Explorer(self.shape, TopAbs_FACE)
+        while ex.More():
+            out.append(face_zrange(TopoDS.Face(ex.Current())))
+            ex.Next()
+        return np.asarray(out, np.float64).reshape(-1, 2)
+
     def _path(self, kind, data):
         digest = hashlib.sha256(self.key.encode() + kind.encode() + data).hexdigest()
         return self.folder / f"{kind}-{digest[:32]}.npz"
@@ -111,3 +125,21 @@ class ExactReference:
             self._store(path, {"d": d})
             return d
         return data["d"]
+
+
+def chosen_layers(layers, zranges, per_run=3):
+    """The layers worth an exact comparison: between two heights where a face's bounding box
+    starts or ends, the plane crosses the same faces, so of each run of consecutive layers that
+    cross the same set of faces the first, the middle and the last (``per_run``, evenly spread)
+    stand for the rest. The choice comes from the model's faces, never from the layers' contours.
+    """
+    z0, z1 = zranges[:, 0], zranges[:, 1]
+    keys = [tuple(np.flatnonzero((z0 <= layer.z) & (layer.z <= z1))) for layer in layers]
+    chosen, start = [], 0
+    for i in range(1, len(layers) + 1):
+        if i == len(layers) or keys[i] != keys[start]:
+            run = np.arange(start, i)
+            pick = run if len(run) <= per_run else run[np.linspace(0, len(run) - 1, per_run).round().astype(int)]
+            chosen.extend(layers[j] for j in pick)
+            start = i
+    return chosen

@@ -351,6 +351,7 @@ class ExactSections:
             zr[i] = box.CornerMin().Z(), box.CornerMax().Z()
         self.z_range = zr
         self._tolerant = None
+        self._edges = {}
 
     def tolerance_at(self, point, z, join):
         """The largest tolerance of the shape's edges and vertices within their tolerance (plus
@@ -387,7 +388,61 @@ class ExactSections:
                 best = tol
         return best
 
-    def pieces(self, z, whole=False):
+    def boundary_crossings(self, i, z):
+        """(k, 2) points where the 3D curves of face ``i``'s boundary edges cross the plane.
+
+        A face's section ends where the plane crosses its boundary. On an unsewn file an edge's
+        p-curve can lie far from its 3D curve (bearing.iges face 65: 2.2 mm, the edge's
+        tolerance); the neighbouring faces' sections end on the 3D curve, and so must this one's.
+        """
+        out = []
+        for curve, t, h in self._boundary(i):
+            for j in np.flatnonzero(np.diff(np.sign(h - z)) != 0):
+                a, b = t[j], t[j + 1]
+                for _ in range(40):  # bisection on the edge's parameter
+                    m = 0.5 * (a + b)
+                    if (curve.Value(m).Z() - z) * (h[j] - z) > 0:
+                        a = m
+                    else:
+                        b = m
+                p = curve.Value(0.5 * (a + b))
+                out.append((p.X(), p.Y()))
+        return np.array(out, float).reshape(-1, 2)
+
+    def _boundary(self, i, count=200):
+        """(curve, parameters, heights) of each edge of face ``i``, sampled once."""
+        from OCP.BRep import BRep_Tool
+        from OCP.BRepAdaptor import BRepAdaptor_Curve
+        from OCP.TopAbs import TopAbs_EDGE
+        from OCP.TopExp import TopExp_Explorer
+        from OCP.TopoDS import TopoDS
+
+        if i not in self._edges:
+            self._edges[i] = []
+            ex = TopExp_Explorer(self.faces[i], TopAbs_EDGE)
+            while ex.More():
+                edge = TopoDS.Edge(ex.Current())
+                ex.Next()
+                if BRep_Tool.Degenerated_s(edge):  # a pole: no 3D curve
+                    continue
+                curve = BRepAdaptor_Curve(edge)
+                t = np.linspace(curve.FirstParameter(), curve.LastParameter(), count)
+                self._edges[i].append((curve, t, np.array([curve.Value(x).Z() for x in t])))
+        return self._edges[i]
+
+    def _true_to_boundary(self, i, z, own, join):
+        """``own``, or face ``i``'s sampled section where that one's ends lie on the plane's
+        crossings of the face's boundary (:meth:`boundary_crossings`) and ``own``'s do not
+        (bearing.iges faces 39, 65, 181 at z 12.05, 11.25, 14.45: OpenCascade's section of
+        the face follows the p-curves, up to 10 mm off)."""
+        crossings = self.boundary_crossings(i, z)
+        misses = _end_misses(own, crossings, join)
+        if misses == 0:
+            return own
+        other = sampled_section(self.faces[i], z, int(self.groups[i]))
+        return other if other and _end_misses(other, crossings, join) < misses else own
+
+    def pieces(self, z, whole=False, boundary=None):
         """The section edges of every face the plane reaches, as :class:`Piece`s.
 
         Each face's own section (``BRepAlgoAPI_Section`` of the face, with fuzzy retries;
@@ -396,6 +451,9 @@ class ExactSections:
         part) where those are longer: a face's own section can miss an edge (soapbox.stp face
         68 at z 15.35: 3 of its 4). Not by default: the whole shape's section splits edges
         where faces cross (the teapot's spout and body), which the chaining cannot pair.
+        With ``boundary`` (the join tolerance, mm), a face's edges whose ends miss the plane's
+        crossings of its boundary are replaced by its sampled section where that one's do not
+        (:meth:`_true_to_boundary`).
         """
         from OCP.gp import gp_Dir, gp_Pln, gp_Pnt
 
@@ -412,6 +470,8 @@ class ExactSections:
             other = self._edge_pieces(shape_edges.get(self.index.FindIndex(face), []), face, group)
             if _length(other) > 1.001 * _length(own) + 1e-6:
                 own = other
+            if boundary is not None:
+                own = self._true_to_boundary(int(i), z, own, boundary)
             out += [replace(p, faces=(int(i), int(i))) for p in own]
         return out
 
@@ -485,6 +545,8 @@ class ExactSections:
         pieces = self.pieces(zc)
         if any(not c.closed for c in chain_pieces(pieces, join)):
             pieces = self.pieces(zc, whole=True)
+        if any(not c.closed for c in chain_pieces(pieces, join)):
+            pieces = self.pieces(zc, whole=True, boundary=join)
         return build_reference(z, pieces, join, lambda a, b: self.on_faces(a, b, zc, 2 * join),
                                tolerance=lambda p: self.tolerance_at(p, zc, join))
 
@@ -504,6 +566,23 @@ class ExactSections:
             if not d.IsDone() or d.Value() > tol:
                 return False
         return True
+
+
+def _end_misses(pieces, crossings, tol):
+    """How many of the pieces' ends lie farther than ``tol`` from every crossing (and from
+    every other end: the face's own section joins there), plus how many crossings no end
+    reaches."""
+    if not pieces:
+        return len(crossings)
+    ends = np.array([[p.points[0], p.points[-1]] for p in pieces]).reshape(-1, 2)
+    d = np.linalg.norm(ends[:, None] - ends[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    joined = (d <= tol).any(axis=1)
+    if not len(crossings):
+        return int((~joined).sum())
+    to_cross = np.linalg.norm(ends[:, None] - crossings[None], axis=2)
+    missed_ends = (~joined & (to_cross.min(axis=1) > tol)).sum()
+    return int(missed_ends + (to_cross.min(axis=0) > tol).sum())
 
 
 def chain_pieces(pieces, join):

@@ -19,7 +19,7 @@ pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
 from pointslice.evaluation.accuracy import exact_statistics, placed_file_shape  # noqa: E402
 from pointslice.evaluation.planes import slice_planes  # noqa: E402
-from pointslice.evaluation.reference import ExactSections, Piece, build_reference  # noqa: E402
+from pointslice.evaluation.reference import ExactSections, Piece, build_reference, chain_pieces  # noqa: E402
 from pointslice.params import SliceParams  # noqa: E402
 
 EPS = 0.05
@@ -121,3 +121,37 @@ def test_hammer_face_nearly_on_the_plane():
     assert row.open_contours == 0
     assert row.region <= EPS / 2, row
     assert row.curve <= EPS, row
+
+
+def test_end_misses_counts_ends_off_the_faces_boundary():
+    # a face's section ends where the plane crosses its boundary: one end 0.3 mm off is one
+    # end and one crossing missed; a loop (ends joined) misses none
+    from pointslice.evaluation.reference import _end_misses
+
+    crossings = np.array([[0.0, 0.0], [1.0, 0.0]])
+    on = [Piece(np.array([[0.0, 0.0], [0.5, 0.5], [1.0, 0.0]]), 1.0, 1.0, -1)]
+    off = [Piece(np.array([[0.0, 0.0], [0.5, 0.5], [1.0, 0.3]]), 1.0, 1.0, -1)]
+    loop = [Piece(np.array([[2.0, 0.0], [3.0, 0.0], [3.0, 1.0], [2.0, 0.0]]), 1.0, 1.0, -1)]
+    assert _end_misses(on, crossings, EPS / 2) == 0
+    assert _end_misses(off, crossings, EPS / 2) == 2
+    assert _end_misses(loop, np.zeros((0, 2)), EPS / 2) == 0
+    assert _end_misses([], crossings, EPS / 2) == 2
+
+
+def test_bearing_face_sections_end_on_their_3d_edges(shared_model):
+    # bearing.iges x1000 (faces not sewn): some faces' edges carry p-curves up to 2 mm off
+    # their 3D curves (faces 2, 39, 43, 65, 181); OpenCascade's section of such a face ends
+    # off the face's boundary and the reference's chains stayed open between the faces (z 11.25,
+    # 12.05, 14.45: curve 138, 6.1, 33 eps). With each face's section ending where the plane
+    # crosses the 3D edges, the neighbours' sections meet it within eps / 2: every chain closes
+    # without a chord
+    res = slice_planes(str(shared_model("bearing.iges")), SliceParams(0.1, EPS, jobs=1), scale=1000.0, heights=[14.45])
+    shape = placed_file_shape(res)
+    stats = exact_statistics(res, shape)
+    (row,) = stats.layers
+    assert row.reference_open == 0 and row.open_contours == 0
+    assert row.curve <= EPS, row
+    assert row.region <= EPS / 2, row
+    sections = ExactSections(shape)
+    pieces = sections.pieces(12.05, whole=True, boundary=EPS / 2)
+    assert all(c.closed for c in chain_pieces(pieces, EPS / 2))

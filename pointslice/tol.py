@@ -44,6 +44,11 @@ class RefineTol:
     #: cells: a height-field crossing must lie in the sample's own cell give or take this (the
     #: cell is BLACK because the surface crosses there)
     cell_margin: float = 0.1
+    #: degrees: two surfaces whose traces through a 3 x 3 box are closer than this in direction
+    #: run side by side there (a sliver between them), where more is a crease between them
+    sliver_angle: float = 20.0
+    #: cells: a sliver's tip (its two traces' crossing) lies in its cell give or take this
+    tip_margin: float = 0.25
 
 
 @dataclass(frozen=True)

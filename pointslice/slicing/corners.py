@@ -350,6 +350,10 @@ def _step(xy, c, n, locate=None):
     (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
     if max(r1, r2) > 0.1 or abs(d1[0] * d2[1] - d1[1] * d2[0]) > 0.1:
         return None
+    # a step runs on the way it came; a chain turning back (the tip of a wedge thinner than a
+    # cell, whose sides are parallel too) is no step
+    if np.dot(xy[before[-1]] - xy[before[0]], xy[after[-1]] - xy[after[0]]) < 0:
+        return None
     if np.dot(d1, xy[after].mean(axis=0) - xy[before].mean(axis=0)) < 0:
         d1 = -d1
     normal = np.array([-d1[1], d1[0]])

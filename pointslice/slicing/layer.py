@@ -21,6 +21,7 @@ from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join,
 from .nesting import layer_polygons, roles
 from .refine import CELL_MARGIN, OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
 from .repair import is_black, repair_chain
+from .slivers import place_sides
 
 ON_PLANE = tol.layer.on_plane
 NEARLY_CLOSED = tol.layer.nearly_closed
@@ -194,11 +195,13 @@ def point_lookups(slab: Slab, surface_ids):
 
 
 def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups):
-    """Step 4a: sub-cell samples of a chain (grid units), and which the plane fits placed."""
+    """Step 4a: sub-cell samples of a chain (grid units), which the fits placed, and which of
+    those lie on one of two faces side by side (:func:`.slivers.place_sides`)."""
     xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
     if not ok.all():
         _height_fallback(xy, ok, chain, cells, lookups.cell_points)
-    return bend(xy, spread, closed), ok
+    sided = place_sides(xy, ok, chain, closed, cells, lookups.by_surface)
+    return bend(xy, spread, closed), ok, sided
 
 
 def corner_marks(xy, chain, closed, cells: LayerCells, lookups: PointLookups, corner_angle):
@@ -230,8 +233,8 @@ def boundary_piece(members, cells: LayerCells, grid: Grid, lookups: PointLookups
     if sliver is not None:
         (xy, chain, marks), closed = sliver, True
     elif lookups.moments is not None:
-        xy, ok = place_samples(chain[:, 1] * grid.width + chain[:, 0], chain, closed, cells, lookups)
-        xy, chain, cut = repair_chain(xy, chain, ok, closed, cells)
+        xy, ok, sided = place_samples(chain[:, 1] * grid.width + chain[:, 0], chain, closed, cells, lookups)
+        xy, chain, cut = repair_chain(xy, chain, ok, closed, cells, sided)
         # the cut spikes' sites, from grid units to mm
         sites = [(*grid.to_mm(np.array([[x, y]]))[0], length * grid.eps, width * grid.eps) for x, y, length, width in cut]
         xy, chain, marks = corner_marks(xy, chain, closed, cells, lookups, corner_angle)

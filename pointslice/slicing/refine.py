@@ -87,6 +87,8 @@ def _crossing(a):
         Smallest over middle eigenvalue: 0 for points on one plane.
     spread : float
         Points' variance along the trace less the square of the sample's offset from their mean.
+    nx, ny : float
+        The trace's unit normal in the plane (its direction is (-ny, nx)).
     """
     n = max(a[0], 1.0)
     mx, my, mz = a[1] / n, a[2] / n, a[3] / n
@@ -130,7 +132,7 @@ def _crossing(a):
     tx, ty = -vy / max(slope, 1e-12), vx / max(slope, 1e-12)
     along = (sx - mx) * tx + (sy - my) * ty
     spread = a00 * tx * tx + 2 * a01 * tx * ty + a11 * ty * ty - along * along
-    return sx, sy, ok, flat, spread
+    return sx, sy, ok, flat, spread, vx / max(slope, 1e-12), vy / max(slope, 1e-12)
 
 
 @njit(cache=True)
@@ -164,7 +166,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
             _moved(moments[i], offsets[j, 0], offsets[j, 1], local[j])
         for t in range(MOMENTS):
             acc[t] = local[:, t].sum()
-        sx, sy, good, _, sp = _crossing(acc)
+        sx, sy, good, _, sp, _, _ = _crossing(acc)
         if whole is not None:
             whole[c] = good
         if spread is not None:
@@ -178,7 +180,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
                         acc[t] = local[blocks[b, 0], t] + local[blocks[b, 1], t] + local[blocks[b, 2], t] + local[blocks[b, 3], t]
                     else:
                         acc[t] = local[4, t]
-                bx, by, bok, bflat, _ = _crossing(acc)
+                bx, by, bok, bflat, _, _, _ = _crossing(acc)
                 if bok and bflat < best:
                     best, sx, sy, good = bflat, bx, by, True
         shift[c, 0], shift[c, 1], ok[c] = sx, sy, good
@@ -231,6 +233,66 @@ def surface_moments(inv, sid, lx, ly, lz, m):
 
 
 MAX_SURFACES = tol.refine.max_surfaces
+#: Columns of a row of :func:`surface_traces`.
+TRACE = 5
+
+
+@njit(cache=True)
+def _cell_traces(row, start, surface, acc, offsets, sids, sums, above, below, moved, out):
+    """Each surface's own plane over one cell's 3 x 3 box (``row``: the nine cells' indices,
+    -1 where empty), where that surface crosses the plane there (points above and below).
+
+    Fills ``out[:found]`` with (sx, sy, surface, nx, ny): the shift to the trace, the
+    surface and the trace's unit normal, and returns ``found``; the other arguments are
+    work arrays of MAX_SURFACES rows (and ``moved`` one of MOMENTS).
+    """
+    used = 0
+    sums[:, :] = 0.0
+    above[:] = 0  # bit j: the surface has points above in cell j
+    below[:] = 0
+    for j in range(9):
+        i = row[j]
+        if i < 0:
+            continue
+        for p in range(start[i], start[i + 1]):
+            slot = -1
+            for r in range(used):
+                if sids[r] == surface[p]:
+                    slot = r
+                    break
+            if slot < 0:
+                if used == MAX_SURFACES:
+                    continue
+                slot = used
+                sids[slot] = surface[p]
+                used += 1
+            _moved(acc[p], offsets[j, 0], offsets[j, 1], moved)
+            for t in range(MOMENTS):
+                sums[slot, t] += moved[t]
+            sums[slot, ABOVE] += acc[p, ABOVE]
+            if acc[p, ABOVE] > 0:
+                above[slot] |= 1 << j
+            if acc[p, ABOVE] < acc[p, COUNT]:
+                below[slot] |= 1 << j
+    found = 0
+    for r in range(used):
+        if above[r] == 0 or below[r] == 0:
+            continue  # all above or all below: the surface does not cross the plane here
+        sx, sy, good, _, _, nx, ny = _crossing(sums[r, :MOMENTS])
+        # the surface must have points above and below within half a cell of its trace:
+        # beyond the end of a trimmed face (the tip of a thread) its plane's trace runs
+        # on, the face not
+        near = 0
+        for ex in (-0.5, 0.5):
+            for ey in (-0.5, 0.5):
+                cx = int(np.floor(sx + ex + 0.5)) + 1
+                cy = int(np.floor(sy + ey + 0.5)) + 1
+                if 0 <= cx < 3 and 0 <= cy < 3:
+                    near |= 1 << (cy * 3 + cx)
+        if good and (above[r] & near) and (below[r] & near):
+            out[found, 0], out[found, 1], out[found, 2], out[found, 3], out[found, 4] = sx, sy, sids[r], nx, ny
+            found += 1
+    return found
 
 
 @njit(cache=True)
@@ -239,61 +301,56 @@ def _by_surface_kernel(idx, rows, start, surface, acc, offsets, shift, ok):
     # where exactly one surface crosses the plane there (points above and below)
     sids = np.empty(MAX_SURFACES, np.int64)
     sums = np.zeros((MAX_SURFACES, MOMENTS + 1))
-    above = np.zeros(MAX_SURFACES, np.int64)  # bit j: the surface has points above in cell j
+    above = np.zeros(MAX_SURFACES, np.int64)
     below = np.zeros(MAX_SURFACES, np.int64)
     moved = np.zeros(MOMENTS)
+    out = np.zeros((MAX_SURFACES, TRACE))
     for c in rows:
-        used = 0
-        sums[:, :] = 0.0
-        above[:] = 0
-        below[:] = 0
-        for j in range(9):
-            i = idx[c, j]
-            if i < 0:
-                continue
-            for p in range(start[i], start[i + 1]):
-                slot = -1
-                for r in range(used):
-                    if sids[r] == surface[p]:
-                        slot = r
-                        break
-                if slot < 0:
-                    if used == MAX_SURFACES:
-                        continue
-                    slot = used
-                    sids[slot] = surface[p]
-                    used += 1
-                _moved(acc[p], offsets[j, 0], offsets[j, 1], moved)
-                for t in range(MOMENTS):
-                    sums[slot, t] += moved[t]
-                sums[slot, ABOVE] += acc[p, ABOVE]
-                if acc[p, ABOVE] > 0:
-                    above[slot] |= 1 << j
-                if acc[p, ABOVE] < acc[p, COUNT]:
-                    below[slot] |= 1 << j
-        found = 0
-        fx = fy = 0.0
-        for r in range(used):
-            if above[r] == 0 or below[r] == 0:
-                continue  # all above or all below: the surface does not cross the plane here
-            sx, sy, good, _, _ = _crossing(sums[r, :MOMENTS])
-            # the surface must have points above and below within half a cell of its trace:
-            # beyond the end of a trimmed face (the tip of a thread) its plane's trace runs
-            # on, the face not
-            near = 0
-            for ex in (-0.5, 0.5):
-                for ey in (-0.5, 0.5):
-                    cx = int(np.floor(sx + ex + 0.5)) + 1
-                    cy = int(np.floor(sy + ey + 0.5)) + 1
-                    if 0 <= cx < 3 and 0 <= cy < 3:
-                        near |= 1 << (cy * 3 + cx)
-            if good and (above[r] & near) and (below[r] & near):
-                found += 1
-                fx, fy = sx, sy
+        found = _cell_traces(idx[c], start, surface, acc, offsets, sids, sums, above, below, moved, out)
         # two crossing surfaces (a crease, or two bodies passing through each other): which
         # trace is the boundary is not a local question; left to the blocks and the fit
         if found == 1:
-            shift[c, 0], shift[c, 1], ok[c] = fx, fy, True
+            shift[c, 0], shift[c, 1], ok[c] = out[0, 0], out[0, 1], True
+
+
+@njit(cache=True)
+def _traces_kernel(idx, start, surface, acc, offsets, traces, count):
+    sids = np.empty(MAX_SURFACES, np.int64)
+    sums = np.zeros((MAX_SURFACES, MOMENTS + 1))
+    above = np.zeros(MAX_SURFACES, np.int64)
+    below = np.zeros(MAX_SURFACES, np.int64)
+    moved = np.zeros(MOMENTS)
+    for c in range(idx.shape[0]):
+        count[c] = _cell_traces(idx[c], start, surface, acc, offsets, sids, sums, above, below, moved, traces[c])
+
+
+def surface_traces(chain_keys, cells: LayerCells, by_surface):
+    """Every surface's own crossing of the plane near each of some cells.
+
+    Parameters
+    ----------
+    chain_keys : (k,) int64
+    cells : LayerCells
+    by_surface : tuple
+        :func:`surface_moments` of the layer.
+
+    Returns
+    -------
+    traces : (k, MAX_SURFACES, TRACE) float64
+        Per cell, rows (x, y, surface, nx, ny): the nearest point of each crossing surface's
+        fitted trace to the cell centre (grid units), as :func:`refine` places a sample on
+        one surface alone, and the trace's unit normal.
+    count : (k,) int64
+        How many rows of each cell's ``traces`` are filled.
+    """
+    w = cells.width
+    nb = chain_keys[:, None] + OFFSETS[:, 1] * w + OFFSETS[:, 0]
+    idx = lookup(cells.keys, nb.ravel()).reshape(nb.shape)
+    traces = np.zeros((len(chain_keys), MAX_SURFACES, TRACE))
+    count = np.zeros(len(chain_keys), np.int64)
+    _traces_kernel(idx, *by_surface, OFFSETS.astype(np.float64), traces, count)
+    traces[:, :, :2] += (cells.xy(chain_keys) + 0.5)[:, None, :]
+    return traces, count
 
 
 def refine(chain_keys, cells: LayerCells, moments, by_surface=None):

@@ -179,10 +179,25 @@ def spike_sites(xy, spike):
     return out
 
 
-def repair_chain(xy, chain, ok, closed, cells: LayerCells):
+def wedges(spike, sided):
+    """The samples of the spikes (runs of ``spike`` along a closed chain) that most of
+    ``sided`` lies on: the fold of a band one cell wide along two faces side by side
+    (:func:`.slivers.place_sides`), material thinner than a cell rather than a sheet."""
+    keep = np.zeros(len(spike), bool)
+    shift = int(np.argmin(spike))  # a kept sample first: no run wraps round
+    edges = np.diff(np.r_[0, np.roll(spike, -shift).astype(np.int8), 0])
+    for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+        idx = (np.arange(a, b) + shift) % len(spike)
+        if 2 * sided[idx].sum() > len(idx):
+            keep[idx] = True
+    return keep
+
+
+def repair_chain(xy, chain, ok, closed, cells: LayerCells, sided=None):
     """Step 4b of a layer: a chain's placed samples (grid units) repaired.
 
-    A zero-width spike is cut off (:func:`spikes`); short runs of samples the plane fits
+    A zero-width spike is cut off (:func:`spikes`), unless most of its samples lie on one of
+    two faces side by side (``sided``, :func:`wedges`); short runs of samples the plane fits
     refused (``~ok``) are dropped, bridged at a crease by its corner (:func:`bridge`).
     Returns xy, chain and the sites of the spikes cut (:func:`spike_sites`, grid units).
     """
@@ -191,6 +206,8 @@ def repair_chain(xy, chain, ok, closed, cells: LayerCells):
     # (about 5 cells apart on any other curve, 4 at a right-angled corner)
     if closed and len(xy) > 16 and (np.linalg.norm(np.roll(xy, -3, 0) - np.roll(xy, 3, 0), axis=1) < 1.0).any():
         spike = spikes(xy, closed)
+        if spike.any() and sided is not None:
+            spike &= ~wedges(spike, sided)
         if spike.any() and (~spike).sum() >= 8:
             cut = spike_sites(xy, spike)
             xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]

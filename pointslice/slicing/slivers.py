@@ -1,0 +1,96 @@
+"""Two faces a fraction of a cell apart: which one each boundary sample belongs on.
+
+Where two faces run side by side closer than a cell (a wall meeting another at a few degrees
+in a wedge that tapers to a tip, as in soapbox.stp; a fin thinner than a cell), the BLACK band
+along them is one or two cells wide and every 3 x 3 box on it holds both. The plane fit sees
+two walls and fails, and the by-surface fit (:func:`.refine.refine`) finds two crossings and
+leaves the choice open, so the samples stay at their cell centres, half a cell off either face.
+Where the band is one cell wide, the chain passes each of its cells twice, out along one face
+and back along the other, both passes at the same centres: a zero-width spike, which
+:func:`.repair.spikes` would cut as a dangling sheet.
+
+The chain settles the choice. A closed chain is its band's outer border, with the outside on
+one side all the way round: each sample belongs on the face whose trace lies farthest towards
+that side. At the tip of a fold, where the chain turns back, the two traces cross.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..planar import shoelace_area
+from ..tol import tol
+from .cells import LayerCells
+from .refine import surface_traces
+
+SLIVER_ANGLE = tol.refine.sliver_angle
+TIP_MARGIN = tol.refine.tip_margin
+
+
+def outside_normals(chain):
+    """(n, 2) float64: unit normals towards a closed chain's outside, from its cells.
+
+    From each cell's neighbours along the chain; zero where they coincide (the tip of a fold,
+    where the chain turns back on itself).
+    """
+    t = (np.roll(chain, -1, axis=0) - np.roll(chain, 1, axis=0)).astype(np.float64)
+    # the outside is on the right of a counter-clockwise chain
+    turn = 1.0 if shoelace_area(chain.astype(np.float64)) > 0 else -1.0
+    nrm = turn * np.column_stack([t[:, 1], -t[:, 0]])
+    return nrm / np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)[:, None]
+
+
+def _tip(traces, centre):
+    """Where a fold's two traces cross, if that is in its cell (give or take TIP_MARGIN)."""
+    if len(traces) != 2:
+        return None
+    normal = traces[:, 3:5]
+    offset = np.einsum("ij,ij->i", normal, traces[:, :2])
+    if abs(np.linalg.det(normal)) < 1e-9:
+        return None
+    x = np.linalg.solve(normal, offset)
+    return x if np.all(np.abs(x - centre) <= 0.5 + TIP_MARGIN) else None
+
+
+def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface):
+    """Samples the fits refused, placed on the face nearest the chain's outside where two
+    faces run side by side through their box (in place).
+
+    Parameters
+    ----------
+    xy : (n, 2) float64
+        Samples, grid units.
+    ok : (n,) bool
+        Placed by a fit; set where a sample is placed here.
+    chain : (n, 2) int64
+    closed : bool
+        Only a closed chain has an outside.
+    cells : LayerCells
+    by_surface : callable or None
+        Returns :func:`.refine.surface_moments` of the layer (None: the faces are unknown).
+
+    Returns
+    -------
+    (n,) bool
+        The samples placed here.
+    """
+    sided = np.zeros(len(xy), bool)
+    if not closed or by_surface is None or ok.all() or len(xy) < 3:
+        return sided
+    rows = np.nonzero(~ok)[0]
+    traces, count = surface_traces(chain[rows, 1] * cells.width + chain[rows, 0], cells, by_surface())
+    outside = outside_normals(chain)[rows]
+    parallel = np.cos(np.radians(SLIVER_ANGLE))
+    for r in np.nonzero(count >= 2)[0]:
+        k, tr = rows[r], traces[r, : count[r]]
+        normals = tr[:, 3:5]
+        if np.abs(normals @ normals.T).min() < parallel:
+            continue  # a crease between the faces: left to the corners
+        centre = chain[k] + 0.5
+        if outside[r].any():
+            x = tr[int(np.argmax((tr[:, :2] - centre) @ outside[r])), :2]
+        else:
+            x = _tip(tr, centre)
+        if x is not None:
+            xy[k], ok[k], sided[k] = x, True, True
+    return sided

@@ -49,6 +49,8 @@ class RefineTol:
     sliver_angle: float = 20.0
     #: cells: a sliver's tip (its two traces' crossing) lies in its cell give or take this
     tip_margin: float = 0.25
+    #: cells: two traces closer than this (1 micrometre at eps 0.05 mm) are one surface's
+    sliver_gap: float = 0.02
 
 
 @dataclass(frozen=True)

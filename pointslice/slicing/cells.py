@@ -47,6 +47,8 @@ class LayerCells:
         BLACK because points lie above and below in the cell itself (the paper's Fig. 5).
     point_cell : (n,) int64
         Index into ``keys`` of each slab point.
+    sides : (m,) uint8
+        RED, BLUE or BLACK per cell from its own points alone (before the transitions).
     """
 
     width: int
@@ -54,6 +56,7 @@ class LayerCells:
     colour: np.ndarray
     first_black: np.ndarray
     point_cell: np.ndarray
+    sides: np.ndarray | None = None
 
     @property
     def black_keys(self):
@@ -85,7 +88,7 @@ def classify(ix, iy, above, width) -> LayerCells:
     # and a sorted lookup per direction (which took three times as long)
     order = np.argsort(keys)
     uk, inv, colour, marked = _classify_kernel(keys, order, np.ascontiguousarray(above, np.bool_), int(width))
-    return LayerCells(width=width, keys=uk, colour=marked, first_black=colour == BLACK, point_cell=inv)
+    return LayerCells(width=width, keys=uk, colour=marked, first_black=colour == BLACK, point_cell=inv, sides=colour)
 
 
 @njit(cache=True)

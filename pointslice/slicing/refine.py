@@ -151,8 +151,24 @@ def _moved(m, dx, dy, out):
     out[9] = m[9]
 
 
+#: RED | BLUE: a cell's own points lie above and below the plane
+BOTH = 3
+
+
 @njit(cache=True)
-def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=None):
+def _block_sides(row, blocks, b, sides):
+    """RED, BLUE or both (BOTH) from the own points of block ``b``'s cells (``b`` past the
+    last block: the centre cell alone)."""
+    side = 0
+    for j in range(blocks.shape[1] if b < blocks.shape[0] else 1):
+        i = row[blocks[b, j]] if b < blocks.shape[0] else row[4]
+        if i >= 0:
+            side |= sides[i]
+    return side
+
+
+@njit(cache=True)
+def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=None, sides=None):
     k = idx.shape[0]
     local = np.zeros((9, MOMENTS))
     acc = np.zeros(MOMENTS)
@@ -181,6 +197,11 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
                     else:
                         acc[t] = local[4, t]
                 bx, by, bok, bflat, _, _, _ = _crossing(acc)
+                # points on one side of the plane only: the trace is where their surface would
+                # cross it if it went on, and it may end first (a wall under a face that meets
+                # it at an edge dipping below the plane, soapbox.stp)
+                if sides is not None and _block_sides(idx[c], blocks, b, sides) != BOTH:
+                    bok = False
                 if bok and bflat < best:
                     best, sx, sy, good = bflat, bx, by, True
         shift[c, 0], shift[c, 1], ok[c] = sx, sy, good
@@ -358,8 +379,8 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
 
     The plane is fitted to the 3 x 3 neighbourhood; where those points are not on one plane
     (a crease between two faces runs through it, or two walls of a sliver), to the flattest of
-    the four 2 x 2 blocks around the cell or the cell alone, which usually hold one face only.
-    One compiled pass per chain: the fallback is a branch per cell, and the whole-array
+    the four 2 x 2 blocks around the cell or the cell alone, which usually hold one face only,
+    of those whose cells hold points both above and below the plane (``cells.sides``). One compiled pass per chain: the fallback is a branch per cell, and the whole-array
     version spent its time moving (k, 9, 10) temporaries.
 
     Where the points of several surfaces share the neighbourhood (two walls of a thin
@@ -394,7 +415,7 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     whole = np.zeros(len(chain_keys), bool)
     spread = np.full(len(chain_keys), np.nan)
     offsets = OFFSETS.astype(np.float64)
-    _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole, spread)
+    _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole, spread, cells.sides)
     if by_surface is not None and not whole.all():
         rows = np.nonzero(~whole)[0]
         fs, fok = shift[rows].copy(), np.zeros(len(rows), bool)
@@ -510,5 +531,5 @@ def warm_up():
     """Compile (or load from numba's cache) this module's kernels on empty input."""
     # the signature refine() calls with (a six-argument form would compile a second, unused one)
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
-                   np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0))
+                   np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0), np.zeros(0, np.uint8))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)

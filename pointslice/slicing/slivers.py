@@ -3,11 +3,13 @@
 Where two faces run side by side closer than a cell (a wall meeting another at a few degrees
 in a wedge that tapers to a tip, as in soapbox.stp; a fin thinner than a cell), the BLACK band
 along them is one or two cells wide and every 3 x 3 box on it holds both. The plane fit sees
-two walls and fails, and the by-surface fit (:func:`.refine.refine`) finds two crossings and
-leaves the choice open, so the samples stay at their cell centres, half a cell off either face.
-Where the band is one cell wide, the chain passes each of its cells twice, out along one face
-and back along the other, both passes at the same centres: a zero-width spike, which
-:func:`.repair.spikes` would cut as a dangling sheet.
+two walls and fails; the by-surface fit (:func:`.refine.refine`) finds two crossings and leaves
+the choice open; a 2 x 2 block or the cell alone may hold one face only and pick it, or the
+sample stays at its cell centre, half a cell off either face. Where the band is one cell wide
+the chain passes each of its cells twice, out along one face and back along the other, and
+both passes get the same point (where the faces are less than a tenth of a cell apart, the
+3 x 3 fit's plane between them): a zero-width spike, which :func:`.repair.spikes` would cut
+as a dangling sheet, or samples that cross each other near the tip, which the fit cuts off.
 
 The chain settles the choice. A closed chain is its band's outer border, with the outside on
 one side all the way round: each sample belongs on the face whose trace lies farthest towards
@@ -25,6 +27,7 @@ from .refine import surface_traces
 
 SLIVER_ANGLE = tol.refine.sliver_angle
 TIP_MARGIN = tol.refine.tip_margin
+SLIVER_GAP = tol.refine.sliver_gap
 
 
 def outside_normals(chain):
@@ -52,9 +55,9 @@ def _tip(traces, centre):
     return x if np.all(np.abs(x - centre) <= 0.5 + TIP_MARGIN) else None
 
 
-def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface):
-    """Samples the fits refused, placed on the face nearest the chain's outside where two
-    faces run side by side through their box (in place).
+def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface, mixed):
+    """Samples whose box holds two faces side by side, placed on the one nearest the chain's
+    outside (in place).
 
     Parameters
     ----------
@@ -68,6 +71,10 @@ def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface):
     cells : LayerCells
     by_surface : callable or None
         Returns :func:`.refine.surface_moments` of the layer (None: the faces are unknown).
+    mixed : (n,) bool
+        The samples looked at: those whose 3 x 3 box is not one plane (a box across two faces
+        side by side is one only where they lie within a tenth of a cell) and those of the
+        cells a fold passes twice.
 
     Returns
     -------
@@ -75,9 +82,9 @@ def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface):
         The samples placed here.
     """
     sided = np.zeros(len(xy), bool)
-    if not closed or by_surface is None or ok.all() or len(xy) < 3:
+    if not closed or by_surface is None or not mixed.any() or len(xy) < 3:
         return sided
-    rows = np.nonzero(~ok)[0]
+    rows = np.nonzero(mixed)[0]
     traces, count = surface_traces(chain[rows, 1] * cells.width + chain[rows, 0], cells, by_surface())
     outside = outside_normals(chain)[rows]
     parallel = np.cos(np.radians(SLIVER_ANGLE))
@@ -87,10 +94,14 @@ def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface):
         if np.abs(normals @ normals.T).min() < parallel:
             continue  # a crease between the faces: left to the corners
         centre = chain[k] + 0.5
-        if outside[r].any():
-            x = tr[int(np.argmax((tr[:, :2] - centre) @ outside[r])), :2]
-        else:
+        if not outside[r].any():
             x = _tip(tr, centre)
+        elif np.ptp(tr[:, :2] @ normals[0]) < SLIVER_GAP:
+            # the faces are one at the printer's resolution (two patches of a smooth surface
+            # meeting at a seam): left as the fits placed it
+            continue
+        else:
+            x = tr[int(np.argmax((tr[:, :2] - centre) @ outside[r])), :2]
         if x is not None:
             xy[k], ok[k], sided[k] = x, True, True
     return sided

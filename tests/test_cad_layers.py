@@ -121,3 +121,16 @@ def test_hammer_face_nearly_on_the_plane():
     assert row.open_contours == 0
     assert row.region <= EPS / 2, row
     assert row.curve <= EPS, row
+
+
+def test_soapbox_wedge_tips():
+    # z 15.95 and 15.35: a face 20 degrees off the plane meets the box's wall at 4 degrees in
+    # plan, a wedge that tapers to its tip over a band one cell wide (cut as a spike, 17 eps
+    # short at z 15.95); beside it, where the wall's top edge dips under the plane, a 2 x 2
+    # block of the wall's points below the plane alone put samples on the wall (0.5 eps)
+    res, stats = checked("soapbox.stp", 1.0, [15.95, 15.35])
+    assert len(stats.layers) == 2 and not stats.incomplete
+    for row in stats.layers:
+        assert row.open_contours == 0
+        assert row.region <= EPS / 2, row
+        assert row.curve <= EPS, row

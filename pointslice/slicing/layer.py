@@ -200,10 +200,11 @@ def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups)
     xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
     if not ok.all():
         _height_fallback(xy, ok, chain, cells, lookups.cell_points)
-    # boxes not on one plane, and the cells the chain passes twice (a fold, whose two passes the
-    # 3 x 3 fit puts on one line between two faces less than a tenth of a cell apart)
+    # the samples no fit placed, and those of the cells the chain passes twice (a fold, whose
+    # two passes the fits put on the same point: on one face, or on the 3 x 3 plane between two
+    # faces less than a tenth of a cell apart)
     _, inverse, count = np.unique(keys, return_inverse=True, return_counts=True)
-    mixed = ~np.isfinite(spread) | (count[inverse] > 1)
+    mixed = ~ok | (count[inverse] > 1)
     sided = place_sides(xy, ok, chain, closed, cells, lookups.by_surface, mixed)
     # a sample moved onto one face has no chord bias of the 3 x 3 fit to undo
     return bend(xy, np.where(sided, np.nan, spread), closed), ok, sided

@@ -72,9 +72,10 @@ def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface, mixed):
     by_surface : callable or None
         Returns :func:`.refine.surface_moments` of the layer (None: the faces are unknown).
     mixed : (n,) bool
-        The samples looked at: those whose 3 x 3 box is not one plane (a box across two faces
-        side by side is one only where they lie within a tenth of a cell) and those of the
-        cells a fold passes twice.
+        The samples looked at: those no fit placed, and those of the cells a fold passes
+        twice (the fits put both passes on the same point). Not the others: moving those too
+        put the teapot's z 17.95 4.7 eps off where its handle meets the body (why was not
+        looked into).
 
     Returns
     -------

@@ -17,7 +17,8 @@ from .model import Model, load_model
 from .params import Refine, SliceParams
 from .sampling import SamplingPlan, plan_sampling, sample
 from .slicing.bodies import body_index, slice_bodies
-from .slicing.layer import Grid, Layer, LayerDebug, StageTimes
+from .slicing.grid import Grid
+from .slicing.output import Layer, LayerDebug, StageTimes
 
 #: Working bytes per slab point while a layer is processed (points, cells, sort, moments).
 BYTES_PER_SLAB_POINT = 200

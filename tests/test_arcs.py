@@ -166,7 +166,7 @@ def discs_result():
     from pointslice.api import SliceResult
     from pointslice.fitting.bspline import fit_chain
     from pointslice.params import SliceParams
-    from pointslice.slicing.layer import Layer
+    from pointslice.slicing.output import Layer
 
     contour = fit_chain(_union_outline(0.01), True, 2e-4, corner_angle=40)
     u, mult = np.unique(contour.knots, return_counts=True)

@@ -10,7 +10,7 @@ import pytest
 from pointslice import slice_model
 from pointslice.cli import main
 from pointslice.evaluation.debug import PIXELS_PER_CELL, WINDOW, focus_point, worst_fit, write_layer_figures
-from pointslice.slicing.layer import Layer
+from pointslice.slicing.output import Layer
 
 EPS = 0.2
 

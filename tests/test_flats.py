@@ -21,7 +21,8 @@ from pointslice.model import Model  # noqa: E402
 from pointslice.model.occ import shape_to_surfaces  # noqa: E402
 from pointslice.params import SliceParams  # noqa: E402
 from pointslice.sampling import sample  # noqa: E402
-from pointslice.slicing.layer import Grid, slice_layer  # noqa: E402
+from pointslice.slicing.grid import Grid  # noqa: E402
+from pointslice.slicing.layer import slice_layer  # noqa: E402
 
 EPS = 0.05
 TILT = 0.5

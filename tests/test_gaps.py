@@ -183,7 +183,8 @@ def prepared(path, scale):
     from pointslice.api import prepare
     from pointslice.params import SliceParams
     from pointslice.sampling import sample
-    from pointslice.slicing.layer import Grid, slice_layer
+    from pointslice.slicing.grid import Grid
+    from pointslice.slicing.layer import slice_layer
 
     params = SliceParams(epsilon=EPS, jobs=1)
     model, params, plan, bbox, z, _ = prepare(str(path), params, scale)

@@ -14,7 +14,8 @@ from pointslice.fitting.bspline import cut_loops, fit_chain, is_simple
 from pointslice.model import cylinder, sphere, torus
 from pointslice.params import SliceParams
 from pointslice.slicing.boundary import unfold_flat
-from pointslice.slicing.layer import Grid, Layer
+from pointslice.slicing.grid import Grid
+from pointslice.slicing.output import Layer
 
 EPS = 0.05
 

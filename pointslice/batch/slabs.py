@@ -96,7 +96,8 @@ def run_slab(job: SlabJob, spans):
     from threadpoolctl import threadpool_limits
 
     from .. import api
-    from ..slicing.layer import Grid, StageTimes
+    from ..slicing.grid import Grid
+    from ..slicing.output import StageTimes
 
     model, params, plan, bbox, z, warnings = job.prepare()
     grid = Grid.around(bbox, params.epsilon)

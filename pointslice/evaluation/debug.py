@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..slicing.cells import BLACK, BLUE, RED
-from ..slicing.layer import Layer, LayerDebug
+from ..slicing.output import Layer, LayerDebug
 
 _COLOURS = {RED: (0.85, 0.15, 0.15), BLUE: (0.15, 0.3, 0.85), BLACK: (0.0, 0.0, 0.0)}
 #: Cells across a window.

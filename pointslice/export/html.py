@@ -158,7 +158,7 @@ def preview_data(layers: dict, accuracy=None, progress=None) -> dict:
     eps = float(layers["epsilon"])
     lam = float(layers["layer_height"])
     bbox = np.asarray(layers["model"]["bbox"], float)
-    origin = bbox[0, :2] - 2 * eps  # the slicing grid's origin (pointslice.slicing.layer.Grid)
+    origin = bbox[0, :2] - 2 * eps  # the slicing grid's origin (pointslice.slicing.grid.Grid)
     quantum = eps / QUANTA_PER_CELL
     stale = None
     if accuracy:

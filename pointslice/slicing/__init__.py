@@ -2,7 +2,9 @@
 
 from .boundary import order_curve, remove_corners, trace_outer
 from .cells import BLACK, BLUE, GRAY, RED, LayerCells, classify, separate
-from .layer import Grid, Layer, LayerDebug, StageTimes, slice_layer
+from .grid import Grid
+from .layer import slice_layer
+from .output import Layer, LayerDebug, StageTimes
 
 __all__ = [
     "BLACK", "BLUE", "GRAY", "RED", "Grid", "Layer", "LayerCells", "LayerDebug", "StageTimes",

@@ -27,8 +27,9 @@ import shapely
 from ..fitting import fit_chain
 from ..tol import polyline_tolerance, tol
 from .gaps import contour_ends, true_gaps
-from .layer import Layer, slice_layer
+from .layer import slice_layer
 from .nesting import layer_polygons, polyline, roles
+from .output import Layer
 from .repair import short_runs
 
 NEAR = tol.bodies.near

@@ -18,116 +18,14 @@ from .cells import LayerCells, classify, separate
 from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join, true_gaps
+from .grid import Grid
 from .nesting import layer_polygons, roles
+from .output import Layer, LayerDebug, StageTimes
 from .refine import CELL_MARGIN, OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
 from .repair import is_black, repair_chain
 
 ON_PLANE = tol.layer.on_plane
 NEARLY_CLOSED = tol.layer.nearly_closed
-
-
-@dataclass(frozen=True)
-class Grid:
-    """The model's eps grid: cell (ix, iy) covers [x0 + ix eps, x0 + (ix + 1) eps) x ...
-
-    Attributes
-    ----------
-    x0, y0 : float
-        Origin, mm (two cells outside the model's bounding box).
-    eps : float
-    width : int
-        Cells per row including the margin (keys are iy * width + ix).
-    """
-
-    x0: float
-    y0: float
-    eps: float
-    width: int
-
-    @classmethod
-    def around(cls, bbox, eps):
-        x0 = float(bbox[0][0]) - 2 * eps
-        y0 = float(bbox[0][1]) - 2 * eps
-        width = int(np.ceil((bbox[1][0] - x0) / eps)) + 3
-        return cls(x0, y0, float(eps), width)
-
-    def to_mm(self, xy):
-        return np.column_stack([self.x0 + xy[:, 0] * self.eps, self.y0 + xy[:, 1] * self.eps])
-
-
-@dataclass(frozen=True, eq=False)
-class Layer:
-    """The result for one slicing plane.
-
-    Attributes
-    ----------
-    index : int
-    z : float
-        Plane height, mm.
-    contours : tuple of Contour
-    n_points : int
-        Slab points used.
-    gaps : tuple of (x, y, width)
-        One per open contour left (where a patch is missing, or the surface is open): the
-        middle of a gap between the nearest free ends, of different curves or of one curve's
-        own two ends (:func:`.gaps.true_gaps`), and its width, mm.
-    closed_gaps : int
-        Gaps wider than eps bridged because they were at most ``close_gaps`` (ends of two
-        curves joined, or a chain's own ends closed); ends within eps are always joined.
-    dropped : int
-        Open curves dropped because they lay inside the material (fins, tube ends inside).
-    spikes : int
-        Contours from which a zero-width spike (a dangling sheet outside the solid) was cut.
-    roles : tuple of str
-        "outer", "hole" or "open" per contour (even-odd nesting); empty where not computed.
-    closed_gap_sites : tuple of (x, y, width)
-        Where the ``closed_gaps`` were bridged: the middle of the two ends, and their distance, mm.
-    spike_sites : tuple of (x, y, length, width)
-        Where the ``spikes`` were cut: the spike's tip, its length from its base and its mean
-        width (area / length), mm.
-    """
-
-    index: int
-    z: float
-    contours: tuple
-    n_points: int = 0
-    gaps: tuple = ()
-    closed_gaps: int = 0
-    dropped: int = 0
-    spikes: int = 0
-    roles: tuple = ()
-    closed_gap_sites: tuple = ()
-    spike_sites: tuple = ()
-
-
-@dataclass(frozen=True, eq=False)
-class LayerDebug:
-    """Intermediate cells of one layer, for pictures (``--debug``)."""
-
-    grid: Grid
-    cells: LayerCells
-    labels: np.ndarray  # component of each BLACK cell, in black_keys order
-    chains: tuple  # (k, 2) int64 cell chains, ordered
-    samples: tuple  # (k, 2) float64 boundary samples fitted, mm
-    closed: tuple
-
-
-@dataclass
-class StageTimes:
-    """Seconds spent per stage (summed over layers)."""
-
-    sampling: float = 0.0
-    layers: float = 0.0
-    curves: float = 0.0
-    boundary: float = 0.0
-    fit: float = 0.0
-
-    def add(self, other: StageTimes):
-        for k in ("sampling", "layers", "curves", "boundary", "fit"):
-            setattr(self, k, getattr(self, k) + getattr(other, k))
-
-    def as_dict(self):
-        return {k: getattr(self, k) for k in ("sampling", "layers", "curves", "boundary", "fit")}
 
 
 @dataclass(frozen=True, eq=False)
@@ -393,4 +291,4 @@ def _outside_material(contours, eps):
     return keep
 
 
-__all__ = ["Contour", "Grid", "Layer", "LayerDebug", "StageTimes", "slice_layer"]
+__all__ = ["Contour", "slice_layer"]

@@ -68,7 +68,12 @@ def test_exporters_report_each_format(tmp_path):
     write_outputs(res, tmp_path, ["svg", "html"], ExportOptions(load_profile(None)),
                   progress=lambda done, total, name: calls.append((done, total, name)))
     assert calls[0] == (0, 3, "json") and calls[-1][0] == calls[-1][1] == 3
-    assert [c[2] for c in calls[1:3]] == ["svg", "html"]
+    # one whole-number call as each format starts, in order; the layer-by-layer SVG also
+    # reports fractions of its share in between (never backwards)
+    assert [c[2] for c in calls if c[0] == int(c[0])][1:3] == ["svg", "html"]
+    done = [c[0] for c in calls]
+    assert done == sorted(done)
+    assert any(1 < d < 2 for d in done)
 
 
 @pytest.mark.parametrize("command", ["view", "figures", "accuracy", "info", "batch", "slice"])

@@ -25,7 +25,7 @@ def test_plane_trace_matches_lapack(azimuth, tilt, offset, seed):
     v = np.cross(n, u)
     st_ = rng.uniform(-1.5, 1.5, size=(60, 2))
     p = offset * n + st_[:, :1] * u + st_[:, 1:] * v + rng.normal(scale=1e-4, size=(60, 3))
-    sx, sy, ok, flat, _ = _crossing(moments(p))
+    sx, sy, ok, flat = _crossing(moments(p))[:4]
     vals, vecs = np.linalg.eigh(np.cov(p.T, bias=True))
     normal = vecs[:, 0]
     d = normal @ p.mean(axis=0)

@@ -55,12 +55,12 @@ def test_brep_layers_match_exact_section(name, scale, layer_height, sliced, exac
         if c.to_contours_max >= EPS:
             # the section can bridge a region trimmed out of a face of an unsewn model
             # (hammer.iges): then the section points no contour comes near must lie off the faces
-            _, on = off_the_faces(layer, exact, None, EPS, distance=ref.distance)
+            _, on = off_the_faces(layer, exact, None, EPS, distance=lambda p: ref.distance_within(p, EPS))
             assert not len(on), (name, layer.index, c, on[:3])
         if c.to_exact_max >= EPS:
             # BRepAlgoAPI_Section can miss part of a face of an unsewn model (hammer.iges):
             # then the contour point must at least lie on a face, by OpenCascade's own distance
-            _, off = unexplained(layer, exact, None, EPS, distance=ref.distance)
+            _, off = unexplained(layer, exact, None, EPS, distance=lambda p: ref.distance_within(p, EPS))
             assert not len(off), (name, layer.index, c, off[:3])
         checked += 1
     assert checked >= 0.9 * len(layers)
@@ -96,6 +96,15 @@ def test_cached_reference_is_occ_own_answer(shared_model, tmp_path):
     pts = np.array([[0.0, 0.0, z], [100.0, 0.0, z]])
     assert np.array_equal(first.distance(pts), distance_to_shape(pts, first.shape))
     assert np.array_equal(again.distance(pts), distance_to_shape(pts, first.shape)) and again.computed == 0
+    # distance_within: OpenCascade's distance to the whole shape wherever that is below tol,
+    # and at least tol elsewhere: on the section (0), just off it, and far from every face
+    on = np.vstack(direct)[::7]
+    near = np.column_stack([on + [0.03, 0.0], np.full(len(on), z)])
+    far = np.array([[0.0, 0.0, z], [100.0, 0.0, z], [0.0, 0.0, z + 30.0]])
+    pts = np.vstack([np.column_stack([on, np.full(len(on), z)]), near, far])
+    whole, within = distance_to_shape(pts, first.shape), first.distance_within(pts, 0.05)
+    assert (whole < 0.05).sum() > len(on) and (whole >= 0.05).any()  # both kinds present
+    assert np.array_equal(within[whole < 0.05], whole[whole < 0.05]) and (within[whole >= 0.05] >= 0.05).all()
     r2 = slice_model(str(shared_model("occ_bottle.brep")), layer_height=20.0, epsilon=0.2, scale=2.0, jobs=1)
     assert ExactReference(r2, tmp_path).key != first.key
 

@@ -42,6 +42,8 @@ class ExactReference:
     def __init__(self, result, folder, deflection=0.001):
         self._result = result
         self._shape = None
+        self._face_list = None
+        self._zranges = None
         self.folder = Path(folder)
         self.deflection = float(deflection)
         model = result.model
@@ -63,17 +65,38 @@ class ExactReference:
 
     def face_zranges(self):
         """(n, 2) float64: the z range of each face's bounding box in the placed shape."""
+        if self._zranges is None:
+            from ..model.occ_faces import face_zrange
+
+            self._zranges = np.asarray([face_zrange(f) for f in self._faces()], np.float64).reshape(-1, 2)
+        return self._zranges
+
+    def _faces(self):
         from OCP.TopAbs import TopAbs_FACE
         from OCP.TopExp import TopExp_Explorer
         from OCP.TopoDS import TopoDS
 
-        from ..model.occ_faces import face_zrange
+        if self._face_list is None:
+            self._face_list, ex = [], TopExp_Explorer(self.shape, TopAbs_FACE)
+            while ex.More():
+                self._face_list.append(TopoDS.Face(ex.Current()))
+                ex.Next()
+        return self._face_list
 
-        out, ex = [], TopExp_Explorer(self.shape, TopAbs_FACE)
-        while ex.More():
-            out.append(face_zrange(TopoDS.Face(ex.Current())))
-            ex.Next()
-        return np.asarray(out, np.float64).reshape(-1, 2)
+    def _faces_reaching(self, lo, hi):
+        """A compound of the faces whose bounding box (OCC's, enlarged by its tolerances)
+        reaches the z range [lo, hi]; a face without a box is always kept."""
+        from OCP.BRep import BRep_Builder
+        from OCP.TopoDS import TopoDS_Compound
+
+        z = self.face_zranges()
+        keep = ~((z[:, 1] < lo) | (z[:, 0] > hi))  # NaN compares False: kept
+        builder, compound = BRep_Builder(), TopoDS_Compound()
+        builder.MakeCompound(compound)
+        for face, k in zip(self._faces(), keep):
+            if k:
+                builder.Add(compound, face)
+        return compound
 
     def _path(self, kind, data):
         digest = hashlib.sha256(self.key.encode() + kind.encode() + data).hexdigest()
@@ -121,6 +144,25 @@ class ExactReference:
             from ..evaluation.exact import distance_to_shape
 
             d = distance_to_shape(points, self.shape)
+            self.computed += 1
+            self._store(path, {"d": d})
+            return d
+        return data["d"]
+
+    def distance_within(self, points, tol):
+        """(k,) float64: as :meth:`distance` where that is below ``tol``, and some distance at
+        least ``tol`` elsewhere: only the faces whose box reaches within ``tol`` of the points'
+        z range are measured, since a face nearer than ``tol`` to a point has a box that does.
+        ``distance_within(p, tol) < tol`` is therefore exactly ``distance(p) < tol``.
+        """
+        points = np.ascontiguousarray(points, np.float64)
+        path = self._path("within", np.float64(tol).tobytes() + points.tobytes())
+        data = self._load(path)
+        if data is None:
+            from ..evaluation.exact import distance_to_shape
+
+            lo, hi = (points[:, 2].min(), points[:, 2].max()) if len(points) else (0.0, 0.0)
+            d = distance_to_shape(points, self._faces_reaching(lo - tol, hi + tol)) if len(points) else np.zeros(0)
             self.computed += 1
             self._store(path, {"d": d})
             return d

@@ -139,12 +139,23 @@ def test_cracked_teapot_gives_the_clean_layers():
     themselves checked against OpenCascade in the accuracy table; the sphere defects above
     are checked against the exact answer directly).
     """
+    from pointslice import api
+    from pointslice.evaluation.planes import slice_planes
     from pointslice.model import teapot
+    from pointslice.params import SliceParams
 
     clean = teapot()
     cracked = defects.crack(clean, 4, 0.9 * EPS)  # patch 4: a body patch, a surface of revolution
-    res = slice_model(cracked, layer_height=2.0, epsilon=EPS, jobs=2)
-    ref = slice_model(clean, layer_height=2.0, epsilon=EPS, jobs=2)
+    params = SliceParams(layer_height=2.0, epsilon=EPS, jobs=2)
+    # every plane the moved patch reaches within eps (its control net bounds it; the other
+    # patches are the clean ones, untouched, so the planes it misses are the clean planes)
+    placed, _, _, _, z, _ = api.prepare(cracked, params)
+    zs = placed.surfaces[4].control[..., 2]
+    picks = np.flatnonzero((z >= zs.min() - EPS) & (z <= zs.max() + EPS))
+    assert 3 <= len(picks) < len(z)
+    res = slice_planes(cracked, params, indices=picks)
+    ref = slice_planes(clean, params, indices=picks)
+    assert [a.index for a in res.layers] == list(picks)
     assert [round(a.z, 9) for a in res.layers] == [round(b.z, 9) for b in ref.layers]
     for layer, clean_layer in zip(res.layers, ref.layers):
         assert len(layer.contours) == len(clean_layer.contours), layer.index

@@ -385,6 +385,35 @@ def _step(xy, c, n, locate=None):
 
 
 CREASE_ANGLE = tol.corners.crease_angle
+#: a turn whose sides meet at less than this (degrees) is a tangent junction, no crease
+TANGENT_ANGLE = 0.5 * tol.corners.crease_angle
+
+
+def _meeting_angle(line_side, curve_side):
+    """Degrees between the line through ``line_side`` and the parabola through ``curve_side``
+    (in the line's frame) where the parabola reaches the line (None where it does not)."""
+    p, d, _ = line_through(line_side)
+    rel = curve_side - p
+    t, s = rel @ d, rel @ np.array([-d[1], d[0]])
+    if np.ptp(t) <= 0:
+        return None
+    c2, c1, c0 = np.polyfit(t, s, 2)
+    roots = np.roots([c2, c1, c0]) if abs(c2) > 0 else np.array([-c0 / c1]) if c1 else np.array([])
+    roots = roots[np.isreal(roots)].real
+    if not len(roots):
+        return None
+    t0 = roots[np.argmin(np.abs(roots - t.mean()))]
+    return float(np.degrees(np.arctan(abs(2 * c2 * t0 + c1))))
+
+
+def _tangent(before, after):
+    """Whether the two sides of a turn meet tangentially: a line running into a tight arc
+    (a face's trace that bends right where it starts, bearing.iges z 10.45) turns over the
+    window as a crease does, but the arc leaves the line's direction where they meet."""
+    angles = [a for a in (_meeting_angle(before, after), _meeting_angle(after, before)) if a is not None]
+    return bool(angles) and min(angles) < TANGENT_ANGLE
+
+
 CREASE_BEND = tol.corners.crease_bend
 
 
@@ -419,6 +448,6 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
         elif before[0] < 0 or after[-1] >= n:
             continue
         sides = [_crossing_surfaces(cells.rows(chain[idx]), start, surface, acc) for idx in (before, after)]
-        if sides[0] and sides[1] and not sides[0] & sides[1]:
+        if sides[0] and sides[1] and not sides[0] & sides[1] and not _tangent(xy[before], xy[after]):
             marks[c] = Mark.CREASE
     return marks

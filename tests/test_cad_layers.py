@@ -168,3 +168,30 @@ def test_soapbox_wedge_tips():
         assert row.open_contours == 0
         assert row.region <= EPS / 2, row
         assert row.curve <= EPS, row
+
+
+def test_bearing_line_into_tight_arc_is_no_crease(shared_model):
+    # bearing.iges x1000 z 10.45 near (-5.01, -30.63): face 168's straight trace runs into face
+    # 5's, which bends at once (both faces 7 to 9 degrees off the plane); the turn over the
+    # window looked like a crease between two faces, and the corner sample moved 0.037 mm out
+    # to where the two sides' lines cross (curve 0.73, region 0.67 eps)
+    res = slice_planes(str(shared_model("bearing.iges")), SliceParams(0.1, EPS, jobs=1), scale=1000.0, heights=[10.45])
+    (row,) = exact_statistics(res, placed_file_shape(res)).layers
+    assert row.reference_open == 0 and row.open_contours == 0
+    assert row.curve <= EPS, row
+    assert row.region <= EPS / 2, row
+
+
+def test_tangent_junction_against_a_crease():
+    # a line running into a circle tangent to it meets it at 0 degrees; the same line into
+    # a line turned 30 degrees is a crease
+    from pointslice.slicing.corners import _tangent
+
+    spacing, r = 0.05, 0.3
+    line = np.column_stack([np.arange(-5, 0) * spacing, np.zeros(5)])
+    a = np.arange(1, 6) * spacing / r
+    arc = np.column_stack([r * np.sin(a), r * (np.cos(a) - 1)])
+    turn = np.radians(30)
+    bent = np.column_stack([np.arange(1, 6) * spacing * np.cos(turn), -np.arange(1, 6) * spacing * np.sin(turn)])
+    assert _tangent(line, arc)
+    assert not _tangent(line, bent)

@@ -401,7 +401,11 @@ def _meeting_angle(line_side, curve_side):
     roots = np.roots([c2, c1, c0]) if abs(c2) > 0 else np.array([-c0 / c1]) if c1 else np.array([])
     roots = roots[np.isreal(roots)].real
     if not len(roots):
-        return None
+        # a parabola that only touches the line (a tangent arc: a double root, lost to
+        # rounding, or just missed) meets it at its vertex, at no angle, if that is near the line
+        spacing = np.median(np.linalg.norm(np.diff(curve_side, axis=0), axis=1))
+        vertex = -c1 / (2 * c2) if c2 else 0.0
+        return 0.0 if c2 and abs(np.polyval([c2, c1, c0], vertex)) <= 0.1 * spacing else None
     t0 = roots[np.argmin(np.abs(roots - t.mean()))]
     return float(np.degrees(np.arctan(abs(2 * c2 * t0 + c1))))
 

@@ -5,14 +5,9 @@ eps 0.05 mm, the settings of ``benchmarks/models.py``, and checks the bounds iss
 region distance <= eps / 2 and curve distance <= eps, every contour closed on a closed solid.
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-MODELS = Path(__file__).resolve().parents[2] / "shared" / "models"
-if not MODELS.is_dir():
-    MODELS = Path("../shared/models").resolve()
 
 pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
 pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
@@ -25,30 +20,28 @@ from pointslice.params import SliceParams  # noqa: E402
 EPS = 0.05
 
 
-def need(name):
-    path = MODELS / name
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return path
-
-
-def checked(name, scale, heights):
-    """(result, ExactStatistics) of the planes nearest ``heights``."""
-    res = slice_planes(str(need(name)), SliceParams(0.1, EPS, jobs=1), scale=scale, heights=heights)
+def checked(shared_model, name, scale, heights):
+    """(result, ExactStatistics) of the planes nearest ``heights`` of shared model ``name``."""
+    res = slice_planes(str(shared_model(name)), SliceParams(0.1, EPS, jobs=1), scale=scale, heights=heights)
     return res, exact_statistics(res, placed_file_shape(res))
 
 
-def test_screw_cap_tips_and_slot_corner():
-    # z 42.25, the top layer: the cap's 34-degree tips where its dome meets the slot's walls
-    # (they were cut 0.16 mm short: the dropped run at a tip wrapped around the chain's start,
-    # and the sides' lines cross past the tip); z 40.45: the slot's corner, which an earlier
-    # fix of the tips moved 1.4 eps
-    res, stats = checked("screw.step", 1.0, [42.25, 40.45])
-    assert len(stats.layers) == 2 and not stats.incomplete
+def assert_within_bounds(stats, n):
+    """Each of the ``n`` checked layers closed and within issue 13's bounds (region eps / 2, curve eps)."""
+    assert len(stats.layers) == n and not stats.incomplete
     for row in stats.layers:
         assert row.open_contours == 0
         assert row.region <= EPS / 2, row
         assert row.curve <= EPS, row
+
+
+def test_screw_cap_tips_and_slot_corner(shared_model):
+    # z 42.25, the top layer: the cap's 34-degree tips where its dome meets the slot's walls
+    # (they were cut 0.16 mm short: the dropped run at a tip wrapped around the chain's start,
+    # and the sides' lines cross past the tip); z 40.45: the slot's corner, which an earlier
+    # fix of the tips moved 1.4 eps
+    res, stats = checked(shared_model, "screw.step", 1.0, [42.25, 40.45])
+    assert_within_bounds(stats, 2)
 
 
 def test_within_tolerance_joins_a_solid_chain_across_its_edges_tolerance():
@@ -63,11 +56,11 @@ def test_within_tolerance_joins_a_solid_chain_across_its_edges_tolerance():
     assert abs(loose.region.area - 1.0) < 1e-6  # closed along x = 0 by the chord
 
 
-def test_spring_reference_closes_within_its_edges_tolerance():
+def test_spring_reference_closes_within_its_edges_tolerance(shared_model):
     # spring.igs: OpenCascade's face sections end 0.025-0.028 mm apart where they cross the
     # sweep's seam (its edges' tolerance reaches 0.08 mm); the reference closes them there and
     # keeps the same section as a layer where they meet within eps / 2
-    res = slice_planes(str(need("spring.igs")), SliceParams(0.1, EPS, jobs=1), heights=[0.05])
+    res = slice_planes(str(shared_model("spring.igs")), SliceParams(0.1, EPS, jobs=1), heights=[0.05])
     sections = ExactSections(placed_file_shape(res))
     plain = sections.reference(30.5, EPS / 2)
     assert plain.solid_open == 0
@@ -90,33 +83,33 @@ def test_bridge_never_closes_a_face_on_itself():
     assert len(joined) == 1 and joined[0].closed
 
 
-def test_lens_apex_is_an_open_curve_like_the_sheet():
+def test_lens_apex_is_an_open_curve_like_the_sheet(shared_model):
     # sunglasses_lens.igs z 19.95: the plane cuts the sheet near its apex in an arc whose ends
     # lie on the sheet's trimmed edge; the reference had closed it along that edge (a region
     # where the sheet encloses nothing); now it is the arc, and the candidate's open curve
     # follows it
-    res, stats = checked("sunglasses_lens.igs", 1.0, [19.95])
+    res, stats = checked(shared_model, "sunglasses_lens.igs", 1.0, [19.95])
     (row,) = stats.layers
     assert row.reference_loops == 0 and row.reference_open == 1
     assert row.curve <= EPS, row
     assert row.region == 0.0
 
 
-def test_bearing_bottom_reference_is_not_closed_along_free_edges():
+def test_bearing_bottom_reference_is_not_closed_along_free_edges(shared_model):
     # bearing.iges x1000 z 0.05 (faces not sewn): the faces' sections end on their own trims
     # around six triangular holes; chords from each face back to itself had closed three of
     # them into loops (curve distance 802 eps, the reference's, not the slice's)
-    res, stats = checked("bearing.iges", 1000.0, [0.05])
+    res, stats = checked(shared_model, "bearing.iges", 1000.0, [0.05])
     (row,) = stats.layers
     assert row.curve <= EPS, row
     assert row.region <= EPS / 2, row
 
 
-def test_hammer_face_nearly_on_the_plane():
+def test_hammer_face_nearly_on_the_plane(shared_model):
     # hammer.iges x0.005 z 192.15: a face 0.8 degrees off the plane crosses it between a RED
     # and a BLUE cell, both BLACK; the chain ran through the one it does not cross, whose
     # height fit found the crossing 0.9 cells away and was refused (region 0.89 eps)
-    res, stats = checked("hammer.iges", 0.005, [192.15])
+    res, stats = checked(shared_model, "hammer.iges", 0.005, [192.15])
     (row,) = stats.layers
     assert row.open_contours == 0
     assert row.region <= EPS / 2, row
@@ -157,17 +150,13 @@ def test_bearing_face_sections_end_on_their_3d_edges(shared_model):
     assert all(c.closed for c in chain_pieces(pieces, EPS / 2))
 
 
-def test_soapbox_wedge_tips():
+def test_soapbox_wedge_tips(shared_model):
     # z 15.95 and 15.35: a face 20 degrees off the plane meets the box's wall at 4 degrees in
     # plan, a wedge that tapers to its tip over a band one cell wide (cut as a spike, 17 eps
     # short at z 15.95); beside it, where the wall's top edge dips under the plane, a 2 x 2
     # block of the wall's points below the plane alone put samples on the wall (0.5 eps)
-    res, stats = checked("soapbox.stp", 1.0, [15.95, 15.35])
-    assert len(stats.layers) == 2 and not stats.incomplete
-    for row in stats.layers:
-        assert row.open_contours == 0
-        assert row.region <= EPS / 2, row
-        assert row.curve <= EPS, row
+    res, stats = checked(shared_model, "soapbox.stp", 1.0, [15.95, 15.35])
+    assert_within_bounds(stats, 2)
 
 
 def test_bearing_line_into_tight_arc_is_no_crease(shared_model):

@@ -217,3 +217,24 @@ def test_walls_go_into_the_notches_of_a_union(discs_result, arcs, tmp_path):
     notch = np.hypot(pts[:, 0] - 4.8167, np.abs(pts[:, 1]) - 1.3437) < 2 * w
     assert notch.sum() > 10
     assert np.abs(d - w / 2).max() <= prof.arc_tolerance * EPS + fit_dev, np.abs(d - w / 2).max()
+
+
+def test_polyline_rings_hold_eps_over_20_at_corners_and_tight_bends(discs_result):
+    # the rings every polyline format shares (CLI, PNG, 3MF): within eps / 20 of the B-spline
+    # at the union's notches (corners of the curve) and round the ends of a thin ellipse
+    # (radius b^2 / a = 0.03 mm there, where 0.05 mm spacing strays 0.01 mm)
+    import shapely
+
+    from pointslice.export.common import rings
+    from pointslice.fitting.bspline import fit_chain
+    from pointslice.slicing.output import Layer
+
+    result, _, _ = discs_result
+    t = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
+    ellipse = fit_chain(np.column_stack([3.0 * np.cos(t), 0.3 * np.sin(t)]), True, 2e-5, corner_angle=40)
+    for contour in (result.layers[0].contours[0], ellipse):
+        layer = Layer(0, 0.05, (contour,))
+        (ring,) = rings(result, layer)
+        dense = contour.sample(count=200000)
+        worst = shapely.distance(shapely.LinearRing(ring.points), shapely.points(dense)).max()
+        assert worst <= EPS / 20, worst

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from ..errors import ParameterError
 from ..tol import polyline_tolerance
 from .profiles import Profile
-from .regions import layer_rings
+from .regions import wall_rings
 
 
 @dataclass(frozen=True)
@@ -36,14 +36,16 @@ _RINGS = weakref.WeakKeyDictionary()
 
 
 def rings(result, layer):
-    """The layer's rings sampled within eps / 20 (for the formats that have no splines)."""
+    """The layer's rings sampled within eps / 20, their corners among the samples (for the
+    formats that have no splines: evenly spaced samples alone cut a corner by a chord, up to
+    0.02 mm deep on the teapot's acute junctions at 0.05 mm spacing)."""
     tol = polyline_tolerance(result.params.epsilon)
     try:
         per_layer = _RINGS.setdefault(layer, {})
     except TypeError:  # a layer that cannot be weakly referenced: no cache
-        return layer_rings(layer, tol)
+        return wall_rings(layer, tol)
     if tol not in per_layer:
-        per_layer[tol] = layer_rings(layer, tol)
+        per_layer[tol] = wall_rings(layer, tol)
     return per_layer[tol]
 
 

@@ -45,8 +45,8 @@ ZERO_WIDTH = tol.export.zero_width
 def corner_polyline(contour, tolerance):
     """(k, 2) points along a contour within ``tolerance`` of the curve, its corners among them.
 
-    As :func:`polyline` (the same spacing, sqrt(8 tol r) for radii r >= 0.2 mm), but the
-    parameters of the curve's corners (knots of multiplicity >= degree, where the curve is
+    As :func:`polyline` (the same spacing, sqrt(8 tol r) for radii r >= 0.2 mm, chords
+    halved where they stray more on tighter bends), but the parameters of the curve's corners (knots of multiplicity >= degree, where the curve is
     only C0: two faces or two bodies meeting) are sampled too. Evenly spaced samples cut a
     corner by a chord: up to a quarter of the spacing deep on a right angle, more on an acute
     notch, which an inset then follows (the walls where the teapot's handle and spout meet
@@ -61,11 +61,30 @@ def corner_polyline(contour, tolerance):
     length = np.linalg.norm(np.diff(contour.control_points, axis=0), axis=1).sum()
     count = int(np.clip(length / spacing, 16, 200000))
     knots, mult = np.unique(t[(t > t0) & (t < t1)], return_counts=True)
-    u = np.union1d(np.linspace(t0, t1, count), knots[mult >= k])
-    pts = np.asarray(contour.spline()(u), np.float64)
+    spline = contour.spline()
+    u = _bisect_chords(spline, np.union1d(np.linspace(t0, t1, count), knots[mult >= k]), tolerance)
+    pts = np.asarray(spline(u), np.float64)
     if contour.closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
         pts = pts[:-1]
     return pts
+
+
+def _bisect_chords(spline, u, tolerance, rounds=8):
+    """``u`` with the middle parameter of each chord whose middle strays more than
+    ``tolerance`` from it added, round by round: the spacing of :func:`corner_polyline` holds
+    on radii from 0.2 mm, and a tighter bend (the teapot's spout lip, 0.05 mm) needs more."""
+    for _ in range(rounds):
+        pts = np.asarray(spline(u), np.float64)
+        half = 0.5 * (u[:-1] + u[1:])
+        mid = np.asarray(spline(half), np.float64) - pts[:-1]
+        chord = pts[1:] - pts[:-1]
+        length = np.maximum(np.linalg.norm(chord, axis=1), 1e-300)
+        off = np.abs(chord[:, 0] * mid[:, 1] - chord[:, 1] * mid[:, 0]) / length
+        bad = off > tolerance
+        if not bad.any() or len(u) > 400000:
+            break
+        u = np.sort(np.concatenate([u, half[bad]]))
+    return u
 
 
 def wall_rings(layer, tolerance):

@@ -44,8 +44,10 @@ class Ring:
 def polyline(contour, tolerance):
     """(k, 2) points along a contour within ``tolerance`` of the curve (chordal).
 
-    Spacing sqrt(8 tol r) keeps the sagitta below tol on arcs of radius r; sharp corners are
-    knots of the curve and are included.
+    Spacing sqrt(8 tol r) keeps the sagitta below tol on arcs of radius r. The samples are
+    evenly spaced, so a sharp corner (a knot of full multiplicity) is cut by a chord; the
+    exporters draw rings with :func:`pointslice.export.regions.corner_polyline`, which adds
+    the corners (this one decides roles and nesting, where a chord's depth does not matter).
     """
     spacing = np.sqrt(8 * tolerance * 0.2) if tolerance > 0 else 0.01  # r >= 0.2 mm
     pts = contour.sample(spacing=min(spacing, 0.05))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import weakref
 from dataclasses import dataclass
@@ -51,6 +52,16 @@ def rings(result, layer):
 
 #: The export driver's report for the format being written: (layers done, layers).
 _LAYER_PROGRESS = contextvars.ContextVar("pointslice_layer_progress", default=None)
+
+
+@contextlib.contextmanager
+def layer_progress(report):
+    """While inside, :func:`layers_done` calls ``report(k, n)`` (None: nobody listens)."""
+    token = _LAYER_PROGRESS.set(report)
+    try:
+        yield
+    finally:
+        _LAYER_PROGRESS.reset(token)
 
 
 def layers_done(k, n):

@@ -15,7 +15,7 @@ from pathlib import Path
 from ..errors import ParameterError
 from . import outputs
 from .cli_format import write_cli, write_cli_binary
-from .common import _LAYER_PROGRESS, ExportOptions, check_positive, layer_span
+from .common import ExportOptions, check_positive, layer_progress, layer_span
 from .dxf import write_dxf
 from .gcode import check_build_volume, write_gcode
 from .html import write_html
@@ -27,7 +27,6 @@ from .svg import write_svg
 from .threemf import write_3mf
 
 __all__ = ["EXPORTERS", "ExportOptions", "check", "export", "parse_formats", "rasterise", "write_outputs"]
-
 
 
 def _one_blas_thread(write):
@@ -118,11 +117,8 @@ def export(result, outdir, formats, options, progress=None, done=0, total=None):
                 if i < n:  # the format's end is the next one's start
                     progress(base + i / n, total, name)
 
-        token = _LAYER_PROGRESS.set(report)
-        try:
+        with layer_progress(report):
             out[name] = EXPORTERS[name](result, outdir, options)
-        finally:
-            _LAYER_PROGRESS.reset(token)
     if progress is not None:
         progress(done + len(formats), total, "done")
     return out

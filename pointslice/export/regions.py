@@ -24,6 +24,7 @@ from ..slicing.nesting import (  # noqa: F401  (re-exported for the exporters)
     polygonal,
     polyline,
     roles,
+    sample_spacing,
     shoelace_area,
     valid_regions,
 )
@@ -46,8 +47,9 @@ def corner_polyline(contour, tolerance):
     """(k, 2) points along a contour within ``tolerance`` of the curve, its corners among them.
 
     As :func:`polyline` (the same spacing, sqrt(8 tol r) for radii r >= 0.2 mm, chords
-    halved where they stray more on tighter bends), but the parameters of the curve's corners (knots of multiplicity >= degree, where the curve is
-    only C0: two faces or two bodies meeting) are sampled too. Evenly spaced samples cut a
+    halved where they stray more on tighter bends), but the parameters of the curve's
+    corners (knots of multiplicity >= degree, where the curve is only C0: two faces or two
+    bodies meeting) are sampled too. Evenly spaced samples cut a
     corner by a chord: up to a quarter of the spacing deep on a right angle, more on an acute
     notch, which an inset then follows (the walls where the teapot's handle and spout meet
     its body were 0.008 mm off at a 0.02 mm spacing).
@@ -57,12 +59,10 @@ def corner_polyline(contour, tolerance):
     t0, t1 = t[k], t[-k - 1]
     if not t1 > t0:
         return polyline(contour, tolerance)
-    spacing = min(np.sqrt(8 * tolerance * 0.2) if tolerance > 0 else 0.01, 0.05)
-    length = np.linalg.norm(np.diff(contour.control_points, axis=0), axis=1).sum()
-    count = int(np.clip(length / spacing, 16, 200000))
     knots, mult = np.unique(t[(t > t0) & (t < t1)], return_counts=True)
     spline = contour.spline()
-    u = _bisect_chords(spline, np.union1d(np.linspace(t0, t1, count), knots[mult >= k]), tolerance)
+    even = contour.parameters(spacing=sample_spacing(tolerance))
+    u = _bisect_chords(spline, np.union1d(even, knots[mult >= k]), tolerance)
     pts = np.asarray(spline(u), np.float64)
     if contour.closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
         pts = pts[:-1]
@@ -88,8 +88,8 @@ def _bisect_chords(spline, u, tolerance, rounds=8):
 
 
 def wall_rings(layer, tolerance):
-    """The layer's rings (:func:`layer_rings`) drawn by :func:`corner_polyline`: for the
-    walls, which are offsets of them."""
+    """The layer's rings (:func:`layer_rings`) drawn by :func:`corner_polyline`: for every
+    format that has no splines, and for the G-code's walls, which are offsets of them."""
     return layer_rings(layer, tolerance, sample=corner_polyline)
 
 

@@ -82,15 +82,21 @@ class Contour:
 
         return BSpline(self.knots, self.control_points, self.degree)
 
+    def parameters(self, count=None, spacing=None):
+        """(k,) float64 evenly spaced parameters over the base interval: ``count`` of them, or
+        about one per ``spacing`` mm of the control polygon (which is at least the arc length)."""
+        t0, t1 = self.knots[self.degree], self.knots[-self.degree - 1]
+        if count is None:
+            length = np.linalg.norm(np.diff(self.control_points, axis=0), axis=1).sum()
+            count = int(np.clip(length / (spacing or 0.01), 16, 200000))
+        return np.linspace(t0, t1, count)
+
     def sample(self, count=None, spacing=None):
         """(k, 2) float64 points along the curve (the last equals the first when closed)."""
         t0, t1 = self.knots[self.degree], self.knots[-self.degree - 1]
         if not t1 > t0:  # a curve of one point
             return np.repeat(np.asarray(self.control_points, np.float64)[:1], 2, axis=0)
-        if count is None:
-            length = np.linalg.norm(np.diff(self.control_points, axis=0), axis=1).sum()
-            count = int(np.clip(length / (spacing or 0.01), 16, 200000))
-        u = np.linspace(t0, t1, count)
+        u = self.parameters(count, spacing)
         vals, first = basis_rows(u, np.asarray(self.knots, np.float64), self.degree)
         return _apply(vals, first[:, None] + np.arange(self.degree + 1),
                       np.ascontiguousarray(self.control_points, np.float64))

@@ -41,6 +41,12 @@ class Ring:
     parent: int = -1
 
 
+def sample_spacing(tolerance):
+    """mm between samples that keeps chords within ``tolerance`` of arcs of radius 0.2 mm and
+    more: sqrt(8 tol r) (the sagitta), at most 0.05 mm."""
+    return min(np.sqrt(8 * tolerance * 0.2) if tolerance > 0 else 0.01, 0.05)
+
+
 def polyline(contour, tolerance):
     """(k, 2) points along a contour within ``tolerance`` of the curve (chordal).
 
@@ -49,8 +55,7 @@ def polyline(contour, tolerance):
     exporters draw rings with :func:`pointslice.export.regions.corner_polyline`, which adds
     the corners (this one decides roles and nesting, where a chord's depth does not matter).
     """
-    spacing = np.sqrt(8 * tolerance * 0.2) if tolerance > 0 else 0.01  # r >= 0.2 mm
-    pts = contour.sample(spacing=min(spacing, 0.05))
+    pts = contour.sample(spacing=sample_spacing(tolerance))
     if contour.closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
         pts = pts[:-1]
     return pts

@@ -1,5 +1,5 @@
-"""Plane geometry the stages share: the shoelace area, and lines fitted through samples and
-where two of them cross (the corner between two sides)."""
+"""Plane geometry the stages share: the shoelace area, lines fitted through samples and
+where two of them cross (the corner between two sides), and runs along a closed chain."""
 
 from __future__ import annotations
 
@@ -29,3 +29,18 @@ def line_crossing(p1, d1, p2, d2, min_sin):
         return None
     s, _ = np.linalg.solve(mat, p2 - p1)
     return p1 + s * d1, sin
+
+
+def cyclic_runs(mask):
+    """Maximal runs of True in a cyclic mask (along a closed chain), as (start, length) with
+    start in range(len(mask)); a run may wrap round the end."""
+    n = len(mask)
+    if not mask.any():
+        return []
+    if mask.all():
+        return [(0, n)]
+    first_false = int(np.argmin(mask))
+    rolled = np.roll(mask, -first_false)  # starts with False: no run wraps the end
+    d = np.diff(np.r_[0, rolled.astype(np.int8), 0])
+    starts, ends = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
+    return [((s + first_false) % n, e - s) for s, e in zip(starts, ends)]

@@ -36,7 +36,7 @@ import numpy as np
 import shapely
 
 from ..errors import ModelError, require
-from ..planar import shoelace_area
+from ..planar import cyclic_runs, shoelace_area
 from .model import Model
 from .surface import Surface, project_points
 
@@ -300,20 +300,6 @@ def project_loop(surf: Surface, topo: Topology, xyz):
     return np.column_stack([u, v]), d
 
 
-def _runs(mask):
-    """Maximal runs of True in a cyclic mask, as (start, length) with start in range(len)."""
-    n = len(mask)
-    if not mask.any():
-        return []
-    if mask.all():
-        return [(0, n)]
-    first_false = int(np.argmin(mask))
-    rolled = np.roll(mask, -first_false)  # starts with False: no run wraps the end
-    d = np.diff(np.r_[0, rolled.astype(np.int8), 0])
-    starts, ends = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
-    return [((s + first_false) % n, e - s) for s, e in zip(starts, ends)]
-
-
 def _wrapped(d, period):
     """Differences taken the short way round a period."""
     return (d + period / 2) % period - period / 2
@@ -339,7 +325,7 @@ def _resolve_seams(uv, axis, topo: Topology, on_seam, fixed, face_left=True):
     period = hi - lo
     other = 1 - axis
     low_side = np.where(uv[:, axis] - lo < period / 2, uv[:, axis], uv[:, axis] - period)
-    for start, length in _runs(on_seam):
+    for start, length in cyclic_runs(on_seam):
         idx = (start + np.arange(length)) % n
         along = _wrapped(np.diff(uv[idx, other]), topo.period[other]) if topo.closed[other] else np.diff(uv[idx, other])
         travel = along.sum()
@@ -368,7 +354,7 @@ def _fill_free(uv, axis, free, known):
     it, so the loop runs along the pole from one to the other in a straight (u, v) segment.
     """
     n = len(uv)
-    for start, length in _runs(free):
+    for start, length in cyclic_runs(free):
         idx = (start + np.arange(length)) % n
         before = [(start - k) % n for k in range(1, n) if known[(start - k) % n]]
         after = [(start + length - 1 + k) % n for k in range(1, n) if known[(start + length - 1 + k) % n]]

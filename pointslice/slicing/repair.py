@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..planar import line_crossing, line_through, shoelace_area
+from ..planar import cyclic_runs, line_crossing, line_through, shoelace_area
 from ..tol import tol
 from .cells import BLACK, LayerCells
 from .corners import splice
@@ -163,17 +163,16 @@ def spike_sites(xy, spike):
     """(x, y, length, width) of each run of ``spike`` (cyclic) along a closed chain ``xy``, in its units:
     the sample farthest from the run's base (the kept samples either side), that distance,
     and the area the run encloses with its base over the length."""
-    shift = int(np.argmin(spike))  # a kept sample first: no run wraps round
-    m, pts = np.roll(spike, -shift), np.roll(xy, -shift, axis=0)
-    edges = np.diff(np.r_[0, m.astype(np.int8), 0])
+    n = len(xy)
     out = []
-    for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
-        base = 0.5 * (pts[a - 1] + pts[b % len(pts)])
-        run = pts[a:b]
+    for start, count in cyclic_runs(spike):
+        before, after = xy[(start - 1) % n], xy[(start + count) % n]
+        base = 0.5 * (before + after)
+        run = xy[(start + np.arange(count)) % n]
         d = np.linalg.norm(run - base, axis=1)
         k = int(np.argmax(d))
         length = float(d[k])
-        ring = np.vstack([pts[a - 1], run, pts[b % len(pts)]])
+        ring = np.vstack([before, run, after])
         area = abs(shoelace_area(ring))
         out.append((float(run[k, 0]), float(run[k, 1]), length, area / length if length > 0 else 0.0))
     return out
@@ -184,11 +183,9 @@ def wedges(spike, sided):
     ``sided`` lies on: the fold of a band one cell wide along two faces side by side
     (:func:`.slivers.place_sides`), material thinner than a cell rather than a sheet."""
     keep = np.zeros(len(spike), bool)
-    shift = int(np.argmin(spike))  # a kept sample first: no run wraps round
-    edges = np.diff(np.r_[0, np.roll(spike, -shift).astype(np.int8), 0])
-    for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
-        idx = (np.arange(a, b) + shift) % len(spike)
-        if 2 * sided[idx].sum() > len(idx):
+    for start, count in cyclic_runs(spike):
+        idx = (start + np.arange(count)) % len(spike)
+        if 2 * sided[idx].sum() > count:
             keep[idx] = True
     return keep
 

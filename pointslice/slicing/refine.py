@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from ..tol import tol
-from .cells import LayerCells, lookup
+from .cells import BLUE, RED, LayerCells, lookup
 
 MIN_POINTS = tol.refine.min_points
 MIN_SLOPE = tol.refine.min_slope
@@ -151,8 +151,8 @@ def _moved(m, dx, dy, out):
     out[9] = m[9]
 
 
-#: RED | BLUE: a cell's own points lie above and below the plane
-BOTH = 3
+#: a cell's own points lie above and below the plane (the code BLACK has in ``sides``)
+BOTH = RED | BLUE
 
 
 @njit(cache=True)

@@ -395,17 +395,14 @@ class ExactSections:
         p-curve can lie far from its 3D curve (bearing.iges face 65: 2.2 mm, the edge's
         tolerance); the neighbouring faces' sections end on the 3D curve, and so must this one's.
         """
+        from scipy.optimize import brentq
+
         out = []
         for curve, t, h in self._boundary(i):
             for j in np.flatnonzero(np.diff(np.sign(h - z)) != 0):
-                a, b = t[j], t[j + 1]
-                for _ in range(40):  # bisection on the edge's parameter
-                    m = 0.5 * (a + b)
-                    if (curve.Value(m).Z() - z) * (h[j] - z) > 0:
-                        a = m
-                    else:
-                        b = m
-                p = curve.Value(0.5 * (a + b))
+                # the crossing's parameter between two samples that straddle the plane
+                m = brentq(lambda s, c=curve: c.Value(s).Z() - z, t[j], t[j + 1], xtol=1e-12)
+                p = curve.Value(m)
                 out.append((p.X(), p.Y()))
         return np.array(out, float).reshape(-1, 2)
 

@@ -39,6 +39,11 @@ class RefineTol:
     max_bend: float = 0.25
     #: cells, rms of the points off a fitted height field: above, the field is not trusted
     max_height_residual: float = 0.03
+    #: |n_xy| of the 3 x 3 box's fitted plane below which the height field places the sample,
+    #: where it fits: a plane's height bias on a curved surface (curvature x variance / 2, a
+    #: thousandth of a cell) moves its trace by that over the slope (bearing.iges x1000
+    #: z 31.35, a face 1 to 2 degrees off the plane: 0.34 cells)
+    height_slope: float = 0.1
     #: cells per cell: a flatter height field's zero set is not a curve
     min_gradient: float = 1e-3
     #: cells: a height-field crossing must lie in the sample's own cell give or take this (the

@@ -1,6 +1,7 @@
 """Sub-cell refinement pieces against independent references."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -78,3 +79,74 @@ def test_height_crossing_refuses_a_crease():
     xy = rng.uniform(-1.5, 1.5, size=(80, 2))
     # two walls meeting along x = 0 (a ridge): z is not one smooth function of x, y
     assert height_crossing(xy, 0.2 - 0.8 * np.abs(xy[:, 0])) is None
+
+
+def _ridge(top, radius, crest, wing, length):
+    """An open box whose roof is a ridge along x: a flat crest face at height ``top`` for
+    |y| <= ``crest``, falling off either side as z = top - (|y| - crest)^2 / (2 radius) (a face
+    of its own each side, meeting the crest tangentially) out to |y| = ``crest + wing``; end
+    walls at x = 0 and x = ``length`` under it, side walls at the roof's eaves, from z = 0.
+    Every face is a Bezier patch that holds its piece exactly (the roof is quadratic in y)."""
+    from pointslice import Model
+    from pointslice.model import Surface
+
+    def height(y):
+        return top - np.maximum(np.abs(y) - crest, 0.0) ** 2 / (2 * radius)
+
+    def roof_row(y0, y1, x):
+        # a quadratic Bezier in y whose z is the roof's: the middle control point from the
+        # value at the middle (z(1/2) = (z0 + 2 z1 + z2) / 4)
+        ym = 0.5 * (y0 + y1)
+        z0, z2, zm = height(y0), height(y1), height(ym)
+        return np.array([[x, y0, z0], [x, ym, 2 * zm - 0.5 * (z0 + z2)], [x, y1, z2]])
+
+    half = crest + wing
+    spans = [(-half, -crest), (-crest, crest), (crest, half)]
+    faces = []
+    for y0, y1 in spans:
+        faces.append(Surface.bezier(np.array([roof_row(y0, y1, 0.0), roof_row(y0, y1, length)]), name="roof"))
+        for x in (0.0, length):
+            top_row = roof_row(y0, y1, x)
+            bottom = top_row.copy()
+            bottom[:, 2] = 0.0
+            faces.append(Surface.bezier(np.array([bottom, top_row]), name="end wall"))
+    eave = height(half)
+    for y in (-half, half):
+        faces.append(Surface.bezier(np.array([[[0.0, y, 0.0], [0.0, y, eave]], [[length, y, 0.0], [length, y, eave]]]),
+                                    name="side wall"))
+    return Model(faces, source="ridge")
+
+
+@pytest.mark.parametrize("degrees, cells", [(2.0, 1.2), (3.0, 2.0)])
+def test_face_degrees_off_the_plane_beside_a_flat_one_is_placed_on_its_section(degrees, cells):
+    # bearing.iges x1000 z 31.35: a face 1 to 2 degrees off the plane rises to a flat face lying
+    # a micrometre above it. The plane fitted to the 3 x 3 box (the flat face's points in it,
+    # and the face's own bend across the trace) is a thousandth of a cell off in height, which
+    # the slope turns into a third of a cell in the plane (old code 0.38 eps there, and a false
+    # step squared off beside it 0.77 eps inside). Here the plane z 0.55 cuts the ridge where its
+    # fall-off faces are ``degrees`` off it, ``cells`` beside the flat crest: the section is the
+    # rectangle |y| <= crest + y1, known exactly. Old code: 0.41 and 0.097 eps off along the
+    # long sides (its plane fit; under 1.15 degrees the height field placed them already)
+    import shapely
+
+    from pointslice.evaluation.planes import slice_planes
+    from pointslice.params import SliceParams
+
+    eps, z0, crest = 0.05, 0.55, 0.2
+    y1 = cells * eps  # the crossing's distance from the crest's edge
+    radius = y1 / np.tan(np.radians(degrees))
+    model = _ridge(z0 + y1**2 / (2 * radius), radius, crest, 0.3, 2.0)
+    res = slice_planes(model, SliceParams(0.1, eps, jobs=1), heights=[z0])
+    (layer,) = res.layers
+    assert abs(layer.z - z0) < 1e-9
+    (contour,) = layer.contours
+    assert contour.closed
+    w = crest + y1
+    exact = shapely.affinity.translate(shapely.box(0.0, -w, 2.0, w).exterior, *res.model.translate[:2])
+    curve = shapely.LineString(contour.sample(spacing=eps / 10))
+    # along the long sides, away from the corners, where the end walls meet the roof (those
+    # corners are off by up to 0.3 eps, before and after: not this test's business)
+    sides = shapely.affinity.translate(shapely.box(0.2, -1.0, 1.8, 1.0), *res.model.translate[:2])
+    off = shapely.hausdorff_distance(curve.intersection(sides), exact.intersection(sides), densify=0.01)
+    assert off <= eps / 20
+    assert shapely.hausdorff_distance(curve, exact, densify=0.01) <= eps

@@ -21,7 +21,17 @@ from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join,
 from .grid import Grid
 from .nesting import layer_polygons, roles
 from .output import Layer, LayerDebug, StageTimes
-from .refine import CELL_MARGIN, OFFSETS, bend, cell_moments, height_crossing, refine, surface_moments
+from .refine import (
+    CELL_MARGIN,
+    HEIGHT_SLOPE,
+    OFFSETS,
+    bend,
+    box_slopes,
+    cell_moments,
+    height_crossing,
+    refine,
+    surface_moments,
+)
 from .repair import is_black, repair_chain
 from .slivers import place_sides
 
@@ -96,8 +106,10 @@ def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups)
     """Step 4a: sub-cell samples of a chain (grid units), which the fits placed, and which of
     those lie on one of two faces side by side (:func:`.slivers.place_sides`)."""
     xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
-    if not ok.all():
-        _height_fallback(xy, ok, chain, cells, lookups.cell_points)
+    # nearly parallel to the plane, a plane's trace is ill-conditioned: the height field first
+    flat = box_slopes(keys, cells, lookups.moments) < HEIGHT_SLOPE
+    by_height = _height_place(xy, ok, np.nonzero(flat | ~ok)[0], chain, cells, lookups.cell_points)
+    spread = np.where(by_height, np.nan, spread)  # the quadratic has no chord bias to undo
     # the samples no fit placed, and those of the cells the chain passes twice (a fold, whose
     # two passes the fits put on the same point: on one face, or on the 3 x 3 plane between two
     # faces less than a tenth of a cell apart)
@@ -211,11 +223,20 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     return replace(layer, roles=tuple(roles(layer, polyline_tolerance(eps)))), dbg
 
 
-def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
-    """Samples the plane fits left at their cell centres, placed by :func:`height_crossing`
-    where the surface is a height field over the cell's 3 x 3 box (in place)."""
-    for k in np.nonzero(~ok)[0]:
-        g, h, _ = cell_points(cells.rows(chain[k] + OFFSETS))
+def _height_place(xy, ok, which, chain, cells: LayerCells, cell_points):
+    """The samples ``which`` placed by :func:`height_crossing` where the surface is a height
+    field over the cell's 3 x 3 box (in place: ``xy`` and ``ok``); a mask of those placed.
+
+    Where one surface of several in the box crosses the plane there (points above and below),
+    its points alone: a face just off the plane beside it (bearing.iges x1000 z 31.35, a flat
+    face 0.03 cells above a face 1 degree off the plane) bends the field by a fraction of a
+    cell's height, which the field's gentle slope turns into a fraction of a cell in the plane.
+    """
+    placed = np.zeros(len(xy), bool)
+    for k in which:
+        g, h, sid = cell_points(cells.rows(chain[k] + OFFSETS))
+        if sid is not None:
+            g, h = _crossing_surface(g, h, sid)
         centre = chain[k] + 0.5
         # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes
         # both BLACK, and the chain may run through the one the surface does not cross
@@ -225,7 +246,17 @@ def _height_fallback(xy, ok, chain, cells: LayerCells, cell_points):
             shift = None
         if shift is not None:
             xy[k] = centre + shift
-            ok[k] = True
+            ok[k] = placed[k] = True
+    return placed
+
+
+def _crossing_surface(g, h, sid):
+    """The points of the one surface with points above and below the plane, if only one has."""
+    crossing = [s for s in np.unique(sid) if (h[sid == s] >= 0).any() and (h[sid == s] < 0).any()]
+    if len(crossing) != 1:
+        return g, h
+    mine = sid == crossing[0]
+    return g[mine], h[mine]
 
 
 def _by_cell(point_cell, m):

@@ -473,6 +473,39 @@ def bend(xy, spread, closed, k=2):
     return xy - np.where(use, step, 0.0)[:, None] * normal
 
 
+HEIGHT_SLOPE = tol.refine.height_slope
+
+
+@njit(cache=True)
+def _box_slopes(idx, moments, offsets, out):
+    local = np.zeros(MOMENTS)
+    acc = np.zeros(MOMENTS)
+    cov = np.zeros((3, 3))
+    for c in range(idx.shape[0]):
+        acc[:] = 0.0
+        for j in range(9):
+            if idx[c, j] >= 0:
+                _moved(moments[idx[c, j]], offsets[j, 0], offsets[j, 1], local)
+                acc += local
+        n = max(acc[0], 1.0)
+        m = acc[1:4] / n
+        for a, b, v in ((0, 0, 4), (0, 1, 5), (0, 2, 6), (1, 1, 7), (1, 2, 8), (2, 2, 9)):
+            cov[a, b] = cov[b, a] = acc[v] / n - m[a] * m[b]
+        vec = np.linalg.eigh(cov)[1]
+        out[c] = np.sqrt(vec[0, 0] ** 2 + vec[1, 0] ** 2)
+
+
+def box_slopes(chain_keys, cells: LayerCells, moments):
+    """(k,) float64: |n_xy| of the plane fitted to all the points of each cell's 3 x 3 box
+    (the unit normal's part in the slicing plane; 0 for a box parallel to it)."""
+    w = cells.width
+    nb = chain_keys[:, None] + OFFSETS[:, 1] * w + OFFSETS[:, 0]
+    idx = lookup(cells.keys, nb.ravel()).reshape(nb.shape)
+    out = np.zeros(len(chain_keys))
+    _box_slopes(idx, np.ascontiguousarray(moments), OFFSETS.astype(np.float64), out)
+    return out
+
+
 MAX_HEIGHT_RESIDUAL = tol.refine.max_height_residual
 MIN_GRADIENT = tol.refine.min_gradient
 CELL_MARGIN = tol.refine.cell_margin
@@ -533,6 +566,7 @@ def warm_up():
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
                    np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0), np.zeros(0, np.uint8))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
+    _box_slopes(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros(0))
     # the per-surface fits, as a layer of several surfaces calls them
     by_surface = surface_moments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0),
                                  np.zeros(0), 0)

@@ -70,6 +70,90 @@ def test_spring_reference_closes_within_its_edges_tolerance(shared_model):
         assert abs(ref.region.area - plain.region.area) < 1e-3 * plain.region.area
 
 
+def test_within_tolerance_joins_two_ends_on_one_tolerant_edge():
+    # spring.igs's seam at the ground ends: the two faces' sections end 0.18 to 0.2 mm apart in
+    # the plane, more than the join plus both ends' tolerance (0.025 + 2 x 0.079), each end
+    # within the seam's tolerance in 3D (the seam rises slowly through the plane)
+    a = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    b = np.array([[1.0, 1.0], [0.0, 1.0], [0.0, 0.2]])
+    pieces = [Piece(a, 2.0, 2.0, 0), Piece(b, 2.0, 2.0, 0)]
+
+    def tolerance(p):
+        return 0.079 if np.linalg.norm(p - [0.0, 0.1]) < 0.11 else 0.0
+
+    apart = build_reference(0.0, pieces, 0.025, tolerance=tolerance, edges=lambda p: {})
+    assert apart.loops == 0 and apart.solid_open == 1
+    seam = build_reference(0.0, pieces, 0.025, tolerance=tolerance,
+                           edges=lambda p: {7: 0.079} if tolerance(p) else {})
+    assert seam.loops == 1 and seam.solid_open == 0
+    assert abs(seam.region.area - 1.0) < 1e-6
+
+
+def _tolerant_cone(tolerance):
+    """A cone frustum (radius 10 at z 0, 5 at z 5: 45 degrees), its base circle's edge and
+    vertex given ``tolerance`` (mm), as a file's edges carry them."""
+    from OCP.BRep import BRep_Builder, BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeCone
+    from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    cone = BRepPrimAPI_MakeCone(10.0, 5.0, 5.0).Shape()
+    builder = BRep_Builder()
+    ex = TopExp_Explorer(cone, TopAbs_EDGE)
+    while ex.More():
+        edge = TopoDS.Edge(ex.Current())
+        ex.Next()
+        curve = BRepAdaptor_Curve(edge)
+        if all(abs(curve.Value(t).Z()) < 1e-9 for t in np.linspace(curve.FirstParameter(), curve.LastParameter(), 5)):
+            builder.UpdateEdge(edge, tolerance)
+    ex = TopExp_Explorer(cone, TopAbs_VERTEX)
+    while ex.More():
+        vertex = TopoDS.Vertex(ex.Current())
+        ex.Next()
+        if abs(BRep_Tool.Pnt_s(vertex).Z()) < 1e-9:
+            builder.UpdateVertex(vertex, tolerance)
+    return cone
+
+
+def test_edge_within_its_tolerance_of_the_plane_is_no_section():
+    # spring.igs's ground ends: the flat end face lies 0.032 mm under the plane z 0.05, its
+    # edges carry 0.074 mm, and OpenCascade's section gave those edges back (at the face's own
+    # height) as the section of the end face and of the coil beside it: the reference stayed
+    # 5 mm open. Here a cone's base circle (radius 10) with 0.08 mm, under the plane z 0.05,
+    # where the exact section is the circle of radius 9.95 (old code: a second loop of radius
+    # 10 on top of it, and the region between the two, area 0)
+    sections = ExactSections(_tolerant_cone(0.08))
+    ref = sections.reference(0.05, EPS / 2)
+    assert ref.loops == 1 and ref.solid_open == 0
+    assert abs(ref.region.area - np.pi * 9.95**2) < 1e-4 * np.pi * 9.95**2
+    (ring,) = ref.outline
+    assert np.abs(np.linalg.norm(ring, axis=1) - 9.95).max() < 1e-3
+
+
+def test_sampled_section_chords_lie_on_the_section():
+    # spring.igs face 5 at z 0.05: the sampled section's vertices lie on the face, but its
+    # parameter grid steps 2.7 mm along the coil, and the chords cut 0.05 mm inside the wall
+    # (1.2 eps: pointslice's layer looked that far outside). A sphere of radius 100 cut at
+    # z 60, the circle of radius 80: its grid's chords are 1.7 mm, 0.0044 mm inside (old code)
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeSphere
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    from pointslice.evaluation.reference import sampled_section
+
+    face = TopoDS.Face(TopExp_Explorer(BRepPrimAPI_MakeSphere(100.0).Shape(), TopAbs_FACE).Current())
+    deflection = 5e-4
+    pieces = sampled_section(face, 60.0, -1, deflection)
+    assert pieces
+    for p in pieces:
+        middles = 0.5 * (p.points[1:] + p.points[:-1])
+        assert np.abs(np.linalg.norm(p.points, axis=1) - 80.0).max() < 1e-6
+        assert (80.0 - np.linalg.norm(middles, axis=1)).max() <= deflection
+
+
 def test_bridge_never_closes_a_face_on_itself():
     # faces in no solid: open ends are bridged by a chord that stays on the model, but not
     # two ends of one face's own section (the chord would run along its free edge)
@@ -184,3 +268,22 @@ def test_tangent_junction_against_a_crease():
     bent = np.column_stack([np.arange(1, 6) * spacing * np.cos(turn), -np.arange(1, 6) * spacing * np.sin(turn)])
     assert _tangent(line, arc)
     assert not _tangent(line, bent)
+
+
+def test_spring_ground_ends(shared_model):
+    # z 0.05 and 72.45, the planes next to the ground flat ends (left out before: the reference
+    # stayed 5 mm open). The end faces lie 0.03 and 0.07 mm from the planes and their edges
+    # carry 0.074 to 0.079 mm: OpenCascade's section gave those edges back as sections (z 0.05)
+    # or stopped at a vertex whose tolerance reaches the plane (z 72.45, 7 to 10 mm short); the
+    # seam's two faces' sections end 0.1 to 0.3 mm apart, each within the seam's tolerance
+    res, stats = checked(shared_model, "spring.igs", 1.0, [0.05, 72.45])
+    assert_within_bounds(stats, 2)
+
+
+def test_bearing_face_a_degree_off_the_plane(shared_model):
+    # bearing.iges x1000 z 31.35 near (13.79, 11.39): face 23, 1 to 2 degrees off the plane,
+    # rises to the flat face 35, 0.0013 mm above the plane; the 3 x 3 boxes' planes put the
+    # samples 0.34 eps inside, and a false step squared off between them one 0.77 eps inside
+    # (curve 0.76, region 0.63 eps)
+    res, stats = checked(shared_model, "bearing.iges", 1000.0, [31.35])
+    assert_within_bounds(stats, 1)

@@ -92,7 +92,12 @@ class Reference:
     solid_open: int = 0
 
 
-def _polyline(edge, deflection):
+def _polyline(edge, deflection, z=None):
+    """(k, 2) points of a section edge every ``deflection`` and its curve; the points None
+    where there are fewer than two, or (given ``z``) where the edge leaves the plane z by
+    more than ``deflection``: an edge of the shape lying within its tolerance of the plane
+    comes back from the section as it is (spring.igs's ground end at z 0.0183, whose edges'
+    tolerance of 0.074 mm reaches the plane z 0.05), where the faces cross the plane elsewhere."""
     from OCP.BRepAdaptor import BRepAdaptor_Curve
     from OCP.GCPnts import GCPnts_QuasiUniformDeflection
 
@@ -100,8 +105,10 @@ def _polyline(edge, deflection):
     d = GCPnts_QuasiUniformDeflection(curve, deflection)
     if not d.IsDone() or d.NbPoints() < 2:
         return None, curve
-    pts = np.array([(p.X(), p.Y()) for p in (d.Value(i) for i in range(1, d.NbPoints() + 1))])
-    return pts, curve
+    pts = np.array([(p.X(), p.Y(), p.Z()) for p in (d.Value(i) for i in range(1, d.NbPoints() + 1))])
+    if z is not None and np.abs(pts[:, 2] - z).max() > deflection:
+        return None, curve
+    return pts[:, :2], curve
 
 
 def _votes(edge, face, curve, pts):
@@ -230,14 +237,15 @@ def _on_plane(adaptor, uv, z, iterations=4):
     return uv, xyz, nrm
 
 
-def sampled_section(face, z, group):
+def sampled_section(face, z, group, deflection=5e-4):
     """Pieces of a face's section found on a parameter grid, for faces OpenCascade's section
     misses entirely (hammer.iges face 34 at z 187.25).
 
     The height on a ``FINE_GRID`` grid over the face's (u, v) bounds is contoured at ``z``
     (contourpy), each vertex is moved onto the surface at ``z`` by Newton steps, and the
     runs inside the face's trims (``BRepClass_FaceClassifier``) are kept, their ends moved
-    onto the trim by bisection.
+    onto the trim by bisection; chords are halved (in (u, v), the new vertex moved onto the
+    surface at ``z``) until each lies within ``deflection`` (mm) of the section.
     """
     import contourpy
     from OCP.BRepAdaptor import BRepAdaptor_Surface
@@ -280,6 +288,7 @@ def sampled_section(face, z, group):
             ruv, rxyz, rn = _on_plane(adaptor, np.vstack(run), z)
             if len(ruv) < 2:
                 continue
+            ruv, rxyz, rn = _halve_chords(adaptor, ruv, rxyz, rn, z, deflection)
             pts = rxyz[:, :2]
             tan = np.gradient(pts, axis=0)
             side = (tan[:, 1] * rn[:, 0] - tan[:, 0] * rn[:, 1]) * sign
@@ -288,6 +297,25 @@ def sampled_section(face, z, group):
             weight = w.mean() * seg
             out.append(Piece(pts, float(np.sign(side) @ w / len(w) * seg), float(weight), group))
     return out
+
+
+def _halve_chords(adaptor, uv, xyz, nrm, z, deflection, rounds=12):
+    """The run with a vertex put in the middle (in (u, v), then onto the surface at ``z``) of
+    every chord farther than ``deflection`` from it, round by round: the grid's vertices lie on
+    the section, its chords not (spring.igs face 5 at z 0.05: a grid step of 2.7 mm along the
+    coil, 0.05 mm inside the arc of radius 17.5)."""
+    for _ in range(rounds):
+        muv, mxyz, mn = _on_plane(adaptor, 0.5 * (uv[:-1] + uv[1:]), z)
+        off = np.linalg.norm(mxyz[:, :2] - 0.5 * (xyz[:-1, :2] + xyz[1:, :2]), axis=1)
+        chord = np.linalg.norm(xyz[1:, :2] - xyz[:-1, :2], axis=1)
+        # a middle vertex that Newton took elsewhere (off the chord by more than its length) is
+        # no part of this chord's stretch
+        bad = (off > deflection) & (off < chord)
+        if not bad.any():
+            break
+        at = np.flatnonzero(bad) + 1
+        uv, xyz, nrm = (np.insert(a, at, b[bad], axis=0) for a, b in ((uv, muv), (xyz, mxyz), (nrm, mn)))
+    return uv, xyz, nrm
 
 
 def _bisect(inside, out_uv, in_uv, steps=30):
@@ -351,6 +379,7 @@ class ExactSections:
             zr[i] = box.CornerMin().Z(), box.CornerMax().Z()
         self.z_range = zr
         self._tolerant = None
+        self._near = {}
         self._edges = {}
 
     def tolerance_at(self, point, z, join):
@@ -361,6 +390,11 @@ class ExactSections:
         (spring.igs, edge tolerances up to 0.08 mm) cut by a plane give section edges whose
         ends lie that far apart where they cross a shared edge.
         """
+        return max(self.edges_at(point, z, join).values(), default=0.0)
+
+    def edges_at(self, point, z, join):
+        """{edge: tolerance} of the shape's edges whose tolerance (plus ``join``) reaches the
+        point ``(x, y)`` in the plane ``z`` (edges of tolerance over SNAP only; by index)."""
         from OCP.BRep import BRep_Tool
         from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
         from OCP.BRepExtrema import BRepExtrema_DistShapeShape
@@ -378,15 +412,16 @@ class ExactSections:
                 tol = BRep_Tool.Tolerance_s(edge)
                 if tol > SNAP:
                     self._tolerant.append((edge, tol))
-        v = BRepBuilderAPI_MakeVertex(gp_Pnt(float(point[0]), float(point[1]), float(z))).Vertex()
-        best = 0.0
-        for edge, tol in self._tolerant:
-            if tol <= best:
-                continue
-            d = BRepExtrema_DistShapeShape(v, edge)
-            if d.IsDone() and d.Value() <= tol + join:
-                best = tol
-        return best
+        key = (float(point[0]), float(point[1]), float(z), float(join))
+        if key not in self._near:
+            v = BRepBuilderAPI_MakeVertex(gp_Pnt(*key[:3])).Vertex()
+            near = {}
+            for k, (edge, tol) in enumerate(self._tolerant):
+                d = BRepExtrema_DistShapeShape(v, edge)
+                if d.IsDone() and d.Value() <= tol + join:
+                    near[k] = tol
+            self._near[key] = near
+        return self._near[key]
 
     def boundary_crossings(self, i, z):
         """(k, 2) points where the 3D curves of face ``i``'s boundary edges cross the plane.
@@ -436,8 +471,16 @@ class ExactSections:
         misses = _end_misses(own, crossings, join)
         if misses == 0:
             return own
-        other = sampled_section(self.faces[i], z, int(self.groups[i]))
-        return other if other and _end_misses(other, crossings, join) < misses else own
+        other = sampled_section(self.faces[i], z, int(self.groups[i]), self.deflection)
+        if not other:
+            return own
+        # as many misses: the nearer (spring.igs face 0 at z 72.45, where OpenCascade's
+        # section stops 7 to 10 mm short at a vertex whose tolerance reaches the plane, and
+        # the sampled one 0.04 to 0.07 mm off the crossings, within the edges' tolerance)
+        score = _end_misses(other, crossings, join)
+        if score == misses:
+            return other if _miss_distance(other, crossings, join) < _miss_distance(own, crossings, join) else own
+        return other if score < misses else own
 
     def pieces(self, z, whole=False, boundary=None):
         """The section edges of every face the plane reaches, as :class:`Piece`s.
@@ -461,10 +504,10 @@ class ExactSections:
         shape_edges = self._whole_section(plane) if whole else {}
         for i in hit:
             face, group = self.faces[i], int(self.groups[i])
-            own = self._edge_pieces(_face_section(face, plane), face, group)
+            own = self._edge_pieces(_face_section(face, plane), face, group, z)
             if not own:
-                own = sampled_section(face, z, group)
-            other = self._edge_pieces(shape_edges.get(self.index.FindIndex(face), []), face, group)
+                own = sampled_section(face, z, group, self.deflection)
+            other = self._edge_pieces(shape_edges.get(self.index.FindIndex(face), []), face, group, z)
             if _length(other) > 1.001 * _length(own) + 1e-6:
                 own = other
             if boundary is not None:
@@ -472,10 +515,11 @@ class ExactSections:
             out += [replace(p, faces=(int(i), int(i))) for p in own]
         return out
 
-    def _edge_pieces(self, edges, face, group):
+    def _edge_pieces(self, edges, face, group, z):
+        """:class:`Piece`s of the section edges that lie in the plane ``z`` (:func:`_polyline`)."""
         out = []
         for edge in edges:
-            pts, curve = _polyline(edge, self.deflection)
+            pts, curve = _polyline(edge, self.deflection, z)
             if pts is not None:
                 vote, weight = _votes(edge, face, curve, pts)
                 out.append(Piece(pts, vote, weight, group))
@@ -545,7 +589,8 @@ class ExactSections:
         if any(not c.closed for c in chain_pieces(pieces, join)):
             pieces = self.pieces(zc, whole=True, boundary=join)
         return build_reference(z, pieces, join, lambda a, b: self.on_faces(a, b, zc, 2 * join),
-                               tolerance=lambda p: self.tolerance_at(p, zc, join))
+                               tolerance=lambda p: self.tolerance_at(p, zc, join),
+                               edges=lambda p: self.edges_at(p, zc, join))
 
     def on_faces(self, a, b, z, tol):
         """Whether the chord from ``a`` to ``b`` in the plane ``z`` stays within ``tol`` of
@@ -580,6 +625,21 @@ def _end_misses(pieces, crossings, tol):
     to_cross = np.linalg.norm(ends[:, None] - crossings[None], axis=2)
     missed_ends = (~joined & (to_cross.min(axis=1) > tol)).sum()
     return int(missed_ends + (to_cross.min(axis=0) > tol).sum())
+
+
+def _miss_distance(pieces, crossings, tol):
+    """How far (mm, summed) the ends :func:`_end_misses` counts lie from the nearest crossing,
+    and the crossings it counts from the nearest end."""
+    if not pieces or not len(crossings):
+        return np.inf
+    ends = np.array([[p.points[0], p.points[-1]] for p in pieces]).reshape(-1, 2)
+    d = np.linalg.norm(ends[:, None] - ends[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    joined = (d <= tol).any(axis=1)
+    to_cross = np.linalg.norm(ends[:, None] - crossings[None], axis=2)
+    ends_off = to_cross.min(axis=1)[~joined]
+    cross_off = to_cross.min(axis=0)
+    return float(ends_off[ends_off > tol].sum() + cross_off[cross_off > tol].sum())
 
 
 def chain_pieces(pieces, join):
@@ -726,10 +786,16 @@ def bridge_chains(chains, reach, accept):
     return closed + out
 
 
-def within_tolerance(chains, join, tolerance, reach):
+def within_tolerance(chains, join, tolerance, reach, edges=None):
     """Join the ends of a solid's open chains that lie within ``join`` plus the shape's own
-    tolerance at each end (``tolerance(point)``, mm) of each other, nearest first, at most
-    ``reach`` apart: the faces meet there as far as OpenCascade's edges say they do."""
+    tolerance at each end (``tolerance(point)``, mm) of each other, or (``edges(point)``: the
+    tolerant edges that reach the point) within the tolerance of one same edge, nearest first,
+    at most ``reach`` apart: the faces meet there as far as OpenCascade's edges say they do.
+
+    One edge: where the edge rises slowly through the plane, its tolerance in 3D is many times
+    that in the plane (spring.igs's seam at z 0.05 and 72.45, tolerance 0.053 to 0.079 mm: the
+    two faces' sections end 0.1 to 0.2 mm apart, each end within the seam's tolerance).
+    """
     opened = [c for c in chains if not c.closed and c.group >= 0]
     if not opened:
         return chains
@@ -745,22 +811,25 @@ def within_tolerance(chains, join, tolerance, reach):
     out = []
     for g in sorted({c.group for c in opened}):
         mine = [Piece(c.points, c.vote, c.weight, g, c.faces) for c in opened if c.group == g]
-        out += _chain_group(mine, reach, g, lambda a, b: np.linalg.norm(a - b) <= join + tol(a) + tol(b))
+        out += _chain_group(mine, reach, g, lambda a, b: np.linalg.norm(a - b) <= join + tol(a) + tol(b)
+                            or (edges is not None and bool(edges(a).keys() & edges(b).keys())))
     return rest + out
 
 
-def build_reference(z, pieces, join, accept=None, reach=np.inf, tolerance=None):
+def build_reference(z, pieces, join, accept=None, reach=np.inf, tolerance=None, edges=None):
     """:class:`Reference` from the section pieces of one plane.
 
     ``accept(a, b)``: whether the ends ``a`` and ``b`` of open chains may be joined by a
     straight chord (an unsewn model whose faces meet within eps: hammer.iges at z 192.15,
     under a face 0.8 degrees off the plane, where the faces' sections end 12.9 mm apart);
     ``reach`` bounds the chord's length. ``tolerance(point)``: the shape's own tolerance
-    there (mm), within which a solid's open chains are joined (:func:`within_tolerance`).
+    there (mm), within which a solid's open chains are joined (:func:`within_tolerance`), as
+    are two ends that ``edges(point)`` (a mapping of the tolerant edges that reach the point)
+    finds on one edge.
     """
     chains = chain_pieces(pieces, join)
     if tolerance is not None and any(not c.closed and c.group >= 0 for c in chains):
-        chains = within_tolerance(chains, join, tolerance, TOLERANCE_REACH)
+        chains = within_tolerance(chains, join, tolerance, TOLERANCE_REACH, edges)
     if accept is not None and any(not c.closed for c in chains):
         chains = bridge_chains(chains, min(reach, 1e6), accept)
     closed = [c for c in chains if c.closed and len(c.points) >= 4]

@@ -577,16 +577,23 @@ def fit_chain(points, closed, tolerance, degree=3, hard_tolerance=None, corner_a
     was traced), the chain is fitted again with knot spans no shorter than half the sample
     spacing, then with the samples' own small loops cut (:func:`cut_loops`, loops of less
     than LOOP_AREA hard_tolerance^2), and last as the polyline through those samples. A fit
-    that is simple the first time is returned as it is.
+    that is simple the first time is returned as it is if within ``tolerance``; over it, the
+    second fit where that one is simple, a cubic and nearer.
     """
     first = fit_chain_unchecked(points, closed, tolerance, degree, hard_tolerance, corner_angle, marks)
     check = CHECK_SPACING * (hard_tolerance or 5 * tolerance)
-    if is_simple(first, check):
+    simple = is_simple(first, check)
+    if simple and first.max_error <= tolerance:
         return first
     q = np.asarray(points, np.float64)
     spacing = float(np.median(np.linalg.norm(np.diff(q, axis=0), axis=1))) if len(q) > 1 else 0.0
     args = (closed, tolerance, degree, hard_tolerance, corner_angle)
     second = fit_chain_unchecked(q, *args, marks, min_span=0.5 * spacing)
+    # a simple first fit over its tolerance (within the hard one) gives way to a nearer one
+    # (soapbox.stp z 10.45: 0.036 mm where the spans no shorter than half the spacing reach
+    # 0.009 mm)
+    if simple and not (second.degree > 1 and second.max_error < first.max_error and is_simple(second, check)):
+        return first
     if is_simple(second, check):
         return second
     area = LOOP_AREA * (hard_tolerance or 5 * tolerance) ** 2

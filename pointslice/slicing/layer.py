@@ -106,9 +106,11 @@ def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups)
     """Step 4a: sub-cell samples of a chain (grid units), which the fits placed, and which of
     those lie on one of two faces side by side (:func:`.slivers.place_sides`)."""
     xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
-    # nearly parallel to the plane, a plane's trace is ill-conditioned: the height field first
-    flat = box_slopes(keys, cells, lookups.moments) < HEIGHT_SLOPE
-    by_height = _height_place(xy, ok, np.nonzero(flat | ~ok)[0], chain, cells, lookups.cell_points)
+    # nearly parallel to the plane, a plane's trace is ill-conditioned: the height field first,
+    # of the one face crossing the plane there; where no plane fits, of all the points
+    flat = ok & (box_slopes(keys, cells, lookups.moments) < HEIGHT_SLOPE)
+    by_height = _height_place(xy, ok, np.nonzero(flat)[0], chain, cells, lookups.cell_points, one_face=True)
+    _height_place(xy, ok, np.nonzero(~ok)[0], chain, cells, lookups.cell_points)
     spread = np.where(by_height, np.nan, spread)  # the quadratic has no chord bias to undo
     # the samples no fit placed, and those of the cells the chain passes twice (a fold, whose
     # two passes the fits put on the same point: on one face, or on the 3 x 3 plane between two
@@ -223,19 +225,21 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     return replace(layer, roles=tuple(roles(layer, polyline_tolerance(eps)))), dbg
 
 
-def _height_place(xy, ok, which, chain, cells: LayerCells, cell_points):
+def _height_place(xy, ok, which, chain, cells: LayerCells, cell_points, one_face=False):
     """The samples ``which`` placed by :func:`height_crossing` where the surface is a height
     field over the cell's 3 x 3 box (in place: ``xy`` and ``ok``); a mask of those placed.
 
-    Where one surface of several in the box crosses the plane there (points above and below),
-    its points alone: a face just off the plane beside it (bearing.iges x1000 z 31.35, a flat
-    face 0.03 cells above a face 1 degree off the plane) bends the field by a fraction of a
-    cell's height, which the field's gentle slope turns into a fraction of a cell in the plane.
+    ``one_face``: where one surface of several in the box crosses the plane there (points
+    above and below), its points alone: a face just off the plane beside it (bearing.iges x1000
+    z 31.35, a flat face 0.03 cells above a face 1 degree off the plane) bends the field by a
+    fraction of a cell's height, which the field's gentle slope turns into a fraction of a cell
+    in the plane. Not where no plane fitted: there the faces of a sliver (soapbox.stp z 15.35,
+    a wall beside a face 20 degrees off the plane) are placed as before, all points together.
     """
     placed = np.zeros(len(xy), bool)
     for k in which:
         g, h, sid = cell_points(cells.rows(chain[k] + OFFSETS))
-        if sid is not None:
+        if one_face and sid is not None:
             g, h = _crossing_surface(g, h, sid)
         centre = chain[k] + 0.5
         # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes

@@ -203,6 +203,9 @@ class FitTol:
     corner_window: int = 4
     #: samples back from an acute corner whose lines place its tip
     long_window: int = 16
+    #: samples: an acute wedge's samples stop where it is about this wide (the cells cannot
+    #: enter it), width / sin(angle) short of its tip; its far lines may reach that far
+    wedge_width: float = 1.5
     #: of the sample spacing, rms of a smooth bend's samples off their circle (a crease of 40
     #: degrees between straight sides is 0.13 off its best circle, 90 degrees 0.31)
     bend_residual: float = 0.1

@@ -184,3 +184,11 @@ def test_tangent_junction_against_a_crease():
     bent = np.column_stack([np.arange(1, 6) * spacing * np.cos(turn), -np.arange(1, 6) * spacing * np.sin(turn)])
     assert _tangent(line, arc)
     assert not _tangent(line, bent)
+
+
+def test_hammer_claw_tip(shared_model):
+    # hammer.iges z 187.35: the claw's tip, two planar faces meeting at 14 degrees; its samples
+    # stop where the wedge is 1.2 cells wide, 0.25 mm short of the tip (the far lines' crossing,
+    # on the tip, lay just past the 5-sample reach: curve 5.1 eps)
+    res, stats = checked(shared_model, "hammer.iges", 0.005, [187.35])
+    assert_within_bounds(stats, 1)

@@ -41,6 +41,7 @@ TURN_PER_SPAN = tol.fit.turn_per_span
 MAX_SAMPLES_PER_SPAN = tol.fit.max_samples_per_span
 CORNER_WINDOW = tol.fit.corner_window
 LONG_WINDOW = tol.fit.long_window
+WEDGE_WIDTH = tol.fit.wedge_width
 
 
 @dataclass(frozen=True, eq=False)
@@ -265,12 +266,13 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
         reach = (5.0 * sin if straight else 0.75) * spacing
         if straight and sin < 0.5:
             # an acute wedge: the samples next to its tip mix both walls; lines through longer
-            # runs of samples farther back (3 to LONG_WINDOW) place the tip better
+            # runs of samples farther back (3 to LONG_WINDOW) place the tip better. The samples
+            # stop where the wedge is about WEDGE_WIDTH wide, farther from a sharper tip
             before, after = _sides(q, c, closed, 2, LONG_WINDOW)
             if len(before) >= LONG_WINDOW - 3 and len(after) >= LONG_WINDOW - 3:
                 far = _crossing(before, after, spacing)
                 if far is not None and far[2]:
-                    x, reach = far[0], 5.0 * spacing
+                    x, reach = far[0], max(5.0, WEDGE_WIDTH / far[1]) * spacing
         elif not straight and orient != 0:
             x, reach = _notch(q, c, closed, orient, spacing, x, reach)
         if np.linalg.norm(x - q[c]) <= reach:

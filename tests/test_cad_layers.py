@@ -192,3 +192,11 @@ def test_hammer_claw_tip(shared_model):
     # on the tip, lay just past the 5-sample reach: curve 5.1 eps)
     res, stats = checked(shared_model, "hammer.iges", 0.005, [187.35])
     assert_within_bounds(stats, 1)
+
+
+def test_screw_slot_corners_below_the_top(shared_model):
+    # z 41.75: the slot's corner under the cap's dome; a base knot a fraction of a sample
+    # after the corner left a span holding no sample, and the curve swung out 0.03 mm past
+    # the corner and back (region 0.74 eps)
+    res, stats = checked(shared_model, "screw.step", 1.0, [41.75])
+    assert_within_bounds(stats, 1)

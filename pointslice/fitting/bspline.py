@@ -115,6 +115,24 @@ def _spread_knots(base, fixed, min_span):
     return np.unique(np.r_[keep, fixed[(fixed >= base[0]) & (fixed <= base[-1])]])
 
 
+def _clear_corners(base, corner_u, u):
+    """Base knots without those whose span to a neighbouring corner's knot holds no sample.
+
+    Such a span (a complexity knot a fraction of a sample from a corner) is measured nowhere,
+    and its control point swings the curve out past the corner and back (screw.step z 41.75:
+    a knot 0.08 samples after the slot's corner, a 0.03 mm swing).
+    """
+    fixed = np.unique(corner_u)
+    keep = np.ones(len(base), bool)
+    for cu in fixed:
+        i = int(np.searchsorted(base, cu))
+        for j in (i - 1, i + 1):
+            if 0 < j < len(base) - 1 and not np.isin(base[j], fixed):
+                lo, hi = min(base[j], cu), max(base[j], cu)
+                keep[j] &= bool(np.any((u > lo) & (u < hi)))
+    return base[keep]
+
+
 def _chord_params(q, closed):
     seg = np.linalg.norm(np.diff(np.vstack([q, q[:1]]) if closed else q, axis=0), axis=1)
     u = np.r_[0.0, np.cumsum(seg)]
@@ -788,6 +806,8 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         return _polyline(q[:1], closed, n_in)
     corner_u = u[corners]
     base = np.unique(np.r_[_complexity_knots(q, u, total, mode == FitMode.PERIODIC, None), corner_u])
+    if len(corner_u):
+        base = _clear_corners(base, np.r_[corner_u, [0.0, total] if mode == FitMode.LOOP else []], u)
     if min_span > 0:
         base = _spread_knots(base, np.r_[corner_u, 0.0, total], min_span)
     best = None

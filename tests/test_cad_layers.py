@@ -287,3 +287,19 @@ def test_bearing_face_a_degree_off_the_plane(shared_model):
     # (curve 0.76, region 0.63 eps)
     res, stats = checked(shared_model, "bearing.iges", 1000.0, [31.35])
     assert_within_bounds(stats, 1)
+
+
+def test_hammer_claw_tip(shared_model):
+    # hammer.iges z 187.35: the claw's tip, two planar faces meeting at 14 degrees; its samples
+    # stop where the wedge is 1.2 cells wide, 0.25 mm short of the tip (the far lines' crossing,
+    # on the tip, lay just past the 5-sample reach: curve 5.1 eps)
+    res, stats = checked(shared_model, "hammer.iges", 0.005, [187.35])
+    assert_within_bounds(stats, 1)
+
+
+def test_screw_slot_corners_below_the_top(shared_model):
+    # z 41.75: the slot's corner under the cap's dome; a base knot a fraction of a sample
+    # after the corner left a span holding no sample, and the curve swung out 0.03 mm past
+    # the corner and back (region 0.74 eps)
+    res, stats = checked(shared_model, "screw.step", 1.0, [41.75])
+    assert_within_bounds(stats, 1)

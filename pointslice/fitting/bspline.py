@@ -41,6 +41,7 @@ TURN_PER_SPAN = tol.fit.turn_per_span
 MAX_SAMPLES_PER_SPAN = tol.fit.max_samples_per_span
 CORNER_WINDOW = tol.fit.corner_window
 LONG_WINDOW = tol.fit.long_window
+WEDGE_WIDTH = tol.fit.wedge_width
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,6 +113,24 @@ def _spread_knots(base, fixed, min_span):
         if b in fixed or not (near_fixed or (keep and b - keep[-1] < min_span)):
             keep.append(b)
     return np.unique(np.r_[keep, fixed[(fixed >= base[0]) & (fixed <= base[-1])]])
+
+
+def _clear_corners(base, corner_u, u):
+    """Base knots without those whose span to a neighbouring corner's knot holds no sample.
+
+    Such a span (a complexity knot a fraction of a sample from a corner) is measured nowhere,
+    and its control point swings the curve out past the corner and back (screw.step z 41.75:
+    a knot 0.08 samples after the slot's corner, a 0.03 mm swing).
+    """
+    fixed = np.unique(corner_u)
+    keep = np.ones(len(base), bool)
+    for cu in fixed:
+        i = int(np.searchsorted(base, cu))
+        for j in (i - 1, i + 1):
+            if 0 < j < len(base) - 1 and not np.isin(base[j], fixed):
+                lo, hi = min(base[j], cu), max(base[j], cu)
+                keep[j] &= bool(np.any((u > lo) & (u < hi)))
+    return base[keep]
 
 
 def _chord_params(q, closed):
@@ -265,12 +284,13 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
         reach = (5.0 * sin if straight else 0.75) * spacing
         if straight and sin < 0.5:
             # an acute wedge: the samples next to its tip mix both walls; lines through longer
-            # runs of samples farther back (3 to LONG_WINDOW) place the tip better
+            # runs of samples farther back (3 to LONG_WINDOW) place the tip better. The samples
+            # stop where the wedge is about WEDGE_WIDTH wide, farther from a sharper tip
             before, after = _sides(q, c, closed, 2, LONG_WINDOW)
             if len(before) >= LONG_WINDOW - 3 and len(after) >= LONG_WINDOW - 3:
                 far = _crossing(before, after, spacing)
                 if far is not None and far[2]:
-                    x, reach = far[0], 5.0 * spacing
+                    x, reach = far[0], max(5.0, WEDGE_WIDTH / far[1]) * spacing
         elif not straight and orient != 0:
             x, reach = _notch(q, c, closed, orient, spacing, x, reach)
         if np.linalg.norm(x - q[c]) <= reach:
@@ -793,6 +813,8 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         return _polyline(q[:1], closed, n_in)
     corner_u = u[corners]
     base = np.unique(np.r_[_complexity_knots(q, u, total, mode == FitMode.PERIODIC, None), corner_u])
+    if len(corner_u):
+        base = _clear_corners(base, np.r_[corner_u, [0.0, total] if mode == FitMode.LOOP else []], u)
     if min_span > 0:
         base = _spread_knots(base, np.r_[corner_u, 0.0, total], min_span)
     best = None

@@ -106,7 +106,7 @@ def _trace(cells):
     # start at the left-most cell (lowest row among those): its west neighbour is outside
     first = int(np.argmin(local[:, 0] * mask.shape[0] + local[:, 1]))
     sx, sy = local[first]
-    seen = np.zeros_like(mask)
+    seen = np.zeros(mask.shape, np.bool_)  # calloc'd: zeros_like would write every byte of the box
     seen[int(sy), int(sx) - 1] = True
     path = _moore(mask, seen, int(sy), int(sx), 4 * len(cells) + 8)
     # keep the cells the paper's 4-connected outside flood fill reaches: those with an outside
@@ -136,35 +136,66 @@ def remove_corners(chain):
     """Drop corner cells of a closed chain (three cells forming a right angle).
 
     Removing every corner at once would cut a diagonal staircase apart; removing them one by
-    one along the chain is the same as removing every other one in each run of corners.
+    one along the chain is the same as removing every other one in each run of corners. The
+    chain comes back rotated to start on a non-corner where it has corners.
     """
     if len(chain) <= 4:
         return chain
-    prev = np.roll(chain, 1, axis=0)
-    nxt = np.roll(chain, -1, axis=0)
-    d1 = np.abs(prev - chain).sum(1)
-    d2 = np.abs(nxt - chain).sum(1)
-    dd = np.abs(prev - nxt)
-    corner = (d1 == 1) & (d2 == 1) & (dd[:, 0] == 1) & (dd[:, 1] == 1)
+    chain = np.ascontiguousarray(chain, np.int64)
+    return chain[_corners_kept(chain)]
+
+
+@njit(cache=True)
+def _corners_kept(chain):
+    """Indices of the cells :func:`remove_corners` keeps, in the order it keeps them."""
+    n = len(chain)
+    corner = np.zeros(n, np.bool_)
+    for i in range(n):
+        p, q = chain[(i - 1) % n], chain[(i + 1) % n]
+        d1 = abs(p[0] - chain[i, 0]) + abs(p[1] - chain[i, 1])
+        d2 = abs(q[0] - chain[i, 0]) + abs(q[1] - chain[i, 1])
+        corner[i] = d1 == 1 and d2 == 1 and abs(p[0] - q[0]) == 1 and abs(p[1] - q[1]) == 1
     if corner.all() or not corner.any():
-        return chain[~corner] if not corner.all() else chain
-    # rotate so that the chain starts on a non-corner, then count position within each run
+        return np.arange(n) if corner.all() else np.nonzero(~corner)[0]
+    # from the first non-corner on: every other cell of each run of corners, its first included
     start = int(np.argmin(corner))
-    c = np.roll(corner, -start)
-    idx = np.arange(len(c))
-    run_start = np.maximum.accumulate(np.where(~c, idx + 1, 0))
-    drop = c & ((idx - run_start) % 2 == 0)
-    return np.roll(chain, -start, axis=0)[~drop]
+    keep = np.empty(n, np.int64)
+    kept = run_start = 0
+    for j in range(n):
+        i = (start + j) % n
+        if not corner[i]:
+            run_start = j + 1
+        elif (j - run_start) % 2 == 0:
+            continue
+        keep[kept] = i
+        kept += 1
+    return keep[:kept]
 
 
 def dedupe_closed(chain):
     """Remove consecutive repeats (and a repeat of the first cell at the end)."""
     if len(chain) < 2:
         return chain
-    keep = np.any(chain != np.roll(chain, 1, axis=0), axis=1)
-    if not keep.any():
-        return chain[:1]
-    return chain[keep]
+    chain = np.ascontiguousarray(chain, np.int64)
+    return chain[_distinct_cells(chain)]
+
+
+@njit(cache=True)
+def _distinct_cells(chain):
+    """Indices of the cells that differ from the one before (cyclically); the first alone
+    where all are one cell."""
+    n = len(chain)
+    keep = np.empty(n, np.int64)
+    kept = 0
+    for i in range(n):
+        p = (i - 1) % n
+        if chain[i, 0] != chain[p, 0] or chain[i, 1] != chain[p, 1]:
+            keep[kept] = i
+            kept += 1
+    if kept == 0:
+        keep[0] = 0
+        kept = 1
+    return keep[:kept]
 
 
 
@@ -269,3 +300,5 @@ def unfold_flat(xy, chain, marks, closed):
 def warm_up():
     """Compile (or load from numba's cache) this module's kernels on a tiny input."""
     trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
+    # a staircase of five cells: the corner and the repeat kernels
+    remove_corners(dedupe_closed(np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2], [2, 2]], np.int64)))

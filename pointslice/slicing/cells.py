@@ -31,6 +31,47 @@ def lookup(sorted_keys, query):
     return np.where(found, pos, -1)
 
 
+@njit(cache=True)
+def _box_kernel(sorted_keys, centre, width, out):
+    m = len(sorted_keys)
+    for c in range(len(centre)):
+        for r in range(3):
+            # the row's three cells are consecutive keys: one binary search, then a walk
+            base = centre[c] + (r - 1) * width - 1
+            p = np.searchsorted(sorted_keys, base)
+            for j in range(3):
+                while p < m and sorted_keys[p] < base + j:
+                    p += 1
+                out[c, 3 * r + j] = p if p < m and sorted_keys[p] == base + j else -1
+
+
+def box_rows(sorted_keys, centre, width):
+    """(k, 9) int64: :func:`lookup` of each centre key's 3 x 3 box, in the order of
+    :data:`.refine.OFFSETS` (rows dy = -1, 0, 1, each dx = -1, 0, 1): one binary search a row
+    instead of one a cell, and no (k, 9) temporaries."""
+    out = np.empty((len(centre), 9), np.int64)
+    _box_kernel(np.ascontiguousarray(sorted_keys, np.int64), np.ascontiguousarray(centre, np.int64), int(width), out)
+    return out
+
+
+@njit(cache=True)
+def runs_of(order, start, rows):
+    """``order[start[i]:start[i + 1]]`` for each ``i`` of ``rows`` that is >= 0, one after
+    the other (int64): the points of some cells, without a list of slices to concatenate."""
+    total = 0
+    for i in rows:
+        if i >= 0:
+            total += start[i + 1] - start[i]
+    out = np.empty(total, np.int64)
+    k = 0
+    for i in rows:
+        if i >= 0:
+            for p in range(start[i], start[i + 1]):
+                out[k] = order[p]
+                k += 1
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class LayerCells:
     """The cells of one layer.
@@ -202,3 +243,5 @@ def warm_up():
     """Compile (or load from numba's cache) this module's kernels on a tiny input."""
     separate(np.array([0, 1], np.int64), 4)
     classify(np.array([1, 2], np.int64), np.array([1, 1], np.int64), np.array([True, False]), 4)
+    box_rows(np.array([5, 6], np.int64), np.array([5], np.int64), 4)
+    runs_of(np.arange(2), np.array([0, 1, 2]), np.array([-1, 1]))

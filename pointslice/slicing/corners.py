@@ -27,6 +27,7 @@ the chain is left as it was. Positions are in grid units (cells).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ..fitting.codes import Mark
 from ..planar import line_crossing, line_through
@@ -315,13 +316,8 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
     lo, hi = SIDE
     if n < 4 * hi:
         return xy, chain, marks
-    a = xy - np.roll(xy, 1, axis=0)
-    b = np.roll(xy, -1, axis=0) - xy
-    cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
-    turn = cos < np.cos(np.radians(STEP_TURN))
-    if not closed:
-        turn[: hi + 1] = turn[n - hi - 1 :] = False
-    busy = np.convolve(np.r_[marks[-hi:], marks, marks[:hi]] != 0, np.ones(2 * hi + 1), "valid") > 0
+    candidates = _step_candidates(np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(marks, np.int8),
+                                  bool(closed), hi, np.cos(np.radians(STEP_TURN)))
     locate = None
     if pairs is not None:
 
@@ -331,7 +327,7 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
 
     found = {}
     last = -(10 * n)
-    for c in np.nonzero(turn & ~busy)[0]:
+    for c in candidates:
         if c - last <= hi:
             continue
         hit = _step(xy, int(c), n, locate)
@@ -341,6 +337,34 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
     if not found:
         return xy, chain, marks
     return splice(xy, chain, marks, [(w, rep % n, feet, [Mark.FIXED, Mark.FIXED]) for w, rep, feet in found.values()])
+
+
+@njit(cache=True)
+def _step_candidates(xy, marks, closed, hi, cos_turn):
+    """The samples where the chain turns by more than STEP_TURN (cosine under ``cos_turn``
+    between the chords in and out; not within ``hi + 1`` of an open end) with no mark within
+    ``hi`` either side (cyclically): one pass for what took a dozen whole-chain arrays."""
+    n = len(xy)
+    out = np.empty(n, np.int64)
+    found = 0
+    for i in range(n):
+        if not closed and (i < hi + 1 or i >= n - hi - 1):
+            continue
+        p, q = (i - 1) % n, (i + 1) % n
+        ax, ay = xy[i, 0] - xy[p, 0], xy[i, 1] - xy[p, 1]
+        bx, by = xy[q, 0] - xy[i, 0], xy[q, 1] - xy[i, 1]
+        cos = (ax * bx + ay * by) / max(np.sqrt(ax * ax + ay * ay) * np.sqrt(bx * bx + by * by), 1e-300)
+        if not cos < cos_turn:
+            continue
+        busy = False
+        for j in range(i - hi, i + hi + 1):
+            if marks[j % n] != 0:
+                busy = True
+                break
+        if not busy:
+            out[found] = i
+            found += 1
+    return out[:found]
 
 
 def _step(xy, c, n, locate=None):
@@ -455,3 +479,8 @@ def mark_creases(xy, chain, closed, marks, cells: LayerCells, pairs, corner_angl
         if sides[0] and sides[1] and not sides[0] & sides[1] and not _tangent(xy[before], xy[after]):
             marks[c] = Mark.CREASE
     return marks
+
+
+def warm_up():
+    """Compile (or load from numba's cache) this module's kernel, as :func:`square_steps` calls it."""
+    _step_candidates(np.zeros((4 * SIDE[1], 2)), np.zeros(4 * SIDE[1], np.int8), True, SIDE[1], 0.5)

@@ -14,7 +14,7 @@ from ..fitting.bspline import find_corners
 from ..planar import shoelace_area
 from ..tol import polyline_tolerance, tol
 from .boundary import order_curve, unfold_flat
-from .cells import LayerCells, classify, separate
+from .cells import LayerCells, classify, runs_of, separate
 from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join, true_gaps
@@ -79,7 +79,7 @@ def point_lookups(slab: Slab, surface_ids):
 
     def cell_points(rows):
         order, start = by_cell()
-        idx = np.concatenate([order[start[i] : start[i + 1]] for i in rows if i >= 0] or [np.zeros(0, np.int64)])
+        idx = runs_of(order, start, np.ascontiguousarray(rows, np.int64))
         sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
         return np.c_[gx[idx], gy[idx]], dz[idx], sid
 

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from ..tol import tol
-from .cells import BLUE, RED, LayerCells, lookup
+from .cells import BLUE, RED, LayerCells, box_rows
 
 MIN_POINTS = tol.refine.min_points
 MIN_SLOPE = tol.refine.min_slope
@@ -364,9 +364,7 @@ def surface_traces(chain_keys, cells: LayerCells, by_surface):
     count : (k,) int64
         How many rows of each cell's ``traces`` are filled.
     """
-    w = cells.width
-    nb = chain_keys[:, None] + OFFSETS[:, 1] * w + OFFSETS[:, 0]
-    idx = lookup(cells.keys, nb.ravel()).reshape(nb.shape)
+    idx = box_rows(cells.keys, chain_keys, cells.width)
     traces = np.zeros((len(chain_keys), MAX_SURFACES, TRACE))
     count = np.zeros(len(chain_keys), np.int64)
     _traces_kernel(idx, *by_surface, OFFSETS.astype(np.float64), traces, count)
@@ -407,9 +405,7 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         For the 3 x 3 fits, the points' variance along the trace less the square of the
         sample's offset from their mean (cells^2; NaN elsewhere): see :func:`bend`.
     """
-    w = cells.width
-    nb = chain_keys[:, None] + OFFSETS[:, 1] * w + OFFSETS[:, 0]  # (k, 9)
-    idx = lookup(cells.keys, nb.ravel()).reshape(nb.shape)
+    idx = box_rows(cells.keys, chain_keys, cells.width)  # (k, 9)
     shift = np.zeros((len(chain_keys), 2))
     ok = np.zeros(len(chain_keys), bool)
     whole = np.zeros(len(chain_keys), bool)
@@ -453,24 +449,37 @@ def bend(xy, spread, closed, k=2):
     n = len(xy)
     if n < 2 * k + 3:
         return xy
-    idx = np.arange(n)
-    if closed:
-        a, c = xy[(idx - k) % n], xy[(idx + k) % n]
-    else:
-        a, c = xy[np.maximum(idx - k, 0)], xy[np.minimum(idx + k, n - 1)]
-    b = xy
-    ab, bc, ac = b - a, c - b, c - a
-    cross = ab[:, 0] * bc[:, 1] - ab[:, 1] * bc[:, 0]
-    lens = np.linalg.norm(ab, axis=1) * np.linalg.norm(bc, axis=1) * np.linalg.norm(ac, axis=1)
-    curv = np.where(lens > 0, 2 * cross / np.maximum(lens, 1e-300), 0.0)  # > 0 turning left
-    # the left normal of the chord a -> c points to the centre where the chain turns left
-    normal = np.column_stack([-ac[:, 1], ac[:, 0]]) / np.maximum(np.linalg.norm(ac, axis=1), 1e-300)[:, None]
-    step = np.clip(curv * np.nan_to_num(spread) / 2, -MAX_BEND, MAX_BEND)
-    use = np.isfinite(spread) & (np.abs(curv) <= MAX_BEND_CURVATURE)
-    if not closed:
-        use[:k] = use[n - k :] = False
-    # away from the centre of curvature
-    return xy - np.where(use, step, 0.0)[:, None] * normal
+    out = np.empty((n, 2))
+    _bend_kernel(np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(spread, np.float64), bool(closed), int(k),
+                 MAX_BEND, MAX_BEND_CURVATURE, out)
+    return out
+
+
+@njit(cache=True)
+def _bend_kernel(xy, spread, closed, k, max_bend, max_curvature, out):
+    # one pass, operation for operation what the whole-array form computed (its dozen (n, 2)
+    # temporaries cost more than the arithmetic)
+    n = len(xy)
+    for i in range(n):
+        ia, ic = ((i - k) % n, (i + k) % n) if closed else (max(i - k, 0), min(i + k, n - 1))
+        ax, ay, bx, by, cx, cy = xy[ia, 0], xy[ia, 1], xy[i, 0], xy[i, 1], xy[ic, 0], xy[ic, 1]
+        out[i, 0], out[i, 1] = bx, by
+        s = spread[i]
+        if not np.isfinite(s) or (not closed and (i < k or i >= n - k)):
+            continue
+        abx, aby, bcx, bcy, acx, acy = bx - ax, by - ay, cx - bx, cy - by, cx - ax, cy - ay
+        cross = abx * bcy - aby * bcx
+        lac = np.sqrt(acx * acx + acy * acy)
+        lens = np.sqrt(abx * abx + aby * aby) * np.sqrt(bcx * bcx + bcy * bcy) * lac
+        curv = 2 * cross / max(lens, 1e-300) if lens > 0 else 0.0  # > 0 turning left
+        if not abs(curv) <= max_curvature:
+            continue
+        # the left normal of the chord a -> c points to the centre where the chain turns left
+        d = max(lac, 1e-300)
+        step = min(max(curv * s / 2, -max_bend), max_bend)
+        # away from the centre of curvature
+        out[i, 0] = bx - step * (-acy / d)
+        out[i, 1] = by - step * (acx / d)
 
 
 MAX_HEIGHT_RESIDUAL = tol.refine.max_height_residual
@@ -533,6 +542,8 @@ def warm_up():
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
                    np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0), np.zeros(0, np.uint8))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
+    for closed in (True, False):
+        bend(np.zeros((8, 2)), np.zeros(8), closed)
     # the per-surface fits, as a layer of several surfaces calls them
     by_surface = surface_moments(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0),
                                  np.zeros(0), 0)

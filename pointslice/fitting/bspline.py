@@ -166,6 +166,27 @@ def _turn_cos(q, window, closed):
     return out
 
 
+@njit(cache=True)
+def _peaks(turn, least, window, closed):
+    """Indices where ``turn`` is at least ``least``, the largest within ``window`` either side
+    (wrapping round when closed, the end values repeated when open, as scipy's
+    maximum_filter1d) and above the value before it (cyclically)."""
+    m = turn.shape[0]
+    out = np.empty(m, np.int64)
+    found = 0
+    for i in range(m):
+        v = turn[i]
+        if not (v >= least and v > turn[(i - 1) % m]):
+            continue
+        peak = v
+        for j in range(i - window, i + window + 1):
+            peak = max(peak, turn[j % m] if closed else turn[min(max(j, 0), m - 1)])
+        if v == peak:
+            out[found] = i
+            found += 1
+    return out[:found]
+
+
 def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_residual=None, turns=False):
     """Indices of sharp corners of a chain: where the direction turns by more than ``angle_deg``
     between the ``window`` samples before and after, at a local maximum of that turn.
@@ -181,14 +202,7 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_r
     if angle_deg is None or angle_deg <= 0 or m < 4 * window:
         return (np.zeros(0, np.int64), np.zeros(0)) if turns else np.zeros(0, dtype=np.int64)
     turn = _turn_cos(np.ascontiguousarray(q, np.float64), window, closed)
-    sharp = turn >= -np.cos(np.radians(angle_deg))
-    if not sharp.any():
-        return (np.zeros(0, np.int64), np.zeros(0)) if turns else np.zeros(0, np.int64)
-    from scipy.ndimage import maximum_filter1d
-
-    peak = maximum_filter1d(turn, 2 * window + 1, mode="wrap" if closed else "nearest")
-    left = np.roll(turn, 1)
-    hits = np.nonzero(sharp & (turn == peak) & (turn > left))[0]
+    hits = _peaks(turn, -np.cos(np.radians(angle_deg)), window, closed)
     if len(hits) and not bends:
         hits = hits[~_on_circle(q, hits, closed, window, bend_residual or BEND_RESIDUAL)]
     if turns:
@@ -510,6 +524,22 @@ def _apply(vals, cols, c):
 
 
 @njit(cache=True)
+def _sample_error(vals, cols, c, q):
+    """(m,) float64: |A @ c - q| per sample, sum for sum as :func:`_apply` and
+    ``np.linalg.norm(..., axis=1)`` (2-D), without the (m, 2) temporaries."""
+    out = np.empty(vals.shape[0])
+    for r in range(vals.shape[0]):
+        px = 0.0
+        py = 0.0
+        for i in range(vals.shape[1]):
+            px += vals[r, i] * c[cols[r, i], 0]
+            py += vals[r, i] * c[cols[r, i], 1]
+        dx, dy = px - q[r, 0], py - q[r, 1]
+        out[r] = np.sqrt(dx * dx + dy * dy)
+    return out
+
+
+@njit(cache=True)
 def _add_penalty(ata, closed, scale, ridge):
     """ata += scale D^T D + ridge I, D the control polygon's second differences."""
     n = ata.shape[0]
@@ -619,9 +649,38 @@ def check_points(contour, spacing):
     per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
     count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
     u = np.unique(np.r_[per_span, np.linspace(t0, t1, count), t1])
+    pts = _check_kernel(u, t, k, np.ascontiguousarray(contour.control_points, np.float64), SAME_POINT)
+    # the closing repeat as _distinct tests it
+    if contour.closed and len(pts) > 1 and np.linalg.norm(pts[0] - pts[-1]) <= SAME_POINT:
+        pts = pts[:-1]
+    return pts
+
+
+@njit(cache=True)
+def _check_kernel(u, t, k, ctrl, same):
+    """The curve at ``u`` (as :func:`_apply` of :func:`basis_rows`, sum for sum), less the
+    points within ``same`` of the one before (as :func:`_distinct`): one pass instead of
+    five whole-array temporaries."""
     vals, first = basis_rows(u, t, k)
-    pts = _apply(vals, first[:, None] + np.arange(k + 1), np.ascontiguousarray(contour.control_points, np.float64))
-    return _distinct(pts, contour.closed)
+    out = np.empty((len(u), ctrl.shape[1]))
+    n = 0
+    lx = ly = 0.0
+    for r in range(len(u)):
+        px = 0.0
+        py = 0.0
+        for i in range(k + 1):
+            px += vals[r, i] * ctrl[first[r] + i, 0]
+            py += vals[r, i] * ctrl[first[r] + i, 1]
+        if r > 0:
+            dx, dy = px - lx, py - ly
+            keep = np.sqrt(dx * dx + dy * dy) > same
+        else:
+            keep = True
+        lx, ly = px, py
+        if keep:
+            out[n, 0], out[n, 1] = px, py
+            n += 1
+    return out[:n]
 
 
 SAME_POINT = tol.fit.same_point
@@ -793,7 +852,7 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         vals, cols, n, t = _design(u, base, degree, mode, corner_u)
         c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC)
         # C order, as every caller passes: one compiled signature (the solve may give F order)
-        err = np.linalg.norm(_apply(vals, cols, np.ascontiguousarray(c)) - q, axis=1)
+        err = _sample_error(vals, cols, np.ascontiguousarray(c), np.ascontiguousarray(q))
         # between samples too: the curve at mid-parameters against the chord between them
         # (catches a swing out of a span that its samples alone would not show)
         mid_err = _between_error(t, c, degree, mode, u, q, total, corners)
@@ -825,4 +884,5 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
 def warm_up():
     """Compile (or load from numba's cache) the fit's kernels by fitting a small circle."""
     t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
-    fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)
+    curve = fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)
+    curve.sample(count=16)  # the contours' own evaluation (nesting, export)

@@ -32,13 +32,45 @@ def lookup(sorted_keys, query):
 
 
 @njit(cache=True)
+def _lower_bound(keys, x, p):
+    """First index of sorted ``keys`` holding at least ``x``, galloping out from the hint ``p``
+    (in 0..len(keys)): the next cell of a chain has its boxes' keys near the last one's."""
+    m = len(keys)
+    step = 1
+    if p < m and keys[p] < x:
+        lo = hi = p + 1
+        while hi < m and keys[hi] < x:
+            lo = hi + 1
+            step *= 2
+            hi = lo + step
+        hi = min(hi, m)
+    else:
+        hi = p
+        lo = hi - 1
+        while lo >= 0 and keys[lo] >= x:
+            hi = lo
+            step *= 2
+            lo = hi - step
+        lo = max(lo + 1, 0)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
 def _box_kernel(sorted_keys, centre, width, out):
     m = len(sorted_keys)
+    hint = np.zeros(3, np.int64)
     for c in range(len(centre)):
         for r in range(3):
-            # the row's three cells are consecutive keys: one binary search, then a walk
+            # the row's three cells are consecutive keys: one search, then a walk
             base = centre[c] + (r - 1) * width - 1
-            p = np.searchsorted(sorted_keys, base)
+            p = _lower_bound(sorted_keys, base, hint[r])
+            hint[r] = p
             for j in range(3):
                 while p < m and sorted_keys[p] < base + j:
                     p += 1
@@ -69,6 +101,18 @@ def runs_of(order, start, rows):
             for p in range(start[i], start[i + 1]):
                 out[k] = order[p]
                 k += 1
+    return out
+
+
+@njit(cache=True)
+def repeated(keys):
+    """(k,) bool: which of ``keys`` occur more than once (np.unique's counts > 1, one sort)."""
+    order = np.argsort(keys)
+    out = np.zeros(len(keys), np.bool_)
+    for j in range(1, len(keys)):
+        if keys[order[j]] == keys[order[j - 1]]:
+            out[order[j]] = True
+            out[order[j - 1]] = True
     return out
 
 
@@ -245,3 +289,4 @@ def warm_up():
     classify(np.array([1, 2], np.int64), np.array([1, 1], np.int64), np.array([True, False]), 4)
     box_rows(np.array([5, 6], np.int64), np.array([5], np.int64), 4)
     runs_of(np.arange(2), np.array([0, 1, 2]), np.array([-1, 1]))
+    repeated(np.array([3, 1, 3], np.int64))

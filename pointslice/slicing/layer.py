@@ -14,7 +14,7 @@ from ..fitting.bspline import find_corners
 from ..planar import shoelace_area
 from ..tol import polyline_tolerance, tol
 from .boundary import order_curve, unfold_flat
-from .cells import LayerCells, classify, runs_of, separate
+from .cells import LayerCells, classify, repeated, runs_of, separate
 from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join, true_gaps
@@ -101,8 +101,7 @@ def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups)
     # the samples no fit placed, and those of the cells the chain passes twice (a fold, whose
     # two passes the fits put on the same point: on one face, or on the 3 x 3 plane between two
     # faces less than a tenth of a cell apart)
-    _, inverse, count = np.unique(keys, return_inverse=True, return_counts=True)
-    mixed = ~ok | (count[inverse] > 1)
+    mixed = ~ok | repeated(np.ascontiguousarray(keys, np.int64))
     sided = place_sides(xy, ok, chain, closed, cells, lookups.by_surface, mixed)
     # a sample moved onto one face has no chord bias of the 3 x 3 fit to undo
     return bend(xy, np.where(sided, np.nan, spread), closed), ok, sided

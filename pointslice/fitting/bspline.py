@@ -437,9 +437,20 @@ def _between_error(t, c, degree, mode, u, q, total, corners=()):
         near = np.unique(np.clip(near, 0, k - 1))
         start = np.r_[start, near, near]
         frac = np.r_[frac, np.full(len(near), 0.25), np.full(len(near), 0.75)]
-    um = u2[start] + frac * (u2[start + 1] - u2[start])
+    return _between_kernel(t, degree, np.ascontiguousarray(ctrl), np.ascontiguousarray(q2), np.ascontiguousarray(u2),
+                           np.ascontiguousarray(start, np.int64), np.ascontiguousarray(frac, np.float64), len(q))
+
+
+@njit(cache=True)
+def _between_kernel(t, degree, ctrl, q2, u2, start, frac, n_out):
+    """:func:`_chord_deviation` at the parameters ``frac`` of the way along each chord
+    ``start`` (as the whole-array ``u2[s] + frac * (u2[s + 1] - u2[s])``)."""
+    um = np.empty(len(start))
+    for r in range(len(start)):
+        j = start[r]
+        um[r] = u2[j] + frac[r] * (u2[j + 1] - u2[j])
     vals, first = basis_rows(um, t, degree)
-    return _chord_deviation(vals, first, np.ascontiguousarray(ctrl), np.ascontiguousarray(q2), start, len(q))
+    return _chord_deviation(vals, first, ctrl, q2, start, n_out)
 
 
 @njit(cache=True)

@@ -97,15 +97,39 @@ def _facing_out(path, seen, mask):
     return keep, distinct
 
 
+@njit(cache=True)
+def _box(cells):
+    """The cells' box less one (its lower corner) and its width and height plus three: a
+    margin of outside cells all round, as the min/max passes made it."""
+    lo = cells[0].copy()
+    hi = cells[0].copy()
+    for i in range(1, len(cells)):
+        for d in range(2):
+            lo[d] = min(lo[d], cells[i, d])
+            hi[d] = max(hi[d], cells[i, d])
+    return lo - 1, hi - lo + 3
+
+
+@njit(cache=True)
+def _fill(mask, cells, lo):
+    """Mark the cells in their box; (x, y) in it of the left-most one, lowest row first."""
+    best, sx, sy = -1, 0, 0
+    for i in range(len(cells)):
+        x, y = cells[i, 0] - lo[0], cells[i, 1] - lo[1]
+        mask[y, x] = True
+        key = x * mask.shape[0] + y
+        if best < 0 or key < best:
+            best, sx, sy = key, x, y
+    return sx, sy
+
+
 def _trace(cells):
     """(border, distinct): :func:`trace_outer` and the number of distinct cells in it."""
-    lo = cells.min(axis=0) - 1
-    local = cells - lo
-    mask = np.zeros((local[:, 1].max() + 2, local[:, 0].max() + 2), np.bool_)
-    mask[local[:, 1], local[:, 0]] = True
+    cells = np.ascontiguousarray(cells, np.int64)
+    lo, shape = _box(cells)
+    mask = np.zeros((shape[1], shape[0]), np.bool_)
     # start at the left-most cell (lowest row among those): its west neighbour is outside
-    first = int(np.argmin(local[:, 0] * mask.shape[0] + local[:, 1]))
-    sx, sy = local[first]
+    sx, sy = _fill(mask, cells, lo)
     seen = np.zeros(mask.shape, np.bool_)  # calloc'd: zeros_like would write every byte of the box
     seen[int(sy), int(sx) - 1] = True
     path = _moore(mask, seen, int(sy), int(sx), 4 * len(cells) + 8)
@@ -235,7 +259,7 @@ def order_curve(cells):
 
     border, distinct = _trace(cells)
     border = dedupe_closed(border)
-    extent = (cells.max(axis=0) - cells.min(axis=0)).max()
+    extent = _box(np.ascontiguousarray(cells, np.int64))[1].max() - 3
     area = abs(shoelace_area(border))
     if extent <= SMALL_EXTENT or area > OPEN_AREA_PER_CELL * distinct:
         return remove_corners(border), True

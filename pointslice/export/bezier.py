@@ -1,32 +1,41 @@
-"""B-splines as Bezier segments, exactly, by knot insertion.
+"""B-splines as Bezier segments, exactly, from the blossom (polar form) of each knot span.
 
-Every interior knot of the (clamped) curve is raised to multiplicity ``degree``; the control
-points then fall into groups of ``degree + 1`` sharing their ends, each the Bezier form of one
-knot span. No approximation: the segments are the same polynomial pieces.
+The Bezier control points of the span [a, b] are the curve's blossom at (a, ..., a, b, ..., b)
+(a taken degree - j times for the j-th point): what raising every interior knot to
+multiplicity ``degree`` by knot insertion gives, computed for all spans at once by de Boor's
+recursion with the blossom's arguments in place of the one parameter. No approximation: the
+segments are the same polynomial pieces.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .dxf import clamped
-
 
 def bezier_segments(contour):
     """(m, degree + 1, 2) float64: the Bezier control points of each knot span of the base
     interval, in order (a closed contour's from its seam)."""
-    from scipy.interpolate import BSpline, insert
-
-    t, c, p = clamped(contour)
-    spl = BSpline(t, c, p)
-    inner = np.unique(t[p + 1: len(t) - p - 1])
-    for x in inner:
-        have = int(np.sum(spl.t == x))
-        if have < p:
-            spl = insert(x, spl, m=p - have)
-    ctrl = np.asarray(spl.c)[: len(spl.t) - p - 1]
-    m = (len(ctrl) - 1) // p
-    return ctrl[np.arange(m)[:, None] * p + np.arange(p + 1)]
+    p = int(contour.degree)
+    t = np.asarray(contour.knots, np.float64)
+    ctrl = np.asarray(contour.control_points, np.float64)
+    span = np.arange(p, len(t) - p - 1)
+    span = span[t[span + 1] > t[span]]  # the spans of the base interval that have length
+    if len(span) == 0:
+        return np.repeat(ctrl[:1], p + 1, axis=0)[None]
+    j = np.arange(p + 1)
+    # d[s, k, j]: the span's p + 1 control points, once for each of its Bezier points k
+    d = np.repeat(ctrl[span[:, None] - p + j][:, None], p + 1, axis=1)
+    a, b = t[span][:, None], t[span + 1][:, None]
+    for r in range(1, p + 1):
+        # level r of de Boor's recursion takes the blossom's r-th argument: a for the
+        # first p - k levels of Bezier point k, b after
+        u = np.where(r <= p - j[None], a, b)[:, :, None]  # (m, k, 1)
+        jj = np.arange(r, p + 1)
+        lo = t[span[:, None] - p + jj]  # (m, p + 1 - r)
+        hi = t[span[:, None] + 1 + jj - r]
+        alpha = ((u - lo[:, None]) / (hi - lo)[:, None])[..., None]
+        d[:, :, r:] = (1 - alpha) * d[:, :, r - 1:-1] + alpha * d[:, :, r:]
+    return d[:, :, p]
 
 
 #: SVG path command for a Bezier segment of each degree.

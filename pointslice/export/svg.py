@@ -1,6 +1,6 @@
 """SVG slice stack, as Slic3r's ``--export-svg`` writes it (``<g slic3r:z>`` per layer,
 ``slic3r:type`` contour/hole), with each contour an exact Bezier path converted from its
-B-spline by knot insertion (cubic ``C`` for the default cubic fits)."""
+B-spline's blossom, every span at once (cubic ``C`` for the default cubic fits)."""
 
 from __future__ import annotations
 

@@ -635,3 +635,28 @@ def test_svg_paths_are_the_splines_exactly(torus_coarse, tmp_path):
             assert best is not None and best < 1e-6, best
             checked += 1
     assert checked == sum(len(layer.contours) for layer in torus_coarse.layers)
+
+
+def test_format_rows_is_pythons_formatting():
+    """format_rows writes what Python's f"{v:.{d}f}" writes, value for value: random
+    coordinates, exact binary ties (0.0078125 = 2**-7, ties to even), values one ulp either
+    side of a decimal tie, tiny negatives ("-0.000000"), integers, and the slow path (nan,
+    inf, huge)."""
+    from pointslice.export.text import format_rows
+
+    rng = np.random.default_rng(3)
+    ties = np.round(rng.uniform(-500, 500, 3000), 4) + 5e-5  # near x.xxxx5 (5 digits: a tie at 4)
+    values = np.concatenate([
+        rng.uniform(-300, 300, 20000), rng.uniform(-1e-6, 1e-6, 500), ties, np.nextafter(ties, np.inf),
+        np.nextafter(ties, -np.inf), [0.0, -0.0, 0.0078125, -0.0078125, 0.5, 1.5, 2.5, -2.5, 9999.99999995, 1e-300],
+    ])
+    for d in (0, 1, 4, 5, 6):
+        got = format_rows([b"<", b">"], values[:, None], (d,))
+        assert got == "".join(f"<{v:.{d}f}>" for v in values.tolist()).encode()
+    pts = rng.uniform(-100, 100, (500, 3))
+    got = format_rows([b"G1 X", b" Y", b" E", b"\n"], pts, (4, 4, 5))
+    assert got == "".join(f"G1 X{x:.4f} Y{y:.4f} E{e:.5f}\n" for x, y, e in pts.tolist()).encode()
+    ints = np.arange(0, 200000, 7)[:, None]
+    assert format_rows([b"v=", b";"], ints, (0,)) == "".join(f"v={i};" for i in ints.ravel().tolist()).encode()
+    odd = np.array([[np.nan, 1.0], [np.inf, -np.inf], [3e15, -2.5]])
+    assert format_rows([b"", b" ", b"|"], odd, (3, 6)) == "".join(f"{a:.3f} {b:.6f}|" for a, b in odd.tolist()).encode()

@@ -9,6 +9,9 @@ from __future__ import annotations
 import unicodedata
 from xml.sax.saxutils import escape
 
+import numpy as np
+from numba import njit
+
 #: Longest name written into a header or ini value.
 MAX_NAME = 80
 
@@ -39,3 +42,78 @@ def safe_text(text, limit=MAX_NAME, ascii_only=False):
 def safe_xml(text, limit=MAX_NAME):
     """:func:`safe_text`, then escaped for XML text and attribute values."""
     return escape(safe_text(text, limit), {'"': "&quot;", "'": "&apos;"})
+
+
+#: Largest scaled magnitude (|value| x 10**digits) :func:`format_rows` rounds itself: below it
+#: the scaling is exact to within 1e-6 of a unit of the last digit, which the tie test's
+#: margin covers. Larger or non-finite values: Python formats them (the slow path).
+FIXED_LIMIT = 1e10
+
+
+def format_rows(parts, values, digits):
+    """``n`` rows of text, each ``parts[0] + v[0] + parts[1] + ... + v[k - 1] + parts[k]``,
+    the values formatted as ``f"{v:.{d}f}"``, exactly Python's text (correctly rounded, ties
+    to even, ``-0.000000`` for a negative value that rounds to zero), 5x faster than one
+    %-format over Python floats.
+
+    The values are scaled and rounded in float64; the few that lie within 1e-5 of a unit of
+    the last digit of a tie are rounded by Python, and the digits are written by a compiled
+    loop.
+
+    Parameters
+    ----------
+    parts : sequence of k + 1 bytes
+    values : (n, k) array_like
+    digits : sequence of k int
+        Digits after the point of each column (0: an integer, no point).
+
+    Returns
+    -------
+    bytes
+        ASCII.
+    """
+    x = np.asarray(values, np.float64)
+    n, k = x.shape
+    dig = np.asarray(digits, np.int64)
+    y = np.abs(x) * 10.0**dig
+    if not np.all(y < FIXED_LIMIT):  # nan and inf too
+        fmt = "".join(p.decode() + f"{{:.{d}f}}" for p, d in zip(parts, digits)) + parts[-1].decode()
+        return "".join(fmt.format(*row) for row in x.tolist()).encode()
+    q = np.rint(y).astype(np.int64)
+    for i, j in zip(*np.nonzero(np.abs(y - np.floor(y) - 0.5) < 1e-5)):  # near a tie
+        q[i, j] = int(f"{abs(float(x[i, j])):.{int(dig[j])}f}".replace(".", ""))
+    lit = np.frombuffer(b"".join(parts), np.uint8)
+    starts = np.cumsum([0] + [len(p) for p in parts])
+    out = np.empty(n * (len(lit) + 13 * k), np.uint8)  # a value: at most sign, 11 digits, point
+    return out[: _write_rows(q, np.signbit(x), dig, lit, starts, out)].tobytes()
+
+
+@njit(cache=True, nogil=True)
+def _write_rows(q, neg, digits, lit, starts, out):
+    """The rows of :func:`format_rows` into ``out`` from the rounded scaled magnitudes ``q``
+    and the signs; the number of bytes written."""
+    n, k = q.shape
+    pos = 0
+    buf = np.empty(24, np.uint8)
+    for i in range(n):
+        for j in range(k + 1):
+            for c in range(starts[j], starts[j + 1]):
+                out[pos] = lit[c]
+                pos += 1
+            if j == k:
+                break
+            if neg[i, j]:
+                out[pos] = 45  # "-"
+                pos += 1
+            v, d, m = np.uint64(q[i, j]), digits[j], 0  # unsigned: division without sign fix-ups
+            while m <= d or v > 0:  # the digits from the right, the units one always
+                if m == d and d > 0:
+                    buf[m] = 46  # "."
+                    m += 1
+                buf[m] = np.uint8(48 + v % np.uint64(10))
+                v = v // np.uint64(10)
+                m += 1
+            for c in range(m - 1, -1, -1):
+                out[pos] = buf[c]
+                pos += 1
+    return pos

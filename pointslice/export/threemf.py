@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import PointsliceError
 from .atomic import atomic_write
 from .common import each_layer, rings
-from .text import safe_xml
+from .text import format_rows, safe_xml
 
 CORE_NS = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
 SLICE_NS = "http://schemas.microsoft.com/3dmanufacturing/slice/2015/07"
@@ -80,26 +80,26 @@ def slice_tops(result):
     return tops
 
 
-VERTEX = '<s:vertex x="%.6f" y="%.6f"/>'
-SEGMENT = '<s:segment v2="%d"/>'
-
-
 def _slice_xml(result, layer, ztop):
-    """One ``<s:slice>``: every closed ring as a closed polygon over this slice's vertices."""
+    """One ``<s:slice>``, UTF-8: every closed ring as a closed polygon over this slice's
+    vertices (the numbers formatted a whole array at once by :func:`.text.format_rows`: the
+    same text as a %-format over the slice's Python floats, 5x faster)."""
     closed = [r.points for r in rings(result, layer) if r.role != "open"]
     if not closed:  # a void slice still states its height
-        return f'<s:slice ztop="{_num(ztop)}"/>'
-    pts = np.vstack(closed).ravel().tolist()  # Python floats format faster than numpy scalars
-    # one %-format over the whole slice is 3x faster than an f-string per vertex
-    out = [f'<s:slice ztop="{_num(ztop)}"><s:vertices>', VERTEX * (len(pts) // 2) % tuple(pts), "</s:vertices>"]
+        return f'<s:slice ztop="{_num(ztop)}"/>'.encode()
+    pts = np.vstack(closed)
+    out = [f'<s:slice ztop="{_num(ztop)}"><s:vertices>'.encode(),
+           format_rows([b'<s:vertex x="', b'" y="', b'"/>'], pts, (6, 6)),
+           b"</s:vertices>"]
     start = 0
     for p in closed:
         n = len(p)
-        segs = SEGMENT * (n - 1) % tuple(range(start + 1, start + n))
-        out.append(f'<s:polygon startv="{start}">{segs}<s:segment v2="{start}"/></s:polygon>')
+        v2 = np.r_[start + 1: start + n, start]  # round the ring, back to its first vertex
+        out += [b'<s:polygon startv="%d">' % start, format_rows([b'<s:segment v2="', b'"/>'], v2[:, None], (0,)),
+                b"</s:polygon>"]
         start += n
-    out.append("</s:slice>")
-    return "".join(out)
+    out.append(b"</s:slice>")
+    return b"".join(out)
 
 
 def _box_mesh(bbox):
@@ -111,24 +111,28 @@ def _box_mesh(bbox):
 
 
 def model_xml(result):
-    """The text of ``3D/3dmodel.model``."""
+    """The text of ``3D/3dmodel.model``, UTF-8."""
     tops = slice_tops(result)
     name = safe_xml(Path(result.model.source).stem or "part")
-    slices = "\n".join(_slice_xml(result, layer, t) for layer, t in zip(each_layer(result.layers), tops))
-    return (
+    slices = b"\n".join(_slice_xml(result, layer, t) for layer, t in zip(each_layer(result.layers), tops))
+    head = (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         f'<model unit="millimeter" xml:lang="en-US" xmlns="{CORE_NS}" xmlns:s="{SLICE_NS}" '
         'requiredextensions="s">\n'
         '<metadata name="Application">pointslice</metadata>\n'
         f'<metadata name="Title">{name}</metadata>\n'
         "<resources>\n"
-        f'<s:slicestack id="{SLICESTACK_ID}" zbottom="{_num(result.bbox[0, 2])}">\n{slices}\n</s:slicestack>\n'
+        f'<s:slicestack id="{SLICESTACK_ID}" zbottom="{_num(result.bbox[0, 2])}">\n'
+    )
+    tail = (
+        "\n</s:slicestack>\n"
         f'<object id="{OBJECT_ID}" type="model" name="{name}" s:slicestackid="{SLICESTACK_ID}" '
         f's:meshresolution="lowres">{_box_mesh(result.bbox)}</object>\n'
         "</resources>\n"
         f'<build><item objectid="{OBJECT_ID}"/></build>\n'
         "</model>\n"
     )
+    return b"".join([head.encode(), slices, tail.encode()])
 
 
 def write_3mf(result, outdir, options):

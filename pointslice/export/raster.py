@@ -52,7 +52,7 @@ def rasterise(result, layer, pixel, origin, shape, antialias=True):
     return np.asarray(img)
 
 
-def coverage(rings_xy, pixel, origin, shape, as_uint8=False):
+def coverage(rings_xy, pixel, origin, shape, as_uint8=False, out=None):
     """Exact area fraction of each pixel inside oriented rings (winding number, clipped to [0, 1]).
 
     The font rasterisers' signed-area accumulation: every edge is cut at the pixel grid lines;
@@ -73,6 +73,9 @@ def coverage(rings_xy, pixel, origin, shape, as_uint8=False):
         (h, w).
     as_uint8 : bool
         True: 255 x the fraction, rounded, as uint8 (one compiled pass, for the masks).
+    out : (h, w) array of zeros, optional
+        Where to write (of the dtype ``as_uint8`` says; a view, e.g. the PNG's rows after
+        their filter bytes); only the cells the rings touch are written.
 
     Returns
     -------
@@ -82,17 +85,19 @@ def coverage(rings_xy, pixel, origin, shape, as_uint8=False):
     h, w = int(shape[0]), int(shape[1])
     dtype = np.uint8 if as_uint8 else np.float64
     rings_xy = [np.asarray(r, float) for r in rings_xy if len(r) >= 3]
+    if out is None:
+        out = np.zeros((max(h, 0), max(w, 0)), dtype)
     if not rings_xy or h <= 0 or w <= 0:
-        return np.zeros((max(h, 0), max(w, 0)), dtype)
+        return out
     # grid units: u along x (columns), v along y (rows counted from the bottom)
     a = np.concatenate([(r - origin) / pixel for r in rings_xy])
-    out = np.zeros((h, w), dtype)
     # only the window the rings touch needs the running sums (a part is small on a display)
     c0, r0 = np.clip(np.floor(a.min(axis=0)).astype(np.int64), 0, [w, h])
     c1, r1 = np.clip(np.ceil(a.max(axis=0)).astype(np.int64), 0, [w, h])
     if c1 > c0 and r1 > r0:
         row, col, here, dv = _pieces([(r - origin) / pixel - (c0, r0) for r in rings_xy], (r1 - r0, c1 - c0))
-        order = np.argsort(row, kind="stable")
+        # by row, and by column within a row (stable: a cell sums its pieces in their order)
+        order = np.lexsort((col, row))
         row, col, here, dv = row[order], col[order], here[order], dv[order]
         win = out[h - r1:h - r0, c0:c1]
         _accumulate(row, col, here, dv, win, 255.0 if as_uint8 else 1.0)
@@ -129,32 +134,53 @@ def _accumulate(row, col, here, dv, out, scale):
     """Cells' own areas plus the running sum of the heights to their left, row by row, into
     ``out`` (rows top-down: row v of the grid is out[h - 1 - v]); minus the winding sum
     (counter-clockwise rings run down on their left side), clipped to [0, 1], times
-    ``scale`` (255: rounded, for uint8). ``row`` must be sorted."""
+    ``scale`` (255: rounded, for uint8). ``row``, then ``col``, must be sorted.
+
+    Between two cells that pieces cross the running sum is constant: those cells are filled
+    with one value (and left alone where it is 0: ``out`` starts as zeros), so a row costs
+    its pieces, not its width."""
     h, w = out.shape
-    cell = np.zeros(w + 2)
-    right = np.zeros(w + 2)
     k, n = 0, len(row)
     while k < n:
         v = row[k]
-        cell[:] = 0.0
-        right[:] = 0.0
-        while k < n and row[k] == v:
-            cell[col[k] + 1] += here[k]
-            right[col[k] + 2] += dv[k]
-            k += 1
-        run = right[0]
         o = h - 1 - v
-        for c in range(1, w + 1):
-            run += right[c]
-            f = min(max(-(cell[c] + run), 0.0), 1.0) * scale
-            if scale == 255.0:
-                f = math.floor(f + 0.5)
-            out[o, c - 1] = f
+        run, c0 = 0.0, 0  # the running sum; the first column not yet written
+        while k < n and row[k] == v:
+            c = col[k]
+            cell, right = 0.0, 0.0
+            while k < n and row[k] == v and col[k] == c:
+                cell += here[k]
+                right += dv[k]
+                k += 1
+            if c >= 0:
+                _fill(out, o, c0, c, run, scale)
+                out[o, c] = _level(cell + run, scale)
+                c0 = c + 1
+            run += right
+        _fill(out, o, c0, w, run, scale)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _level(total, scale):
+    """A cell's value from its winding integral (minus: counter-clockwise is negative)."""
+    f = min(max(-total, 0.0), 1.0) * scale
+    if scale == 255.0:
+        f = math.floor(f + 0.5)
+    return f
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _fill(out, o, c0, c1, run, scale):
+    """Cells c0 to c1 - 1 of row o, which no piece crosses: all the running sum's value."""
+    f = _level(0.0 + run, scale)
+    if f != 0.0:
+        for c in range(c0, c1):
+            out[o, c] = f
 
 
 def coverage_mask(rings_xy, pixel, origin, shape):
-    """(h, w) uint8: 255 x :func:`coverage`, rounded."""
-    return coverage(rings_xy, pixel, origin, shape, as_uint8=True)
+    """(h, w) uint8: 255 x :func:`coverage`, rounded (a view of PNG rows, :func:`png_mask`)."""
+    return coverage(rings_xy, pixel, origin, shape, as_uint8=True, out=png_mask(shape))
 
 
 def _grid_cuts(a, b):
@@ -183,6 +209,20 @@ def _grid_cuts(a, b):
     return t[order], edge[order]
 
 
+def png_mask(shape):
+    """A (h, w) uint8 mask of zeros that is a view of the rows of an unfiltered PNG image (a
+    0 byte before each row): :func:`png_bytes` compresses it without a copy."""
+    h, w = int(shape[0]), int(shape[1])
+    return np.zeros((h, w + 1), np.uint8)[:, 1:]
+
+
+def _png_rows(mask):
+    base = mask.base
+    return (isinstance(base, np.ndarray) and base.dtype == np.uint8 and base.flags.c_contiguous
+            and base.shape == (mask.shape[0], mask.shape[1] + 1) and mask.ctypes.data == base.ctypes.data + 1
+            and not base[:, 0].any())
+
+
 def _chunk(kind, data):
     return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
 
@@ -191,10 +231,13 @@ def png_bytes(mask):
     """An 8-bit greyscale PNG of a (h, w) uint8 mask, written here: every row unfiltered and
     the image deflated with zlib's run-length strategy (masks are runs of 0 and 255 with
     grey edges), 8x faster than Pillow's encoder and smaller."""
-    mask = np.ascontiguousarray(mask, np.uint8)
+    mask = np.asarray(mask, np.uint8)
     h, w = mask.shape
-    raw = np.zeros((h, w + 1), np.uint8)  # a 0 (no filter) byte before each row
-    raw[:, 1:] = mask
+    if _png_rows(mask):
+        raw = mask.base  # the rows already follow their filter bytes: no copy
+    else:
+        raw = np.zeros((h, w + 1), np.uint8)  # a 0 (no filter) byte before each row
+        raw[:, 1:] = mask
     z = zlib.compressobj(6, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
     data = z.compress(raw) + z.flush()
     return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0))

@@ -62,29 +62,33 @@ def corner_polyline(contour, tolerance):
     knots, mult = np.unique(t[(t > t0) & (t < t1)], return_counts=True)
     spline = contour.spline()
     even = contour.parameters(spacing=sample_spacing(tolerance))
-    u = _bisect_chords(spline, np.union1d(even, knots[mult >= k]), tolerance)
-    pts = np.asarray(spline(u), np.float64)
+    pts = _bisect_chords(spline, np.union1d(even, knots[mult >= k]), tolerance)
     if contour.closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
         pts = pts[:-1]
     return pts
 
 
 def _bisect_chords(spline, u, tolerance, rounds=8):
-    """``u`` with the middle parameter of each chord whose middle strays more than
-    ``tolerance`` from it added, round by round: the spacing of :func:`corner_polyline` holds
-    on radii from 0.2 mm, and a tighter bend (the teapot's spout lip, 0.05 mm) needs more."""
+    """The curve's points at ``u`` with the middle parameter of each chord whose middle
+    strays more than ``tolerance`` from it added, round by round: the spacing of
+    :func:`corner_polyline` holds on radii from 0.2 mm, and a tighter bend (the teapot's
+    spout lip, 0.05 mm) needs more. Each point is evaluated once (a point's value does not
+    depend on the others evaluated with it): the middles that are kept join the points."""
+    pts = np.asarray(spline(u), np.float64)
     for _ in range(rounds):
-        pts = np.asarray(spline(u), np.float64)
         half = 0.5 * (u[:-1] + u[1:])
-        mid = np.asarray(spline(half), np.float64) - pts[:-1]
+        at_half = np.asarray(spline(half), np.float64)
+        mid = at_half - pts[:-1]
         chord = pts[1:] - pts[:-1]
         length = np.maximum(np.linalg.norm(chord, axis=1), 1e-300)
         off = np.abs(chord[:, 0] * mid[:, 1] - chord[:, 1] * mid[:, 0]) / length
         bad = off > tolerance
         if not bad.any() or len(u) > 400000:
             break
-        u = np.sort(np.concatenate([u, half[bad]]))
-    return u
+        u = np.concatenate([u, half[bad]])
+        order = np.argsort(u, kind="stable")
+        u, pts = u[order], np.concatenate([pts, at_half[bad]])[order]
+    return pts
 
 
 def wall_rings(layer, tolerance):

@@ -186,19 +186,15 @@ def order_paths(paths, start):
     """
     if not paths:
         return [], np.asarray(start, float)
-    entries, owner, which = [], [], []
-    for i, p in enumerate(paths):
-        if p.closed:
-            entries.append(p.points)
-            which.append(np.arange(len(p.points)))
-        else:
-            entries.append(p.points[[0, -1]])
-            which.append(np.array([0, -1]))
-        owner.append(np.full(len(entries[-1]), i))
-    pts, owner, which = np.vstack(entries), np.concatenate(owner), np.concatenate(which)
     closed = np.array([p.closed for p in paths])
-    order, entry = _nearest_order(np.ascontiguousarray(pts, np.float64), owner, len(paths),
-                                  np.asarray(start, np.float64), closed)
+    # a loop's entries are its vertices, an open path's its two ends (first, last)
+    entries = [p.points if c else (p.points[0], p.points[-1]) for p, c in zip(paths, closed.tolist())]
+    counts = np.array([len(e) for e in entries])
+    pts = np.vstack([np.asarray(e, np.float64) for e in entries]) if closed.any() else \
+        np.asarray(entries, np.float64).reshape(-1, 2)
+    owner = np.repeat(np.arange(len(paths)), counts)
+    which = np.arange(len(pts)) - np.repeat(np.cumsum(counts) - counts, counts)  # the entry's vertex
+    order, entry = _nearest_order(np.ascontiguousarray(pts), owner, len(paths), np.asarray(start, np.float64), closed)
     out = []
     for i, j in zip(order.tolist(), entry.tolist()):
         p = paths[i]

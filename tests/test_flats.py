@@ -123,3 +123,41 @@ def test_lying_cylinder_crest_is_a_closed_strip(radius, d):
     region = layer_polygons(layer, EPS / 20)
     assert region.area == pytest.approx(10.0 * chord, rel=0.02)
     assert compare_layer(layer, exact_section(cyl.shape, z)).max <= EPS
+
+
+def _groove_under_a_dome(radius=50.0, below=40.0, width=0.0125):
+    """A block with a void cut in it: the part beyond the wall x = 0 of a sphere of ``radius``
+    centred at (-c, 0, 0), c chosen so that the plane z = ``below`` cuts the void in a circular
+    segment ``width`` wide against the wall. The sphere meets the wall at z = sqrt(R^2 - c^2),
+    9 um above the plane: a groove closing over it, as in soapbox.stp at z 16.15."""
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Common, BRepAlgoAPI_Cut
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeSphere
+
+    r = np.sqrt(radius**2 - below**2)
+    c = r - width
+    sphere = BRepPrimAPI_MakeSphere(gp_Pnt(-c, 0, 0), radius).Shape()
+    beyond = BRepPrimAPI_MakeBox(gp_Pnt(0, -20, below - 10), 30.0, 40.0, 20.0).Shape()
+    void = BRepAlgoAPI_Common(sphere, beyond).Shape()
+    block = BRepPrimAPI_MakeBox(gp_Pnt(-5, -5, below - 2), 10.0, 10.0, 3.0).Shape()
+    return BRepAlgoAPI_Cut(block, void).Shape(), r, c
+
+
+def test_groove_tapering_to_its_tips_is_a_closed_hole():
+    """The groove's section is a circular segment 0.25 cells wide and 2 sqrt(r^2 - c^2) long
+    (1.7 mm), a hole in the block's rectangle: where it narrows to its tips the dome's
+    crossing comes within 0.15 cells of the wall's. Its band was read as an open curve and
+    dropped (the curve distance was the segment's half length), or its tips cut off."""
+    shape, r, c = _groove_under_a_dome()
+    groove = _Sliced(shape)
+    z = 40.0 + float(groove.model.translate[2])
+    layer = groove.layer(z)
+    assert sorted(c.closed for c in layer.contours) == [True, True]
+    exact = exact_section(groove.shape, z)
+    assert compare_layer(layer, exact).max <= EPS
+    region = layer_polygons(layer, EPS / 20)
+    half = np.sqrt(r * r - c * c)
+    assert half > 0.8  # a groove 34 cells long
+    x0, y0 = groove.model.translate[:2]
+    segment = shapely.Point(-c + x0, y0).buffer(r, 4096).intersection(shapely.box(x0, y0 - 5, x0 + 5, y0 + 5))
+    # its area that of the segment, to within 10 um along its outline
+    assert abs(region.area - (100 - segment.area)) < 0.01 * segment.length

@@ -148,7 +148,7 @@ def _strip_crossings(g, h, sid, centre, t, n, reach=REACH):
     near = (np.abs(u) <= STRIP_HALF) & (np.abs(s) <= reach + 0.5)
     if sid is None:
         sid = np.zeros(len(g), np.int64)
-    roots, rising, fits, walls = [], [], [], []
+    roots, rising, fits, walls, crossing = [], [], [], [], []
     for k in np.unique(sid[near]):
         m = near & (sid == k)
         if m.sum() < MIN_POINTS:
@@ -161,14 +161,17 @@ def _strip_crossings(g, h, sid, centre, t, n, reach=REACH):
             roots.extend(r[inside])
             rising.extend(w[inside])
             fits.extend([f] * int(inside.sum()))
+            # whether its own points lie on both sides of the plane (the surface crosses it
+            # here, not only its fit's extension)
+            crossing.extend([h[m].min() < 0 < h[m].max()] * int(inside.sum()))
     if not roots:
         return (np.sort(walls), 0) if len(walls) == 2 else None
     order = np.argsort(roots)
     roots, rising = np.asarray(roots)[order], np.asarray(rising)[order]
-    fits = [fits[i] for i in order]
+    fits, crossing = [fits[i] for i in order], [crossing[i] for i in order]
     same = np.r_[False, (np.diff(roots) <= SAME_CROSSING) & (rising[1:] == rising[:-1])]
     keep = np.nonzero(~same)[0]
-    roots, rising, fits = roots[keep], rising[keep], [fits[i] for i in keep]
+    roots, rising, fits, crossing = roots[keep], rising[keep], [fits[i] for i in keep], [crossing[i] for i in keep]
     if len(roots) == 2:
         if rising[0] == rising[1]:
             return None
@@ -178,7 +181,12 @@ def _strip_crossings(g, h, sid, centre, t, n, reach=REACH):
     walls = np.asarray(walls)
     w = walls[np.argmin(np.abs(walls - roots[0]))]
     if abs(w - roots[0]) <= SAME_CROSSING:
-        return None  # the surface ends on the wall: one crossing, not a sliver
+        if not crossing[0]:
+            return None  # the surface ends on the wall: one crossing, not a sliver
+        # the surface does cross the plane this close to the wall: the sliver's tip, where it
+        # tapers to nothing (soapbox.stp z 16.15, a groove 0.25 cells wide at most), its two
+        # crossings one, at the wall
+        return np.array([w, w]), 0
     side = 1 if fits[0](0.5 * (w + roots[0])) > 0 else -1
     return np.sort([w, roots[0]]), side
 
@@ -274,6 +282,24 @@ def _straight_middle(members):
     return np.column_stack([np.bincount(bins, p[:, j]) / count for j in range(2)])
 
 
+def _tapered(left, right, chain, width, read):
+    """The loop's two sides where the sliver tapers to nothing, or None where it is all tip.
+
+    At a tip (a strip whose two crossings are one, ``width`` 0: :func:`_strip_crossings`) the
+    two sides would touch, and the fit's self-crossing check cuts the loop there (soapbox.stp
+    z 16.15: a groove 0.25 cells wide at most lost 0.8 mm of each end). Those strips are left
+    out, but for the outermost that found its tip itself (``read``; one that found nothing
+    copies its neighbour's, and at the band's end cell that lies past the tip): one point.
+    """
+    wide = width > 0
+    if wide.sum() < 3:
+        return None
+    ends = np.nonzero(wide | read)[0]
+    keep = wide.copy()
+    keep[[ends[0], ends[-1]]] = True
+    return left[keep], right[keep], chain[keep]
+
+
 def sliver_loop(chain, closed, members, cells, cell_points):
     """A closed contour around a sliver: a band of cells crossed twice across its width.
 
@@ -354,18 +380,25 @@ def sliver_loop(chain, closed, members, cells, cell_points):
     if keep.sum() < 3:
         return None
     left, right, chain, strips = left[keep], right[keep], chain[keep], [x for x, y in zip(strips, keep) if y]
-    centres, t, n, two = centres[keep], t[keep], n[keep], two[keep]
+    centres, t, n, two, read = centres[keep], t[keep], n[keep], two[keep], ok[keep]
     k = len(chain)
     # the ends: as far as the sliver's points reach
     # (outwards along the band's last few cells: the end cell's own frame may be turned)
     span = min(k - 1, 5)
     for i, j in ((0, span), (k - 1, k - 1 - span)):
+        if two[i, 1] == two[i, 0]:
+            continue  # a tip: the crossings meet in its own strip, and the wall's points go on
         out = centres[i] - centres[j]
         out /= max(np.linalg.norm(out), 1e-12)
         g, h = strips[i]
         shift = _end_shift(g, h, centres[i], out, n[i], two[i], major, reach + 1.0) * out
         left[i] += shift
         right[i] += shift
+    tapered = _tapered(left, right, chain, two[:, 1] - two[:, 0], read)
+    if tapered is None:
+        return None
+    left, right, chain = tapered
+    k = len(chain)
     xy = np.vstack([left, right[::-1]])
     # the four ends of the two crossings are corners whatever their angle (a fitted spline
     # rounding a turn across a sliver's width swings out of it)

@@ -295,7 +295,8 @@ def test_bearing_layers_of_the_denser_check(shared_model):
     # 26 mm loop near (-27.7, 6.8) closed through a point 0.16 mm off every face (BRepExtrema),
     # a region of 404 mm^2 where the faces (and the slice) enclose 2313 (region 903 eps extra);
     # at z 14.85 an open piece 10 mm long stood 0.76 mm off every face (curve 63 eps, 70 at
-    # z 15.05); z 8.55, region 0.52 eps missed. The slice was wrong at z 13.85 near
-    # (27.20, 16.56): with the new reference and e0dc02d's slicing still curve 2.2, region 1.3 eps
+    # z 15.05); at z 8.55 near (-39.63, 28.42) its points lay up to 0.024 mm off the faces
+    # (region 0.52 eps missed; now 0.0001 mm). The slice was wrong at z 13.85 near
+    # (27.20, 16.56), where the reference is on the faces both ways: curve 2.2, region 1.3 eps
     res, stats = checked(shared_model, "bearing.iges", 1000.0, [8.55, 13.85, 14.65, 14.85, 15.05])
     assert_within_bounds(stats, 5)

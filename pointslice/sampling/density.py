@@ -127,29 +127,6 @@ def derivative_bounds(control):
     return bound(1, p), bound(2, q)
 
 
-def net_bounds(surface: Surface, rects):
-    """:func:`derivative_bounds` and the z range of each rectangle's Bezier net, a block of
-    nets at a time: the nets of a large model's sub-patches, made all at once, were the
-    largest thing a run held (a 160 mm sphere's 222k biquadratic nets, 64 MiB, and their
-    temporaries made its peak memory), and each is needed only for these bounds.
-
-    Returns
-    -------
-    ms, mt : (r,) float64
-    zrange : (r, 2) float64
-        The smallest and largest z of each net's points (bounds the patch: weights are positive).
-    """
-    ms, mt, zr = [], [], []
-    for i in range(0, max(len(rects), 1), BEZIER_BLOCK):
-        ctrl = bezier_control(surface, rects[i:i + BEZIER_BLOCK])
-        a, b = derivative_bounds(ctrl)
-        z = ctrl[..., 2] / ctrl[..., 3]
-        ms.append(a)
-        mt.append(b)
-        zr.append(np.column_stack([z.min(axis=(1, 2)), z.max(axis=(1, 2))]))
-    return np.concatenate(ms), np.concatenate(mt), np.concatenate(zr)
-
-
 def _nodes(bound, spacing):
     return np.maximum(2, np.ceil(bound / spacing * (1 + 1e-12)).astype(np.int64) + 1)
 
@@ -175,9 +152,9 @@ class PatchSet:
     surface : int
         Index into the model's surfaces.
     rects : (r, 4) float64
-        Parameter rectangles (u0, u1, v0, v1). Their Bezier control nets are not kept
-        (:meth:`nets` makes them again, exactly): they grow with the model's area, and the
-        plan lives for the whole run in every worker, so the peak memory would too.
+        Parameter rectangles (u0, u1, v0, v1).
+    control : (r, p + 1, q + 1, 4) float64
+        Homogeneous Bezier control nets.
     nodes : (r, 2) int64
         Grid nodes in s and t.
     zrange : (r, 2) float64
@@ -189,6 +166,7 @@ class PatchSet:
 
     surface: int
     rects: np.ndarray
+    control: np.ndarray
     nodes: np.ndarray
     zrange: np.ndarray
     edge_points: np.ndarray = None
@@ -198,12 +176,6 @@ class PatchSet:
     @property
     def counts(self):
         return self.nodes[:, 0] * self.nodes[:, 1]
-
-    def nets(self, surface: Surface, rs):
-        """(len(rs), p + 1, q + 1, 4) float64: the homogeneous Bezier nets of sub-patches ``rs``
-        (``surface`` is ``model.surfaces[self.surface]``; bit for bit the nets the plan was
-        made from: :func:`bezier_control` works rectangle by rectangle)."""
-        return bezier_control(surface, self.rects[rs])
 
 
 def trim_edge_points(surf: Surface, spacing):
@@ -411,7 +383,7 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
         # A first bound on a fixed 4 x 4 split is far tighter than one on the whole span
         # (weights and the net even out), so the final split is not driven by a loose bound.
         pre = PRESPLIT
-        ms, mt, _ = net_bounds(surf, _split(spans, [pre] * len(spans), [pre] * len(spans)))
+        ms, mt = derivative_bounds(bezier_control(surf, _split(spans, [pre] * len(spans), [pre] * len(spans))))
         ms = ms.reshape(len(spans), pre * pre).max(axis=1) * pre
         mt = mt.reshape(len(spans), pre * pre).max(axis=1) * pre
         if estimate_only:
@@ -423,13 +395,16 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
         split_u = np.clip(np.ceil(_nodes(ms, spacing) / NODES_PER_SUBPATCH), 1, MAX_SPLIT)
         split_v = np.clip(np.ceil(_nodes(mt, spacing) / NODES_PER_SUBPATCH), 1, MAX_SPLIT)
         rects = _split(spans, split_u.astype(int), split_v.astype(int))
-        ms, mt, zrange = net_bounds(surf, rects)
+        ctrl = bezier_control(surf, rects)
+        ms, mt = derivative_bounds(ctrl)
+        z = ctrl[..., 2] / ctrl[..., 3]
         sets.append(
             PatchSet(
                 surface=k,
                 rects=rects,
+                control=ctrl,
                 nodes=np.column_stack([_nodes(ms, spacing), _nodes(mt, spacing)]),
-                zrange=zrange,
+                zrange=np.column_stack([z.min(axis=(1, 2)), z.max(axis=(1, 2))]),
                 edge_points=trim_edge_points(surf, spacing) if surf.trims else np.empty((0, 3)),
                 **(_classify_rects(surf, rects) if surf.trims else {}),
             )
@@ -503,7 +478,7 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
             rs = sel[group.ravel() == gi]
             bs = bernstein_cached(cache, a, p)
             bt = bernstein_cached(cache, b, q)
-            h = np.matmul(bs, ps.nets(surf, rs).reshape(len(rs), p + 1, -1))  # (g, a, (q+1) 4)
+            h = np.matmul(bs, ps.control[rs].reshape(len(rs), p + 1, -1))  # (g, a, (q+1) 4)
             h = np.matmul(h.reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
             pts = (h[:, :, :3] / h[:, :, 3:]).transpose(0, 1, 3, 2).reshape(len(rs), a * b, 3)
             if ps.trim_state is not None:

@@ -216,15 +216,15 @@ def surface_quads(model, spacing, block_nodes=BLOCK_NODES, bound=True):
             per = max(1, block_nodes // int(a * b))
             for start in range(0, len(members), per):
                 rs = members[start : start + per]
-                yield _patch_quads(ps, model.surfaces[ps.surface], rs, (a, b), (p, q), (bs, bt, ds, dt), inside_region, bound)
+                yield _patch_quads(ps, rs, (a, b), (p, q), (bs, bt, ds, dt), inside_region, bound)
 
 
-def _patch_quads(ps, surf, rs, nodes, degree, basis, inside_region, bound=True):
+def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):
     """(zlo, zhi, |n_z|, corners' smallest |n_z|) of the grid quads of the sub-patches ``rs`` of
-    one PatchSet on the surface ``surf`` (``bound``:
+    one PatchSet (``bound``:
     the corners' largest |n_z| raised by half their normals' spread, else the corners' own)."""
     (a, b), (p, q), (bs, bt, ds, dt) = nodes, degree, basis
-    net = ps.nets(surf, rs).reshape(len(rs), p + 1, -1)
+    net = ps.control[rs].reshape(len(rs), p + 1, -1)
 
     def grid(mu, mv):
         h = np.matmul(mu, net).reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2)

@@ -70,26 +70,12 @@ _BLOCKS = np.array([[0, 1, 3, 4], [1, 2, 4, 5], [3, 4, 6, 7], [4, 5, 7, 8]])
 
 
 @njit(cache=True)
-def _crossing(a):
-    """Shift of the centre to the fitted plane's trace, and whether the fit is trustworthy.
-
-    The plane is the principal axes of the points' covariance (from the moment sums ``a``,
-    in the centre cell's frame); its smallest eigenvector, by the trigonometric solution of the
-    characteristic cubic and the longest cross product of two rows of A - lambda I, is the
-    normal. The sample moves to the nearest point of the plane's trace on z = 0.
-
-    Returns
-    -------
-    sx, sy : float
-        Shift, cells.
-    ok : bool
-    flatness : float
-        Smallest over middle eigenvalue: 0 for points on one plane.
-    spread : float
-        Points' variance along the trace less the square of the sample's offset from their mean.
-    nx, ny : float
-        The trace's unit normal in the plane (its direction is (-ny, nx)).
-    """
+def _plane_normal(a):
+    """The unit normal (vx, vy, vz) of the plane through the points of moment sums ``a`` (the
+    smallest eigenvector of their covariance, by the trigonometric solution of the
+    characteristic cubic and the longest cross product of two rows of A - lambda I), with
+    what :func:`_crossing` goes on with: the mean (mx, my, mz), the smallest and middle
+    eigenvalues and the covariance's a00, a01, a11."""
     n = max(a[0], 1.0)
     mx, my, mz = a[1] / n, a[2] / n, a[3] / n
     a00, a01, a02 = a[4] / n - mx * mx, a[5] / n - mx * my, a[6] / n - mx * mz
@@ -121,6 +107,31 @@ def _crossing(a):
         vx, vy, vz = vx / best, vy / best, vz / best
     else:
         vx, vy, vz = 0.0, 0.0, 1.0
+    return vx, vy, vz, mx, my, mz, small, mid, a00, a01, a11
+
+
+@njit(cache=True)
+def _crossing(a):
+    """Shift of the centre to the fitted plane's trace, and whether the fit is trustworthy.
+
+    The plane is the principal axes of the points' covariance (from the moment sums ``a``,
+    in the centre cell's frame); its smallest eigenvector, by the trigonometric solution of the
+    characteristic cubic and the longest cross product of two rows of A - lambda I, is the
+    normal. The sample moves to the nearest point of the plane's trace on z = 0.
+
+    Returns
+    -------
+    sx, sy : float
+        Shift, cells.
+    ok : bool
+    flatness : float
+        Smallest over middle eigenvalue: 0 for points on one plane.
+    spread : float
+        Points' variance along the trace less the square of the sample's offset from their mean.
+    nx, ny : float
+        The trace's unit normal in the plane (its direction is (-ny, nx)).
+    """
+    vx, vy, vz, mx, my, mz, small, mid, a00, a01, a11 = _plane_normal(a)
     slope = np.sqrt(vx * vx + vy * vy)
     d = vx * mx + vy * my + vz * mz
     f = d / max(slope, 1e-12) ** 2
@@ -489,19 +500,15 @@ HEIGHT_SLOPE = tol.refine.height_slope
 def _box_slopes(idx, moments, offsets, out):
     local = np.zeros(MOMENTS)
     acc = np.zeros(MOMENTS)
-    cov = np.zeros((3, 3))
     for c in range(idx.shape[0]):
         acc[:] = 0.0
         for j in range(9):
             if idx[c, j] >= 0:
                 _moved(moments[idx[c, j]], offsets[j, 0], offsets[j, 1], local)
                 acc += local
-        n = max(acc[0], 1.0)
-        m = acc[1:4] / n
-        for a, b, v in ((0, 0, 4), (0, 1, 5), (0, 2, 6), (1, 1, 7), (1, 2, 8), (2, 2, 9)):
-            cov[a, b] = cov[b, a] = acc[v] / n - m[a] * m[b]
-        vec = np.linalg.eigh(cov)[1]
-        out[c] = np.sqrt(vec[0, 0] ** 2 + vec[1, 0] ** 2)
+        # the normal as _crossing finds it (numba's eigh per box cost 4 ms a layer)
+        vx, vy = _plane_normal(acc)[:2]
+        out[c] = np.sqrt(vx * vx + vy * vy)
 
 
 def box_slopes(chain_keys, cells: LayerCells, moments):

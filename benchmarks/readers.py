@@ -34,7 +34,8 @@ MIN_TRAVEL = 2.0  # mm: a travel longer than this must be retracted (issue 14)
 
 def gcode_moves(path):
     """Walk a G-code file with gcodeparser: (moves, state) where moves is an (n, 7) array of
-    x0, y0, x1, y1, z, e, retracted-before-move and state the temperatures and fan seen."""
+    x0, y0, x1, y1, z, e, retracted-before-move (arcs by their chords) and state the
+    temperatures and fan seen."""
     from gcodeparser import parse_gcode_lines
 
     x = y = z = 0.0
@@ -54,7 +55,10 @@ def gcode_moves(path):
                 temps.setdefault(c, float(p["S"]))
             elif c == "M106":
                 fans.append((z, float(p.get("S", 255)), len(rows)))
-            elif c in ("G0", "G1"):
+            elif c in ("G0", "G1", "G2", "G3"):
+                # an arc (G2/G3) counts by its chord: what matters here is where it ends (a
+                # travel after it starts there) and its E; its bulge lies within the layer's
+                # walls, which tests/test_gcode.py follows arc by arc
                 nx, ny, nz = float(p.get("X", x)), float(p.get("Y", y)), float(p.get("Z", z))
                 e = float(p.get("E", 0.0))
                 if not relative_e and "E" in p:

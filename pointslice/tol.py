@@ -31,6 +31,11 @@ class RefineTol:
     max_flatness: float = 0.05
     #: cells: a trace farther than this from the cell centre is another surface's
     max_shift: float = 1.5
+    #: middle eigenvalue of one surface's points' covariance over its trace: below, they lie
+    #: within about a tenth of a cell (rms) of one line (a face's single row of samples at the
+    #: edge of a 3 x 3 box), which fixes no plane, so no trace (propeller.rle x0.1 z 2.45: such
+    #: a row, 0.0046, put a sample of the hub's reflex corner 1.3 cells off)
+    min_plane_spread: float = 0.01
     #: surfaces per 3 x 3 box the by-surface fit looks at (a budget: more are ignored)
     max_surfaces: int = 8
     #: 1 / cells: above this curvature the chain's own estimate is too rough to correct by

@@ -316,3 +316,11 @@ def test_bearing_layers_of_the_denser_check(shared_model):
     # (27.20, 16.56), where the reference is on the faces both ways: curve 2.2, region 1.3 eps
     res, stats = checked(shared_model, "bearing.iges", 1000.0, [8.55, 13.85, 14.65, 14.85, 15.05])
     assert_within_bounds(stats, 5)
+
+
+def test_propeller_hub_reflex_corner(shared_model):
+    # z 2.45 and 3.85, propeller.rle at scale 0.1: the hub's reflex corner, where a face's one
+    # row of samples at the edge of a sample's 3 x 3 box was fitted as a plane by itself and
+    # put the sample 1.3 cells off on a trace it does not have (region 0.52 eps)
+    res, stats = checked(shared_model, "propeller.rle", 0.1, [2.45, 3.85])
+    assert_within_bounds(stats, 2)

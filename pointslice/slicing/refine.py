@@ -25,6 +25,7 @@ MIN_POINTS = tol.refine.min_points
 MIN_SLOPE = tol.refine.min_slope
 MAX_FLATNESS = tol.refine.max_flatness
 MAX_SHIFT = tol.refine.max_shift
+MIN_PLANE_SPREAD = tol.refine.min_plane_spread
 
 #: Columns of a moment row (:func:`cell_moments`): the count, then the sums of x, y, z, xx,
 #: xy, xz, yy, yz, zz; MOMENTS of them. A by-surface row (:func:`surface_moments`) has one
@@ -144,6 +145,16 @@ def _crossing(a):
     along = (sx - mx) * tx + (sy - my) * ty
     spread = a00 * tx * tx + 2 * a01 * tx * ty + a11 * ty * ty - along * along
     return sx, sy, ok, flat, spread, vx / max(slope, 1e-12), vy / max(slope, 1e-12)
+
+
+@njit(cache=True)
+def _spans_plane(a):
+    """Whether the points of moment sums ``a`` spread over a plane rather than along a line:
+    their covariance's middle eigenvalue over its trace is at least MIN_PLANE_SPREAD."""
+    n = max(a[0], 1.0)
+    mid = _plane_normal(a)[7]
+    total = (a[4] + a[7] + a[9]) / n - (a[1] * a[1] + a[2] * a[2] + a[3] * a[3]) / (n * n)
+    return mid >= MIN_PLANE_SPREAD * total
 
 
 @njit(cache=True)
@@ -321,7 +332,9 @@ def _cell_traces(row, start, surface, acc, offsets, sids, sums, above, below, mo
                 cy = int(np.floor(sy + ey + 0.5)) + 1
                 if 0 <= cx < 3 and 0 <= cy < 3:
                     near |= 1 << (cy * 3 + cx)
-        if good and (above[r] & near) and (below[r] & near):
+        # points along one line (a face's single row of samples in the box) fix no plane:
+        # its "trace" runs through them in any direction
+        if good and (above[r] & near) and (below[r] & near) and _spans_plane(sums[r, :MOMENTS]):
             out[found, 0], out[found, 1], out[found, 2], out[found, 3], out[found, 4] = sx, sy, sids[r], nx, ny
             found += 1
     return found

@@ -316,3 +316,15 @@ def test_bearing_layers_of_the_denser_check(shared_model):
     # (27.20, 16.56), where the reference is on the faces both ways: curve 2.2, region 1.3 eps
     res, stats = checked(shared_model, "bearing.iges", 1000.0, [8.55, 13.85, 14.65, 14.85, 15.05])
     assert_within_bounds(stats, 5)
+
+
+def test_bottle_thread_flank_meets_the_neck(shared_model):
+    # occ_bottle.brep: where the thread's flank (a B-spline face, nearly radial in the plane,
+    # 0.375 mm long from the neck's cylinder r 7.5 to the crest's r 7.875) meets the neck, the
+    # section has a sharp reflex corner (OpenCascade's classifier: material on both sides of
+    # it within 0.5 degrees). Its convex corner at the crest, a few samples away, hid it from
+    # the corner search (z 51.45), or the sample next to it mixed both faces and the near
+    # sides' crossing was refused (z 52.85, 53.25): the fit cut the corner 0.06 mm (curve
+    # 1.2 to 1.3 eps, region 0.85 to 0.94 eps extra)
+    res, stats = checked(shared_model, "occ_bottle.brep", 1.0, [51.45, 52.85, 53.25])
+    assert_within_bounds(stats, 3)

@@ -93,6 +93,20 @@ def test_smooth_circle_has_no_corners():
     assert len(find_corners(square_chain(), True, 40)) == 4
 
 
+def test_corners_turning_opposite_ways_a_few_samples_apart():
+    # a step (a thread's flank): a 90-degree left turn, a side 5 samples long, then a
+    # 60-degree right turn. The chords at the sample after the first corner turn 72 degrees,
+    # more than the second corner's 60, but the other way: both corners are found
+    from pointslice.fitting.bspline import find_corners
+
+    a = np.radians(60)
+    run_in = np.c_[np.arange(0, 21.0), np.zeros(21)]
+    flank = np.c_[np.full(5, 20.0), np.arange(1, 6.0)]
+    run_out = np.array([20.0, 5.0]) + np.arange(1, 16.0)[:, None] * [np.sin(a), np.cos(a)]
+    q = np.vstack([run_in, flank, run_out])
+    assert find_corners(q, False, 40).tolist() == [20, 25]
+
+
 def test_tight_bend_is_not_a_corner():
     # refined samples one cell apart on a circle 4 cells across turn by 57 degrees over the
     # corner window, as a crease would; they lie on one circle, which a crease's do not

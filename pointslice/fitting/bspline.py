@@ -171,9 +171,11 @@ def _complexity_knots(q, u, total, closed, spans):
 @njit(cache=True)
 def _turn_cos(q, window, closed):
     """-cos of the turn at each sample between the chords ``window`` samples back and on
-    (ordered as the angles are, without an arccos); -2 within ``window`` of an open end."""
+    (ordered as the angles are, without an arccos; -2 within ``window`` of an open end), and
+    the side it turns to (+1 left, -1 right, 0 straight or at an open end)."""
     m = q.shape[0]
     out = np.empty(m)
+    side = np.zeros(m, np.int8)
     for i in range(m):
         if not closed and (i < window or i >= m - window):
             out[i] = -2.0
@@ -182,14 +184,19 @@ def _turn_cos(q, window, closed):
         ax, ay = q[i, 0] - q[j, 0], q[i, 1] - q[j, 1]
         bx, by = q[k, 0] - q[i, 0], q[k, 1] - q[i, 1]
         out[i] = -(ax * bx + ay * by) / max(np.sqrt((ax * ax + ay * ay) * (bx * bx + by * by)), 1e-300)
-    return out
+        cross = ax * by - ay * bx
+        side[i] = 1 if cross > 0 else (-1 if cross < 0 else 0)
+    return out, side
 
 
 @njit(cache=True)
-def _peaks(turn, least, window, closed):
+def _peaks(turn, side, least, window, closed):
     """Indices where ``turn`` is at least ``least``, the largest within ``window`` either side
-    (wrapping round when closed, the end values repeated when open, as scipy's
-    maximum_filter1d) and above the value before it (cyclically)."""
+    of the samples turning the same way (``side``; wrapping round when closed, the end values
+    repeated when open, as scipy's maximum_filter1d) and above the value before it
+    (cyclically). A corner turning the other way is another crease, not this one's shoulder:
+    a thread's flank a few samples long has a convex corner at one end and a reflex one at
+    the other, and the larger turn must not hide the smaller."""
     m = turn.shape[0]
     out = np.empty(m, np.int64)
     found = 0
@@ -199,7 +206,9 @@ def _peaks(turn, least, window, closed):
             continue
         peak = v
         for j in range(i - window, i + window + 1):
-            peak = max(peak, turn[j % m] if closed else turn[min(max(j, 0), m - 1)])
+            jj = j % m if closed else min(max(j, 0), m - 1)
+            if side[jj] == side[i]:
+                peak = max(peak, turn[jj])
         if v == peak:
             out[found] = i
             found += 1
@@ -220,8 +229,8 @@ def find_corners(q, closed, angle_deg, window=CORNER_WINDOW, bends=False, bend_r
     m = len(q)
     if angle_deg is None or angle_deg <= 0 or m < 4 * window:
         return (np.zeros(0, np.int64), np.zeros(0)) if turns else np.zeros(0, dtype=np.int64)
-    turn = _turn_cos(np.ascontiguousarray(q, np.float64), window, closed)
-    hits = _peaks(turn, -np.cos(np.radians(angle_deg)), window, closed)
+    turn, side = _turn_cos(np.ascontiguousarray(q, np.float64), window, closed)
+    hits = _peaks(turn, side, -np.cos(np.radians(angle_deg)), window, closed)
     if len(hits) and not bends:
         hits = hits[~_on_circle(q, hits, closed, window, bend_residual or BEND_RESIDUAL)]
     if turns:
@@ -306,10 +315,48 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
                 if far is not None and far[2]:
                     x, reach = far[0], max(5.0, WEDGE_WIDTH / far[1]) * spacing
         elif not straight and orient != 0:
-            x, reach = _notch(q, c, closed, orient, spacing, x, reach)
+            # the near crossing out of reach: perhaps one mixed sample either side bent the sides
+            refused = np.linalg.norm(x - q[c]) > reach
+            skipped = _skip_mixed(q, c, closed, orient, window, spacing) if refused else None
+            if skipped is not None:
+                x, reach = skipped, np.inf
+            else:
+                x, reach = _notch(q, c, closed, orient, spacing, x, reach)
         if np.linalg.norm(x - q[c]) <= reach:
             q[c] = x
     return q
+
+
+#: |sin| of the sides' angle below which a reflex corner is a narrow notch, whose samples mix
+#: its walls for more than one sample back (:func:`_notch` places its tip), not a crease whose
+#: one mixed sample :func:`_skip_mixed` skips (a flank meeting a neck at about 90 degrees)
+SKIP_MIN_SIN = 0.7
+
+
+def _skip_mixed(q, c, closed, orient, window, spacing):
+    """The crease at reflex corner ``c`` from the sides' samples 2 to ``window + 1`` back,
+    where the one next to the corner on either side mixes both faces (so the near sides are
+    not straight, and the near crossing is refused) but the runs beyond are straight: the
+    reflex corner of a short side (a thread's flank meeting the neck, a few samples from the
+    flank's convex corner at the crest). The two mixed samples go onto their sides' lines.
+    Returns the crease or None (``q`` then unchanged): a convex corner (where a bend of the
+    samples is a fillet, or the tip of a wedge), a narrow notch (:data:`SKIP_MIN_SIN`), sides
+    not both straight, or the crease farther than the straight reach."""
+    before, after = _sides(q, c, closed, 1, window + 1)
+    if len(before) < window or len(after) < window:
+        return None
+    d_in, d_out = q[c] - before.mean(axis=0), after.mean(axis=0) - q[c]
+    if orient * (d_in[0] * d_out[1] - d_in[1] * d_out[0]) >= 0:
+        return None
+    hit = _crossing(before, after, spacing)
+    if hit is None or not hit[2] or hit[1] < SKIP_MIN_SIN or np.linalg.norm(hit[0] - q[c]) > 5.0 * hit[1] * spacing:
+        return None
+    m = len(q)
+    for side, j in ((before, c - 1), (after, c + 1)):
+        if closed or 0 <= j < m:
+            p, d, _ = line_through(side)
+            q[j % m] = p + ((q[j % m] - p) @ d) * d
+    return hit[0]
 
 
 def _notch(q, c, closed, orient, spacing, x, reach):

@@ -1,18 +1,26 @@
 """Every surface model in ../shared/models against its exact section: one markdown table.
 
-    python benchmarks/models.py [--models a,b,...] [--layers 40] [--z Z1,Z2] [--jobs 1] [--json FILE]
+    python benchmarks/models.py [--models a,b,...] [--layers 40] [--z Z1,Z2] [--jobs 1] [--json FILE] [--cache DIR]
 
 Each model is sliced at lambda 0.1 mm, eps 0.05 mm on ``--layers`` evenly spread planes
 (only those planes: :func:`pointslice.evaluation.planes.slice_planes`) and each layer is
 compared with the exact reference built from OpenCascade's face-by-face sections alone
 (:mod:`pointslice.evaluation.reference`): the region distance and the curve distance
 (:mod:`pointslice.evaluation.distances`). ``--jobs`` models run at once, each in one process.
+
+Building the references is most of a check's time, and they depend on the model alone, so
+``--cache DIR`` keeps each plane's reference in DIR, keyed by the model file's bytes, the
+placement, z, the join tolerance and the source of the evaluation code that builds them: a
+re-run after a change to the slicer re-checks every layer against the same references.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
+import pickle
 import re
 import sys
 import time
@@ -53,7 +61,38 @@ def _kind(shape):
     return "shell" if some(TopAbs_SHELL) else "faces"
 
 
-def run_model(name, layers, heights=None):
+class CachedSections:
+    """``reference(z, join)`` from a folder of pickles, built by ExactSections on a miss."""
+
+    def __init__(self, folder, shape, path, model):
+        self.folder, self.shape = Path(folder), shape
+        self.folder.mkdir(parents=True, exist_ok=True)
+        h = hashlib.sha1()
+        h.update(path.read_bytes() if path.exists() else model.source.encode())
+        h.update(repr((float(model.scale), [float(v) for v in model.translate])).encode())
+        import pointslice.evaluation as ev
+
+        for f in sorted(Path(ev.__file__).parent.glob("*.py")):
+            h.update(f.read_bytes())
+        self.key = h.hexdigest()[:16]
+        self._sections = None
+
+    def reference(self, z, join):
+        f = self.folder / f"{self.key}-{hashlib.sha1(repr((float(z), float(join))).encode()).hexdigest()[:16]}.pkl"
+        if f.exists():
+            return pickle.loads(f.read_bytes())
+        if self._sections is None:
+            from pointslice.evaluation.reference import ExactSections
+
+            self._sections = ExactSections(self.shape)
+        ref = self._sections.reference(z, join)
+        tmp = f.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(pickle.dumps(ref))
+        os.replace(tmp, f)
+        return ref
+
+
+def run_model(name, layers, heights=None, cache=None):
     """Slice and check one model; a dict of its row and its per-layer figures."""
     from pointslice.evaluation.accuracy import exact_statistics, placed_file_shape, surfaces_to_shape
     from pointslice.evaluation.planes import slice_planes
@@ -66,7 +105,8 @@ def run_model(name, layers, heights=None):
     res = slice_planes(model, SliceParams(LAYER_HEIGHT, EPSILON, jobs=1), count=layers, scale=scale, heights=heights)
     t1 = time.perf_counter()
     shape = placed_file_shape(res) if path.exists() else surfaces_to_shape(res.model)
-    stats = exact_statistics(res, shape)
+    sections = CachedSections(cache, shape, path, res.model) if cache else None
+    stats = exact_statistics(res, shape, sections=sections)
     t2 = time.perf_counter()
     skipped = sum(int(m.group(1)) for w in res.warnings for m in [re.search(r"skipped (\d+) face", w)] if m)
     return {
@@ -118,6 +158,7 @@ def main(argv=None):
     ap.add_argument("--z", help="comma-separated heights (mm): only the planes nearest these (overrides --layers)")
     ap.add_argument("--jobs", type=int, default=1, help="models at once (default 1)")
     ap.add_argument("--json", help="also write every layer's figures here")
+    ap.add_argument("--cache", help="keep the exact references in this folder (see above)")
     args = ap.parse_args(argv)
     names = [n.strip() for n in args.models.split(",") if n.strip()]
     bad = [n for n in names if n not in MODELS]
@@ -127,11 +168,12 @@ def main(argv=None):
     rows = []
     if args.jobs <= 1:
         for n in names:
-            rows.append(run_model(n, args.layers, heights))
+            rows.append(run_model(n, args.layers, heights, args.cache))
             print(f"{n}: {rows[-1]['slice_s'] + rows[-1]['check_s']:.0f} s", file=sys.stderr)
     else:
         with ProcessPoolExecutor(args.jobs) as pool:
-            rows = list(pool.map(run_model, names, [args.layers] * len(names), [heights] * len(names)))
+            rows = list(pool.map(run_model, names, [args.layers] * len(names), [heights] * len(names),
+                                 [args.cache] * len(names)))
     print(f"lambda {LAYER_HEIGHT} mm, eps {EPSILON} mm, {args.layers} evenly spread layers per model\n")
     print(table(rows))
     print("\nWorst layers (eps):\n")

@@ -217,7 +217,7 @@ def check_layer(layer, reference, step) -> LayerCheck:
     )
 
 
-def exact_statistics(result, shape, layers=None, step=None, join=None, progress=None) -> ExactStatistics:
+def exact_statistics(result, shape, layers=None, step=None, join=None, progress=None, sections=None) -> ExactStatistics:
     """Curve and region distances to the exact reference built from ``shape`` alone.
 
     Parameters
@@ -233,13 +233,16 @@ def exact_statistics(result, shape, layers=None, step=None, join=None, progress=
         Section ends within this distance are joined into loops (default eps / 2).
     progress : callable(done, total), optional
         Called as each layer is checked.
+    sections : object with ``reference(z, join)``, optional
+        Where the references come from (default :class:`~.reference.ExactSections` of
+        ``shape``; a benchmark passes a cache of them).
     """
     from .reference import ExactSections
 
     eps = result.params.epsilon
     step = step or eps / 10
     join = join or eps / 2
-    sections = ExactSections(shape)
+    sections = sections if sections is not None else ExactSections(shape)
     picked = result.layers if layers is None else [result.layers[i] for i in layers]
     rows = []
     for k, layer in enumerate(picked):

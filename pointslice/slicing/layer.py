@@ -26,7 +26,6 @@ from .refine import (
     HEIGHT_SLOPE,
     OFFSETS,
     bend,
-    box_slopes,
     cell_moments,
     height_crossing,
     refine,
@@ -105,10 +104,10 @@ def point_lookups(slab: Slab, surface_ids):
 def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups):
     """Step 4a: sub-cell samples of a chain (grid units), which the fits placed, and which of
     those lie on one of two faces side by side (:func:`.slivers.place_sides`)."""
-    xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
+    xy, ok, spread, slope = refine(keys, cells, lookups.moments, lookups.by_surface)
     # nearly parallel to the plane, a plane's trace is ill-conditioned: the height field first,
     # of the one face crossing the plane there; where no plane fits, of all the points
-    flat = ok & (box_slopes(keys, cells, lookups.moments) < HEIGHT_SLOPE)
+    flat = ok & (slope < HEIGHT_SLOPE)
     by_height = _height_place(xy, ok, np.nonzero(flat)[0], chain, cells, lookups.cell_points, one_face=True)
     _height_place(xy, ok, np.nonzero(~ok)[0], chain, cells, lookups.cell_points)
     spread = np.where(by_height, np.nan, spread)  # the quadratic has no chord bias to undo

@@ -131,6 +131,8 @@ def _crossing(a):
         Points' variance along the trace less the square of the sample's offset from their mean.
     nx, ny : float
         The trace's unit normal in the plane (its direction is (-ny, nx)).
+    slope : float
+        |n_xy|: the plane's unit normal's part in the slicing plane (0 for a plane parallel to it).
     """
     vx, vy, vz, mx, my, mz, small, mid, a00, a01, a11 = _plane_normal(a)
     slope = np.sqrt(vx * vx + vy * vy)
@@ -144,7 +146,7 @@ def _crossing(a):
     tx, ty = -vy / max(slope, 1e-12), vx / max(slope, 1e-12)
     along = (sx - mx) * tx + (sy - my) * ty
     spread = a00 * tx * tx + 2 * a01 * tx * ty + a11 * ty * ty - along * along
-    return sx, sy, ok, flat, spread, vx / max(slope, 1e-12), vy / max(slope, 1e-12)
+    return sx, sy, ok, flat, spread, vx / max(slope, 1e-12), vy / max(slope, 1e-12), slope
 
 
 @njit(cache=True)
@@ -190,7 +192,7 @@ def _block_sides(row, blocks, b, sides):
 
 
 @njit(cache=True)
-def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=None, sides=None):
+def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=None, sides=None, slope=None):
     k = idx.shape[0]
     local = np.zeros((9, MOMENTS))
     acc = np.zeros(MOMENTS)
@@ -204,7 +206,9 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
             _moved(moments[i], offsets[j, 0], offsets[j, 1], local[j])
         for t in range(MOMENTS):
             acc[t] = local[:, t].sum()
-        sx, sy, good, _, sp, _, _ = _crossing(acc)
+        sx, sy, good, _, sp, _, _, sl = _crossing(acc)
+        if slope is not None:
+            slope[c] = sl
         if whole is not None:
             whole[c] = good
         if spread is not None:
@@ -218,7 +222,7 @@ def _refine_kernel(idx, moments, offsets, blocks, shift, ok, whole=None, spread=
                         acc[t] = local[blocks[b, 0], t] + local[blocks[b, 1], t] + local[blocks[b, 2], t] + local[blocks[b, 3], t]
                     else:
                         acc[t] = local[4, t]
-                bx, by, bok, bflat, _, _, _ = _crossing(acc)
+                bx, by, bok, bflat, _, _, _, _ = _crossing(acc)
                 # points on one side of the plane only: the trace is where their surface would
                 # cross it if it went on, and it may end first (a wall under a face that meets
                 # it at an edge dipping below the plane, soapbox.stp)
@@ -321,7 +325,7 @@ def _cell_traces(row, start, surface, acc, offsets, sids, sums, above, below, mo
     for r in range(used):
         if above[r] == 0 or below[r] == 0:
             continue  # all above or all below: the surface does not cross the plane here
-        sx, sy, good, _, _, nx, ny = _crossing(sums[r, :MOMENTS])
+        sx, sy, good, _, _, nx, ny, _ = _crossing(sums[r, :MOMENTS])
         # the surface must have points above and below within half a cell of its trace:
         # beyond the end of a trimmed face (the tip of a thread) its plane's trace runs
         # on, the face not
@@ -428,14 +432,19 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
     spread : (k,) float64
         For the 3 x 3 fits, the points' variance along the trace less the square of the
         sample's offset from their mean (cells^2; NaN elsewhere): see :func:`bend`.
+    slope : (k,) float64
+        |n_xy| of the plane fitted to all the points of each cell's 3 x 3 box (the unit
+        normal's part in the slicing plane; 0 for a box parallel to it), whether or not its
+        fit was used.
     """
     idx = box_rows(cells.keys, chain_keys, cells.width)  # (k, 9)
     shift = np.zeros((len(chain_keys), 2))
     ok = np.zeros(len(chain_keys), bool)
     whole = np.zeros(len(chain_keys), bool)
     spread = np.full(len(chain_keys), np.nan)
+    slope = np.zeros(len(chain_keys))
     offsets = OFFSETS.astype(np.float64)
-    _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole, spread, cells.sides)
+    _refine_kernel(idx, np.ascontiguousarray(moments), offsets, _BLOCKS, shift, ok, whole, spread, cells.sides, slope)
     if by_surface is not None and not whole.all():
         rows = np.nonzero(~whole)[0]
         fs, fok = shift[rows].copy(), np.zeros(len(rows), bool)
@@ -444,7 +453,7 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         ok[rows[fok]] = True
     xy = cells.xy(chain_keys) + 0.5
     xy = xy + np.where(ok[:, None], shift, 0.0)
-    return xy, ok, spread
+    return xy, ok, spread, slope
 
 
 MAX_BEND_CURVATURE = tol.refine.max_bend_curvature
@@ -509,30 +518,6 @@ def _bend_kernel(xy, spread, closed, k, max_bend, max_curvature, out):
 HEIGHT_SLOPE = tol.refine.height_slope
 
 
-@njit(cache=True)
-def _box_slopes(idx, moments, offsets, out):
-    local = np.zeros(MOMENTS)
-    acc = np.zeros(MOMENTS)
-    for c in range(idx.shape[0]):
-        acc[:] = 0.0
-        for j in range(9):
-            if idx[c, j] >= 0:
-                _moved(moments[idx[c, j]], offsets[j, 0], offsets[j, 1], local)
-                acc += local
-        # the normal as _crossing finds it (numba's eigh per box cost 4 ms a layer)
-        vx, vy = _plane_normal(acc)[:2]
-        out[c] = np.sqrt(vx * vx + vy * vy)
-
-
-def box_slopes(chain_keys, cells: LayerCells, moments):
-    """(k,) float64: |n_xy| of the plane fitted to all the points of each cell's 3 x 3 box
-    (the unit normal's part in the slicing plane; 0 for a box parallel to it)."""
-    idx = box_rows(cells.keys, chain_keys, cells.width)
-    out = np.zeros(len(chain_keys))
-    _box_slopes(idx, np.ascontiguousarray(moments), OFFSETS.astype(np.float64), out)
-    return out
-
-
 MAX_HEIGHT_RESIDUAL = tol.refine.max_height_residual
 MIN_GRADIENT = tol.refine.min_gradient
 CELL_MARGIN = tol.refine.cell_margin
@@ -591,9 +576,8 @@ def warm_up():
     """Compile (or load from numba's cache) this module's kernels on empty input."""
     # the signature refine() calls with (a six-argument form would compile a second, unused one)
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
-                   np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0), np.zeros(0, np.uint8))
+                   np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0), np.zeros(0, np.uint8), np.zeros(0))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
-    _box_slopes(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros(0))
     for closed in (True, False):
         bend(np.zeros((8, 2)), np.zeros(8), closed)
     # the per-surface fits, as a layer of several surfaces calls them

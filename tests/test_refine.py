@@ -81,6 +81,39 @@ def test_height_crossing_refuses_a_crease():
     assert height_crossing(xy, 0.2 - 0.8 * np.abs(xy[:, 0])) is None
 
 
+def test_height_crossings_batch_matches_each_box():
+    # several boxes solved together: each tilted cylinder z = s (x - x0) + q y^2 crosses the
+    # plane along x = x0, one Newton step from the centre; too few points, or a crease, none;
+    # points along one line (ill-conditioned normal equations) as height_crossing finds alone
+    from pointslice.slicing.refine import height_crossing, height_crossings
+
+    rng = np.random.default_rng(3)
+    boxes, expected = [], []
+    for x0 in (0.2, -0.3, 0.55):
+        xy = rng.uniform(-1.5, 1.5, size=(70, 2))
+        boxes.append((xy, 0.05 * (xy[:, 0] - x0) + 0.1 * xy[:, 1] ** 2))
+        expected.append((x0, 0.0))
+    xy = rng.uniform(-1.5, 1.5, size=(8, 2))
+    boxes.append((xy, 0.05 * (xy[:, 0] - 0.1)))
+    expected.append(None)
+    xy = rng.uniform(-1.5, 1.5, size=(80, 2))
+    boxes.append((xy, 0.2 - 0.8 * np.abs(xy[:, 0])))
+    expected.append(None)
+    t = rng.uniform(-1.5, 1.5, 40)
+    boxes.append((np.c_[t, 0.5 * t], 0.05 * (t - 0.1)))
+    expected.append("alone")
+    start = np.concatenate([[0], np.cumsum([len(b[1]) for b in boxes])])
+    shift, found = height_crossings(np.concatenate([b[0] for b in boxes]), np.concatenate([b[1] for b in boxes]), start)
+    for (xy, h), want, s, f in zip(boxes, expected, shift, found):
+        if want is None:
+            assert not f
+        elif want == "alone":
+            alone = height_crossing(xy, h)
+            assert f == (alone is not None) and (alone is None or np.allclose(s, alone, atol=1e-9))
+        else:
+            assert f and np.allclose(s, want, atol=1e-9)
+
+
 def _ridge(top, radius, crest, wing, length):
     """An open box whose roof is a ridge along x: a flat crest face at height ``top`` for
     |y| <= ``crest``, falling off either side as z = top - (|y| - crest)^2 / (2 radius) (a face

@@ -23,11 +23,12 @@ from .nesting import layer_polygons, roles
 from .output import Layer, LayerDebug, StageTimes
 from .refine import (
     CELL_MARGIN,
+    COUNT,
     HEIGHT_SLOPE,
     OFFSETS,
     bend,
     cell_moments,
-    height_crossing,
+    height_crossings,
     refine,
     surface_moments,
 )
@@ -108,8 +109,8 @@ def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups)
     # nearly parallel to the plane, a plane's trace is ill-conditioned: the height field first,
     # of the one face crossing the plane there; where no plane fits, of all the points
     flat = ok & (slope < HEIGHT_SLOPE)
-    by_height = _height_place(xy, ok, np.nonzero(flat)[0], chain, cells, lookups.cell_points, one_face=True)
-    _height_place(xy, ok, np.nonzero(~ok)[0], chain, cells, lookups.cell_points)
+    by_height = _height_place(xy, ok, np.nonzero(flat)[0], chain, cells, lookups, one_face=True)
+    _height_place(xy, ok, np.nonzero(~ok)[0], chain, cells, lookups)
     spread = np.where(by_height, np.nan, spread)  # the quadratic has no chord bias to undo
     # the samples no fit placed, and those of the cells the chain passes twice (a fold, whose
     # two passes the fits put on the same point: on one face, or on the 3 x 3 plane between two
@@ -223,9 +224,9 @@ def slice_layer(points, z, index, grid: Grid, *, surface_ids=None, refine_mode="
     return replace(layer, roles=tuple(roles(layer, polyline_tolerance(eps)))), dbg
 
 
-def _height_place(xy, ok, which, chain, cells: LayerCells, cell_points, one_face=False):
-    """The samples ``which`` placed by :func:`height_crossing` where the surface is a height
-    field over the cell's 3 x 3 box (in place: ``xy`` and ``ok``); a mask of those placed.
+def _height_place(xy, ok, which, chain, cells: LayerCells, lookups: PointLookups, one_face=False):
+    """The samples ``which`` placed by :func:`.refine.height_crossings` where the surface is a
+    height field over the cell's 3 x 3 box (in place: ``xy`` and ``ok``); a mask of those placed.
 
     ``one_face``: where one surface of several in the box crosses the plane there (points
     above and below), its points alone: a face just off the plane beside it (bearing.iges x1000
@@ -235,30 +236,41 @@ def _height_place(xy, ok, which, chain, cells: LayerCells, cell_points, one_face
     a wall beside a face 20 degrees off the plane) are placed as before, all points together.
     """
     placed = np.zeros(len(xy), bool)
-    for k in which:
-        g, h, sid = cell_points(cells.rows(chain[k] + OFFSETS))
-        if one_face and sid is not None:
-            g, h = _crossing_surface(g, h, sid)
-        centre = chain[k] + 0.5
-        # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes
-        # both BLACK, and the chain may run through the one the surface does not cross
-        # (hammer.iges z 192.15, a face 0.8 degrees off the plane: 0.9 cells off)
-        shift = height_crossing(g - centre, h, reach=1.0)
-        if shift is not None and np.abs(shift).max() > 0.5 + CELL_MARGIN and not is_black(cells, centre + shift, 0.0):
-            shift = None
-        if shift is not None:
-            xy[k] = centre + shift
-            ok[k] = placed[k] = True
+    if not len(which):
+        return placed
+    rows = cells.rows((chain[which][:, None, :] + OFFSETS).reshape(-1, 2))
+    # the boxes' points one box after the other (the cells' counts are the moments' first column)
+    size = np.where(rows >= 0, lookups.moments[np.maximum(rows, 0), COUNT], 0).reshape(-1, 9).sum(axis=1)
+    box = np.repeat(np.arange(len(which)), size.astype(np.int64))
+    g, h, sid = lookups.cell_points(rows)
+    if one_face and sid is not None:
+        keep = _crossing_surface(box, h, sid, len(which))
+        box, g, h = box[keep], g[keep], h[keep]
+    centre = chain[which] + 0.5
+    start = np.searchsorted(box, np.arange(len(which) + 1))
+    # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes
+    # both BLACK, and the chain may run through the one the surface does not cross
+    # (hammer.iges z 192.15, a face 0.8 degrees off the plane: 0.9 cells off)
+    shift, found = height_crossings(g - centre[box], h, start, reach=1.0)
+    for j in np.nonzero(found & (np.abs(shift).max(axis=1) > 0.5 + CELL_MARGIN))[0]:
+        found[j] = is_black(cells, centre[j] + shift[j], 0.0)
+    xy[which[found]] = centre[found] + shift[found]
+    ok[which[found]] = placed[which[found]] = True
     return placed
 
 
-def _crossing_surface(g, h, sid):
-    """The points of the one surface with points above and below the plane, if only one has."""
-    crossing = [s for s in np.unique(sid) if (h[sid == s] >= 0).any() and (h[sid == s] < 0).any()]
-    if len(crossing) != 1:
-        return g, h
-    mine = sid == crossing[0]
-    return g[mine], h[mine]
+def _crossing_surface(box, h, sid, m):
+    """Mask of the points to fit: in each of ``m`` boxes (``box``: each point's) where one
+    surface only has points above and below the plane, that surface's; elsewhere all."""
+    sid = np.asarray(sid, np.int64)
+    if not len(sid):
+        return np.zeros(0, bool)
+    low = sid.min()
+    pair, inv = np.unique(box * (sid.max() - low + 1) + (sid - low), return_inverse=True)
+    crossing = (np.bincount(inv, h >= 0, len(pair)) > 0) & (np.bincount(inv, h < 0, len(pair)) > 0)
+    pair_box = pair // (sid.max() - low + 1)
+    one = np.bincount(pair_box[crossing], minlength=m) == 1
+    return ~one[box] | crossing[inv]
 
 
 def _by_cell(point_cell, m):

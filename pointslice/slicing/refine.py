@@ -523,6 +523,14 @@ MIN_GRADIENT = tol.refine.min_gradient
 CELL_MARGIN = tol.refine.cell_margin
 
 
+#: Normal equations of a height field more ill-conditioned than this (points along a line, a
+#: few points) are solved by least squares instead (the minimum-norm fit): their rounding
+#: error, about the condition number times 1e-16, would pass 1e-10 of the coefficients
+MAX_GRAM_CONDITION = 1e6
+#: fewer points than this fix no quadratic height field (six coefficients, with room to spare)
+MIN_HEIGHT_POINTS = 12
+
+
 def height_crossing(pts, dz, reach=0.5 + CELL_MARGIN):
     """Where the plane fit fails because the surface is nearly parallel to the plane: fit its
     height over the plane as a quadratic z(x, y) and step from the cell centre to the
@@ -547,29 +555,87 @@ def height_crossing(pts, dz, reach=0.5 + CELL_MARGIN):
     (2,) float64 or None
         The shift of the sample from the cell centre, cells.
     """
-    if len(pts) < 12:
-        return None
-    x, y = pts[:, 0], pts[:, 1]
+    shift, found = height_crossings(pts, dz, np.array([0, len(pts)]), reach)
+    return shift[0] if found[0] else None
+
+
+def height_crossings(pts, dz, start, reach=0.5 + CELL_MARGIN):
+    """:func:`height_crossing` of many boxes at once: box i's points are
+    ``pts[start[i]:start[i + 1]]``.
+
+    The quadratics come from the boxes' stacked normal equations, one solve for all (18k
+    least-squares calls on the teapot took 2.5 s), and Newton steps them all together.
+
+    Returns
+    -------
+    shift : (m, 2) float64
+        Each box's shift of the sample from the cell centre, cells (0 where none found).
+    found : (m,) bool
+    """
+    start = np.asarray(start, np.int64)
+    counts = np.diff(start)
+    shift, found = np.zeros((len(counts), 2)), np.zeros(len(counts), bool)
+    boxes = np.nonzero(counts >= MIN_HEIGHT_POINTS)[0]
+    if not len(boxes):
+        return shift, found
+    # the points of those boxes, box after box, and where each box's run begins
+    size = counts[boxes]
+    first = np.concatenate([[0], np.cumsum(size)[:-1]])
+    idx = np.repeat(start[boxes] - first, size) + np.arange(size.sum())
+    x, y, h = pts[idx, 0], pts[idx, 1], dz[idx]
     a = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
-    coef, *_ = np.linalg.lstsq(a, dz, rcond=None)
-    if np.sqrt(np.mean((a @ coef - dz) ** 2)) > MAX_HEIGHT_RESIDUAL:
-        return None
-    c0, cx, cy, cxx, cxy, cyy = coef
-    p = np.zeros(2)
-    for _ in range(12):
-        f = c0 + cx * p[0] + cy * p[1] + cxx * p[0] ** 2 + cxy * p[0] * p[1] + cyy * p[1] ** 2
-        g = np.array([cx + 2 * cxx * p[0] + cxy * p[1], cy + cxy * p[0] + 2 * cyy * p[1]])
-        gg = g @ g
-        if gg < MIN_GRADIENT**2:
-            return None
-        p = p - f * g / gg
-        if abs(f) < 1e-9:
-            break
+    coef = _height_fields(np.add.reduceat(a[:, :, None] * a[:, None, :], first),
+                          np.add.reduceat(a * h[:, None], first), a, h, first, size)
+    box = np.repeat(np.arange(len(boxes)), size)
+    residual = np.einsum("ij,ij->i", a, coef[box]) - h
+    fits = np.sqrt(np.bincount(box, residual * residual, len(boxes)) / size) <= MAX_HEIGHT_RESIDUAL
+    p, ok = _zero_set_steps(coef[fits])
+    ok &= np.abs(p).max(axis=1) <= reach
     # farther, and the crossing found is another part of the surface than the cell's own (a
     # face a fraction of a degree off the plane crosses it anywhere a micrometre puts it)
-    if abs(f) > 1e-6 or np.abs(p).max() > reach:
-        return None
-    return p
+    placed = boxes[fits][ok]
+    shift[placed], found[placed] = p[ok], True
+    return shift, found
+
+
+def _height_fields(gram, rhs, a, h, first, size):
+    """(m, 6) quadratics' coefficients from the stacked normal equations ``gram`` c = ``rhs``;
+    least squares on the rows of ``a`` and ``h`` where ``gram`` is ill-conditioned."""
+    coef = np.zeros(rhs.shape)
+    good = np.linalg.cond(gram) < MAX_GRAM_CONDITION
+    if good.any():
+        coef[good] = np.linalg.solve(gram[good], rhs[good, :, None])[..., 0]
+    for i in np.nonzero(~good)[0]:
+        run = slice(first[i], first[i] + size[i])
+        coef[i] = np.linalg.lstsq(a[run], h[run], rcond=None)[0]
+    return coef
+
+
+def _zero_set_steps(coef, steps=12):
+    """Newton steps along the gradient from (0, 0) to the zero set of each quadratic ``coef``
+    (rows c0, cx, cy, cxx, cxy, cyy): the points (m, 2) and where they converged."""
+    c0, cx, cy, cxx, cxy, cyy = coef.T
+    p = np.zeros((len(coef), 2))
+    f_last = np.zeros(len(coef))
+    live = np.ones(len(coef), bool)  # still stepping
+    flat = np.zeros(len(coef), bool)  # the gradient vanished on the way
+    for _ in range(steps):
+        i = np.nonzero(live)[0]
+        if not len(i):
+            break
+        px, py = p[i, 0], p[i, 1]
+        f = c0[i] + cx[i] * px + cy[i] * py + cxx[i] * px**2 + cxy[i] * px * py + cyy[i] * py**2
+        gx = cx[i] + 2 * cxx[i] * px + cxy[i] * py
+        gy = cy[i] + cxy[i] * px + 2 * cyy[i] * py
+        gg = gx * gx + gy * gy
+        stop = gg < MIN_GRADIENT**2
+        flat[i[stop]], live[i[stop]] = True, False
+        i, f, gx, gy, gg = i[~stop], f[~stop], gx[~stop], gy[~stop], gg[~stop]
+        p[i, 0] -= f * gx / gg
+        p[i, 1] -= f * gy / gg
+        f_last[i] = f
+        live[i[np.abs(f) < 1e-9]] = False
+    return p, ~flat & (np.abs(f_last) <= 1e-6)
 
 
 def warm_up():

@@ -238,25 +238,32 @@ def _height_place(xy, ok, which, chain, cells: LayerCells, lookups: PointLookups
     placed = np.zeros(len(xy), bool)
     if not len(which):
         return placed
+    g, h, box = _box_points(which, chain, cells, lookups, one_face)
+    centre = chain[which] + 0.5
+    # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes
+    # both BLACK, and the chain may run through the one the surface does not cross
+    # (hammer.iges z 192.15, a face 0.8 degrees off the plane: 0.9 cells off)
+    shift, found = height_crossings(g - centre[box], h, np.searchsorted(box, np.arange(len(which) + 1)), reach=1.0)
+    for j in np.nonzero(found & (np.abs(shift).max(axis=1) > 0.5 + CELL_MARGIN))[0]:
+        found[j] = is_black(cells, centre[j] + shift[j], 0.0)
+    xy[which[found]] = centre[found] + shift[found]
+    ok[which[found]] = placed[which[found]] = True
+    return placed
+
+
+def _box_points(which, chain, cells: LayerCells, lookups: PointLookups, one_face):
+    """The points of the 3 x 3 boxes of the samples ``which``, box after box: grid positions
+    (n, 2), heights (n,) and each point's box (n,), ascending; ``one_face``: see
+    :func:`_height_place`."""
     rows = cells.rows((chain[which][:, None, :] + OFFSETS).reshape(-1, 2))
-    # the boxes' points one box after the other (the cells' counts are the moments' first column)
+    # how many points each box has: its cells' counts, the moments' first column
     size = np.where(rows >= 0, lookups.moments[np.maximum(rows, 0), COUNT], 0).reshape(-1, 9).sum(axis=1)
     box = np.repeat(np.arange(len(which)), size.astype(np.int64))
     g, h, sid = lookups.cell_points(rows)
     if one_face and sid is not None:
         keep = _crossing_surface(box, h, sid, len(which))
         box, g, h = box[keep], g[keep], h[keep]
-    centre = chain[which] + 0.5
-    start = np.searchsorted(box, np.arange(len(which) + 1))
-    # up to the next cell where that one is BLACK too: a RED cell next to a BLUE one makes
-    # both BLACK, and the chain may run through the one the surface does not cross
-    # (hammer.iges z 192.15, a face 0.8 degrees off the plane: 0.9 cells off)
-    shift, found = height_crossings(g - centre[box], h, start, reach=1.0)
-    for j in np.nonzero(found & (np.abs(shift).max(axis=1) > 0.5 + CELL_MARGIN))[0]:
-        found[j] = is_black(cells, centre[j] + shift[j], 0.0)
-    xy[which[found]] = centre[found] + shift[found]
-    ok[which[found]] = placed[which[found]] = True
-    return placed
+    return g, h, box
 
 
 def _crossing_surface(box, h, sid, m):
@@ -265,11 +272,10 @@ def _crossing_surface(box, h, sid, m):
     sid = np.asarray(sid, np.int64)
     if not len(sid):
         return np.zeros(0, bool)
-    low = sid.min()
-    pair, inv = np.unique(box * (sid.max() - low + 1) + (sid - low), return_inverse=True)
+    span = sid.max() - sid.min() + 1
+    pair, inv = np.unique(box * span + (sid - sid.min()), return_inverse=True)
     crossing = (np.bincount(inv, h >= 0, len(pair)) > 0) & (np.bincount(inv, h < 0, len(pair)) > 0)
-    pair_box = pair // (sid.max() - low + 1)
-    one = np.bincount(pair_box[crossing], minlength=m) == 1
+    one = np.bincount(pair[crossing] // span, minlength=m) == 1
     return ~one[box] | crossing[inv]
 
 

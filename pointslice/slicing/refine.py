@@ -563,8 +563,18 @@ def height_crossings(pts, dz, start, reach=0.5 + CELL_MARGIN):
     """:func:`height_crossing` of many boxes at once: box i's points are
     ``pts[start[i]:start[i + 1]]``.
 
-    The quadratics come from the boxes' stacked normal equations, one solve for all (18k
-    least-squares calls on the teapot took 2.5 s), and Newton steps them all together.
+    The quadratics come from the boxes' stacked normal equations, one solve for all, and
+    Newton steps them all together (one least-squares call a box: 3.5 s of the teapot's
+    slice, 15,669 boxes; now 0.9 s).
+
+    Parameters
+    ----------
+    pts : (n, 2) float64
+        The boxes' points relative to their centre cells' centres, cells.
+    dz : (n,) float64
+        Their heights over the plane, cells.
+    start : (m + 1,) int
+    reach : float
 
     Returns
     -------

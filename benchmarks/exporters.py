@@ -5,7 +5,8 @@ The model is sliced once in-process (``slice_model``, the profile's layer height
 cache loads it, with the slice time it recorded). Each exporter in ``EXPORTERS`` then runs
 in a forked child on that result (all of them warmed up first on two layers, so numba's
 cache loading and the imports are not timed): its wall seconds, its share of the slice
-time, and its peak memory (the child's peak resident set above its resident set at the
+time, its CPU seconds (every thread; steadier than the wall time on a loaded
+machine), and its peak memory (the child's peak resident set above its resident set at the
 start, MiB). ``json`` is ``layers.json``. The rings sampled within eps / 20, which the
 CLI, SVG, PNG and SL1 writers share (one cache per run), are made first in the parent, as
 their own row, so each child starts with them as a whole run's later formats do. The SL1 is left out unless asked for (the teapot
@@ -64,8 +65,15 @@ def _rss_mib():
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+def _cpu_s():
+    """CPU seconds of this process, every thread (user + system): on a loaded machine a
+    steadier measure than the wall time."""
+    use = resource.getrusage(resource.RUSAGE_SELF)
+    return use.ru_utime + use.ru_stime
+
+
 def timed_child(name, result, options, profile_out):
-    """(seconds, peak MiB above the start) of one format, in a forked child."""
+    """(wall seconds, CPU seconds, peak MiB above the start) of one format, in a forked child."""
     read, write = os.pipe()
     pid = os.fork()
     if pid == 0:  # the child: time, measure, report through the pipe, leave
@@ -80,14 +88,14 @@ def timed_child(name, result, options, profile_out):
 
                     prof = cProfile.Profile()
                     prof.enable()
-                t = time.perf_counter()
+                t, c = time.perf_counter(), _cpu_s()
                 run_one(name, result, options, tmp)
-                seconds = time.perf_counter() - t
+                seconds, cpu = time.perf_counter() - t, _cpu_s() - c
                 if prof is not None:
                     prof.disable()
                     prof.dump_stats(str(Path(profile_out) / f"{name}.prof"))
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - start
-            os.write(write, f"{seconds} {peak}".encode())
+            os.write(write, f"{seconds} {cpu} {peak}".encode())
         except BaseException as exc:  # noqa: BLE001 (reported by the parent)
             os.write(write, f"error {exc!r}".encode())
             code = 1
@@ -99,8 +107,8 @@ def timed_child(name, result, options, profile_out):
     os.waitpid(pid, 0)
     if text.startswith("error"):
         raise RuntimeError(f"{name}: {text}")
-    seconds, peak = map(float, text.split())
-    return seconds, peak
+    seconds, cpu, peak = map(float, text.split())
+    return seconds, cpu, peak
 
 
 def shared_rings(result, slice_s):
@@ -110,13 +118,13 @@ def shared_rings(result, slice_s):
     from pointslice.export.common import rings
 
     start = _rss_mib()
-    t = time.perf_counter()
+    t, c = time.perf_counter(), _cpu_s()
     with threadpool_limits(1):  # as the exporters run
         for layer in result.layers:
             rings(result, layer)
-    seconds = time.perf_counter() - t
-    print(f"{'rings':<12} {seconds:8.2f} {100 * seconds / slice_s:7.1f}% {_rss_mib() - start:9.0f}", flush=True)
-    return seconds
+    seconds, cpu = time.perf_counter() - t, _cpu_s() - c
+    print(f"{'rings':<12} {seconds:8.2f} {100 * seconds / slice_s:7.1f}% {cpu:8.2f} {_rss_mib() - start:9.0f}", flush=True)
+    return seconds, cpu
 
 
 def main(argv=None):
@@ -144,13 +152,14 @@ def main(argv=None):
             run_one(name, warm, options, tmp)
     print(f"{args.model}: {len(result.layers)} layers, {args.profile}, slice {slice_s:.2f} s (--jobs {jobs}), "
           f"load {os.getloadavg()[0]:.1f}")
-    print(f"{'exporter':<12} {'s':>8} {'% slice':>8} {'peak MiB':>9}")
-    total = shared_rings(result, slice_s)
+    print(f"{'exporter':<12} {'s':>8} {'% slice':>8} {'cpu s':>8} {'peak MiB':>9}")
+    total, total_cpu = shared_rings(result, slice_s)
     for name in names:
-        seconds, peak = timed_child(name, result, options, args.profile_out)
-        total += seconds
-        print(f"{name:<12} {seconds:8.2f} {100 * seconds / slice_s:7.1f}% {peak:9.0f}", flush=True)
-    print(f"{'total':<12} {total:8.2f} {100 * total / slice_s:7.1f}%")
+        seconds, cpu, peak = timed_child(name, result, options, args.profile_out)
+        total, total_cpu = total + seconds, total_cpu + cpu
+        print(f"{name:<12} {seconds:8.2f} {100 * seconds / slice_s:7.1f}% {cpu:8.2f} {peak:9.0f}", flush=True)
+    print(f"{'total':<12} {total:8.2f} {100 * total / slice_s:7.1f}% {total_cpu:8.2f}")
+    print(f"load {os.getloadavg()[0]:.1f} at the end")
     return 0
 
 

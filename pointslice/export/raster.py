@@ -107,26 +107,84 @@ def coverage(rings_xy, pixel, origin, shape, as_uint8=False, out=None):
 def _pieces(rings_uv, shape):
     """The pieces of the rings' edges cut at the grid lines (grid units, the grid's
     bottom-left at (0, 0)): (row, column, signed area to the cell's right side, height)."""
-    h, w = shape
-    a = np.concatenate(rings_uv)
-    b = np.concatenate([np.roll(r, -1, axis=0) for r in rings_uv])
-    t, edge = _grid_cuts(a, b)
-    p = a[edge] + t[:, None] * (b - a)[edge]
-    same = edge[1:] == edge[:-1]  # consecutive cuts of one edge bound a piece inside one cell
-    p0, p1 = p[:-1][same], p[1:][same]
-    mid = 0.5 * (p0 + p1)
-    dv = p1[:, 1] - p0[:, 1]
-    col = np.floor(mid[:, 0]).astype(np.int64)
-    row = np.floor(mid[:, 1]).astype(np.int64)
-    keep = (row >= 0) & (row < h) & (col < w) & (dv != 0)
-    col, row, dv, um = col[keep], row[keep], dv[keep], mid[keep, 0]
-    # a piece left of the grid covers no visible cell but counts in full for the whole row:
-    # column -1 takes it (its running sum starts the row)
-    left = col < 0
-    col[left] = -1
-    here = dv * ((col + 1) - um)
-    here[left] = 0.0
-    return row, col, here, dv
+    a = np.ascontiguousarray(np.concatenate(rings_uv))
+    b = np.ascontiguousarray(np.concatenate([np.roll(r, -1, axis=0) for r in rings_uv]))
+    return _cut_edges(a, b, int(shape[0]), int(shape[1]))
+
+
+@njit(cache=True, nogil=True)
+def _cut_edges(a, b, h, w):
+    """:func:`_pieces` compiled: each edge a -> b cut where it crosses an integer grid line
+    (its parameters there sorted, its ends included), each piece between two cuts taken by
+    its middle's cell, edge by edge in order (the cells' sums add their pieces in this
+    order). A piece of no height adds nothing and is left out; one left of the grid goes
+    to column -1 with no area of its own (its height still starts its row's running sum)."""
+    n = len(a)
+    cap = 16
+    for i in range(n):  # the most pieces: every edge's grid lines, plus one
+        cap += int(abs(math.floor(a[i, 0]) - math.floor(b[i, 0])) + abs(math.floor(a[i, 1]) - math.floor(b[i, 1]))) + 3
+    row = np.empty(cap, np.int64)
+    col = np.empty(cap, np.int64)
+    here = np.empty(cap, np.float64)
+    dv = np.empty(cap, np.float64)
+    ts = np.empty(64, np.float64)
+    m = 0
+    for i in range(n):
+        ax, ay = a[i, 0], a[i, 1]
+        dx, dy = b[i, 0] - ax, b[i, 1] - ay
+        nt = _edge_cuts(ax, b[i, 0], dx, ts, 0)
+        nt = _edge_cuts(ay, b[i, 1], dy, ts, nt)
+        if nt + 2 > len(ts):
+            ts = np.concatenate((ts, np.empty(2 * nt, np.float64)))  # a long edge: more room
+            nt = _edge_cuts(ax, b[i, 0], dx, ts, 0)
+            nt = _edge_cuts(ay, b[i, 1], dy, ts, nt)
+        ts[nt] = 0.0
+        ts[nt + 1] = 1.0
+        _sort_small(ts, nt + 2)
+        px, py = ax + ts[0] * dx, ay + ts[0] * dy
+        for c in range(1, nt + 2):
+            qx, qy = ax + ts[c] * dx, ay + ts[c] * dy
+            mx, my = 0.5 * (px + qx), 0.5 * (py + qy)
+            d = qy - py
+            cc = np.int64(math.floor(mx))
+            rr = np.int64(math.floor(my))
+            if rr >= 0 and rr < h and cc < w and d != 0.0:
+                row[m], dv[m] = rr, d
+                if cc < 0:
+                    col[m], here[m] = -1, 0.0
+                else:
+                    col[m], here[m] = cc, d * ((cc + 1) - mx)
+                m += 1
+            px, py = qx, qy
+    return row[:m], col[:m], here[:m], dv[:m]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sort_small(ts, n):
+    """``ts[:n]`` sorted in place (insertion: an edge crosses a few grid lines)."""
+    for i in range(1, n):
+        v = ts[i]
+        j = i - 1
+        while j >= 0 and ts[j] > v:
+            ts[j + 1] = ts[j]
+            j -= 1
+        ts[j + 1] = v
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _edge_cuts(a, b, d, ts, nt):
+    """Append to ``ts[nt:]`` the parameters where a -> b (one coordinate, d = b - a) crosses
+    the integer lines strictly between them; the new count."""
+    lo, hi = min(a, b), max(a, b)
+    first = math.floor(lo) + 1  # the first grid line above lo
+    count = max(math.ceil(hi) - first, 0.0)
+    k = 0
+    while k < count:
+        if nt < len(ts):
+            ts[nt] = min(max((first + k - a) / d, 0.0), 1.0)
+        nt += 1
+        k += 1
+    return nt
 
 
 @njit(cache=True, nogil=True)
@@ -183,32 +241,6 @@ def coverage_mask(rings_xy, pixel, origin, shape):
     return coverage(rings_xy, pixel, origin, shape, as_uint8=True, out=png_mask(shape))
 
 
-def _grid_cuts(a, b):
-    """Parameters where edges a -> b (n, 2) cross integer grid lines, with their ends.
-
-    Returns
-    -------
-    t : (m,) float64
-        Sorted within each edge, 0 and 1 included.
-    edge : (m,) int64
-        Which edge each parameter belongs to; non-decreasing.
-    """
-    n = len(a)
-    ts, ids = [np.zeros(n), np.ones(n)], [np.arange(n), np.arange(n)]
-    for axis in (0, 1):
-        lo, hi = np.minimum(a[:, axis], b[:, axis]), np.maximum(a[:, axis], b[:, axis])
-        first = np.floor(lo) + 1  # the first grid line above lo
-        count = np.maximum(np.ceil(hi) - first, 0).astype(np.int64)  # lines strictly inside
-        e = np.repeat(np.arange(n), count)
-        k = first[e] + (np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count))
-        d = (b - a)[e, axis]
-        ts.append(np.clip((k - a[e, axis]) / d, 0.0, 1.0))
-        ids.append(e)
-    t, edge = np.concatenate(ts), np.concatenate(ids)
-    order = np.lexsort((t, edge))
-    return t[order], edge[order]
-
-
 def png_mask(shape):
     """A (h, w) uint8 mask of zeros that is a view of the rows of an unfiltered PNG image (a
     0 byte before each row): :func:`png_bytes` compresses it without a copy."""
@@ -230,7 +262,10 @@ def _chunk(kind, data):
 def png_bytes(mask):
     """An 8-bit greyscale PNG of a (h, w) uint8 mask, written here: every row unfiltered and
     the image deflated with zlib's run-length strategy (masks are runs of 0 and 255 with
-    grey edges), 8x faster than Pillow's encoder and smaller."""
+    grey edges), 8x faster than Pillow's encoder and smaller. memLevel 6 (not 9): the
+    run-length strategy never uses zlib's hash table, but zlib still slides it every 32 KiB
+    of input; the smaller table takes a third off the time (teapot, 4 Mpixel masks: 5.6 ms
+    against 8.9 ms a layer) for files 1.6% larger (smaller symbol buffers: more blocks)."""
     mask = np.asarray(mask, np.uint8)
     h, w = mask.shape
     if _png_rows(mask):
@@ -238,7 +273,7 @@ def png_bytes(mask):
     else:
         raw = np.zeros((h, w + 1), np.uint8)  # a 0 (no filter) byte before each row
         raw[:, 1:] = mask
-    z = zlib.compressobj(6, zlib.DEFLATED, 15, 9, zlib.Z_RLE)
+    z = zlib.compressobj(6, zlib.DEFLATED, 15, 6, zlib.Z_RLE)
     data = z.compress(raw) + z.flush()
     return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0))
             + _chunk(b"IDAT", data) + _chunk(b"IEND", b""))

@@ -125,11 +125,14 @@ class _Writer:
     def emit(self, *lines):
         self.lines.extend(lines)
 
-    def travel(self, xy, z):
-        """Go to ``xy`` at height ``z`` without extruding; retract and lift when it is long."""
+    def travel(self, xy, z, length=None):
+        """Go to ``xy`` at height ``z`` without extruding; retract and lift when it is long
+        (``length``: the hop's, where the caller has it)."""
         p = self.prof
         f_travel = p.travel_speed * 60
-        far = self.pos is None or np.hypot(*(np.asarray(xy) - self.pos)) > p.retract_before_travel
+        if length is None and self.pos is not None:
+            length = np.hypot(*(np.asarray(xy) - self.pos))
+        far = self.pos is None or length > p.retract_before_travel
         retract = far and p.retract_length > 0
         if retract:
             self.emit(f"G1 E{-p.retract_length:.5f} F{p.retract_speed * 60:.0f}")
@@ -258,12 +261,35 @@ def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
     if near.any():
         hops = shapely.linestrings(np.stack([before[near], starts[near]], axis=1))
         bridge[near] = shapely.covers(inside, hops)
-    for p, joined in zip(paths, bridge.tolist()):
-        if joined:
-            writer.extrude(np.vstack([writer.pos, p.points]), e_per_mm, feed)
-        else:
-            writer.travel(p.points[0], z)
-            writer.extrude(p.points, e_per_mm, feed)
+    _extrude_paths(writer, paths, before, bridge, z, e_per_mm, feed)
+
+
+def _extrude_paths(writer, paths, before, bridge, z, e_per_mm, feed):
+    """Each path extruded, reached by extruding the hop to it where ``bridge`` says, else by
+    a travel; the segments' lengths (hops included) taken a whole layer's paths at once, the
+    same numbers as path by path."""
+    counts = np.array([len(p.points) for p in paths])
+    q = np.concatenate([before[:1]] + [p.points for p in paths])  # hop k ends at row starts[k] + 1
+    xy = q.tolist()
+    seg = np.hypot(*np.diff(q, axis=0).T)
+    e = (seg * e_per_mm).tolist()
+    seg = seg.tolist()
+    starts = (np.cumsum(counts) - counts).tolist()
+    f = f" F{feed:.0f}"  # the feed rate is modal after a path's first extrusion
+    lines = writer.lines
+    for s, n, joined in zip(starts, counts.tolist(), bridge.tolist()):
+        if not joined:
+            # the hop from the previous path's end (before[0] the writer's place)
+            writer.travel(q[s + 1], z, seg[s] if writer.pos is not None else None)
+            s += 1
+            n -= 1
+        if n < 1:
+            continue
+        (x, y), d = xy[s + 1], e[s]
+        lines.append(f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}{f}")
+        lines.extend([f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}" for (x, y), d in zip(xy[s + 2:s + 1 + n], e[s + 1:s + n])])
+        writer.moves += n
+        writer.pos = q[s + n]
 
 
 def _simplified(loop, tol):

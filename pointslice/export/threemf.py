@@ -112,9 +112,17 @@ def _box_mesh(bbox):
 
 def model_xml(result):
     """The text of ``3D/3dmodel.model``, UTF-8."""
+    return b"".join(model_parts(result))
+
+
+def model_parts(result):
+    """:func:`model_xml` in pieces (the head, each slice and the newline after it, the
+    tail): the zip compresses them one by one, so the whole text is never copied into one."""
     tops = slice_tops(result)
     name = safe_xml(Path(result.model.source).stem or "part")
-    slices = b"\n".join(_slice_xml(result, layer, t) for layer, t in zip(each_layer(result.layers), tops))
+    slices = []
+    for layer, t in zip(each_layer(result.layers), tops):
+        slices += [_slice_xml(result, layer, t), b"\n"]
     head = (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         f'<model unit="millimeter" xml:lang="en-US" xmlns="{CORE_NS}" xmlns:s="{SLICE_NS}" '
@@ -132,17 +140,21 @@ def model_xml(result):
         f'<build><item objectid="{OBJECT_ID}"/></build>\n'
         "</model>\n"
     )
-    return b"".join([head.encode(), slices, tail.encode()])
+    return [head.encode()] + slices[:-1] + [tail.encode()]
 
 
 def write_3mf(result, outdir, options):
     """Write ``layers.3mf``; returns [path]."""
     path = Path(outdir) / "layers.3mf"
-    text = model_xml(result)  # built first: a refusal writes nothing
+    parts = model_parts(result)  # built first: a refusal writes nothing
+    size = sum(len(p) for p in parts)
     with atomic_write(path, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         # deflate level 1: on the propeller's 15 MB of XML 0.10 s against level 6's 0.37 s,
         # for a file 13% larger
         zf.writestr("[Content_Types].xml", CONTENT_TYPES)
         zf.writestr("_rels/.rels", RELS)
-        zf.writestr(MODEL_PATH, text)
+        # as writestr would (its Zip64 choice from the size), without joining the pieces
+        with zf.open(MODEL_PATH, "w", force_zip64=size * 1.05 > zipfile.ZIP64_LIMIT) as dest:
+            for p in parts:
+                dest.write(p)
     return [path]

@@ -130,7 +130,7 @@ def _piece(p, i, j, tol, buf):
     return MISS
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the layers are planned on other threads meanwhile
 def _fit(p, tol):
     n = len(p)
     ends = np.empty(n, np.int64)

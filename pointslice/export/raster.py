@@ -96,8 +96,9 @@ def coverage(rings_xy, pixel, origin, shape, as_uint8=False, out=None):
     c1, r1 = np.clip(np.ceil(a.max(axis=0)).astype(np.int64), 0, [w, h])
     if c1 > c0 and r1 > r0:
         row, col, here, dv = _pieces([(r - origin) / pixel - (c0, r0) for r in rings_xy], (r1 - r0, c1 - c0))
-        # by row, and by column within a row (stable: a cell sums its pieces in their order)
-        order = np.lexsort((col, row))
+        # by row, and by column within a row (stable: a cell sums its pieces in their order);
+        # one stable sort of a key that orders as (row, column), twice as fast as a lexsort
+        order = np.argsort(row * (c1 - c0 + 1) + (col + 1), kind="stable")
         row, col, here, dv = row[order], col[order], here[order], dv[order]
         win = out[h - r1:h - r0, c0:c1]
         _accumulate(row, col, here, dv, win, 255.0 if as_uint8 else 1.0)

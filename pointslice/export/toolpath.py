@@ -146,7 +146,7 @@ def solid_part(core, covers, width):
     return polygons_only(bare.intersection(core))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # the layers are planned on other threads meanwhile
 def _nearest_order(pts, owner, n_paths, start, closed):
     """(path order, entry row of each) of the nearest-neighbour walk over entry points
     ``pts`` (rows of path ``owner``); a loop is left where it was entered, an open path at

@@ -36,6 +36,12 @@ class RefineTol:
     #: edge of a 3 x 3 box), which fixes no plane, so no trace (propeller.rle x0.1 z 2.45: such
     #: a row, 0.0046, put a sample of the hub's reflex corner 1.3 cells off)
     min_plane_spread: float = 0.01
+    #: cells: a by-surface trace needs its surface's points above and below the plane within
+    #: this of the sample (in the plane); beyond a face's edge its plane's trace runs on, the
+    #: face not (screw.step z 41.95: the dome's trace 0.67 cells past its edge into the slot's
+    #: tip, its nearest points above 0.91 cells off; on faces crossing the plane, at most 0.68
+    #: in the 40-layer checks of the screw, the bottle, the propeller and 20 of the teapot)
+    max_trace_gap: float = 0.8
     #: surfaces per 3 x 3 box the by-surface fit looks at (a budget: more are ignored)
     max_surfaces: int = 8
     #: 1 / cells: above this curvature the chain's own estimate is too rough to correct by

@@ -105,7 +105,7 @@ def point_lookups(slab: Slab, surface_ids):
 def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups):
     """Step 4a: sub-cell samples of a chain (grid units), which the fits placed, and which of
     those lie on one of two faces side by side (:func:`.slivers.place_sides`)."""
-    xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface)
+    xy, ok, spread = refine(keys, cells, lookups.moments, lookups.by_surface, lookups.cell_points)
     # nearly parallel to the plane, a plane's trace is ill-conditioned: the height field first,
     # of the one face crossing the plane there; where no plane fits, of all the points
     flat = ok & (box_slopes(keys, cells, lookups.moments) < HEIGHT_SLOPE)

@@ -396,7 +396,7 @@ def surface_traces(chain_keys, cells: LayerCells, by_surface):
     return traces, count
 
 
-def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
+def refine(chain_keys, cells: LayerCells, moments, by_surface=None, cell_points=None):
     """Sub-cell positions of boundary cells, in cell units of the model grid.
 
     The plane is fitted to the 3 x 3 neighbourhood; where those points are not on one plane
@@ -418,6 +418,9 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         From :func:`cell_moments`.
     by_surface : callable, optional
         Returns :func:`surface_moments` of the layer (called at most when needed).
+    cell_points : callable, optional
+        The points of some cells (:func:`.layer.point_lookups`): a by-surface trace is kept
+        only where its surface's points lie near it (:func:`_near_points`).
 
     Returns
     -------
@@ -440,11 +443,38 @@ def refine(chain_keys, cells: LayerCells, moments, by_surface=None):
         rows = np.nonzero(~whole)[0]
         fs, fok = shift[rows].copy(), np.zeros(len(rows), bool)
         _by_surface_kernel(idx[rows], np.arange(len(rows)), *by_surface(), offsets, fs, fok)
+        if cell_points is not None and fok.any():
+            fok[fok] = _near_points(chain_keys[rows[fok]], fs[fok], cells, by_surface(), cell_points)
         shift[rows[fok]] = fs[fok]
         ok[rows[fok]] = True
     xy = cells.xy(chain_keys) + 0.5
     xy = xy + np.where(ok[:, None], shift, 0.0)
     return xy, ok, spread
+
+
+MAX_TRACE_GAP = tol.refine.max_trace_gap
+
+
+def _near_points(keys, shifts, cells: LayerCells, by_surface, cell_points):
+    """(k,) bool: where the one surface crossing the plane in each cell's 3 x 3 box has
+    points above and below within MAX_TRACE_GAP of its trace's sample (``shifts`` from the
+    cell centres).
+
+    :func:`_cell_traces` asks the same of the cells near the sample; a cell holds the points of
+    a face's edge and the sample may still lie most of a cell past that edge, where the face's
+    plane runs on and the face does not (screw.step z 41.95, the dome's trace 0.67 cells
+    into the slot's tip).
+    """
+    traces, _ = surface_traces(keys, cells, by_surface)
+    ok = np.zeros(len(keys), bool)
+    centres = cells.xy(keys) + 0.5
+    for k in range(len(keys)):
+        g, h, sid = cell_points(cells.rows(centres[k].astype(np.int64) + OFFSETS))
+        mine = sid == traces[k, 0, 2]
+        d = np.linalg.norm(g[mine] - (centres[k] + shifts[k]), axis=1)
+        up = h[mine] >= 0
+        ok[k] = (d[up] <= MAX_TRACE_GAP).any() and (d[~up] <= MAX_TRACE_GAP).any()
+    return ok
 
 
 MAX_BEND_CURVATURE = tol.refine.max_bend_curvature

@@ -55,6 +55,13 @@ class RefineTol:
     #: thousandth of a cell) moves its trace by that over the slope (bearing.iges x1000
     #: z 31.35, a face 1 to 2 degrees off the plane: 0.34 cells)
     height_slope: float = 0.1
+    #: cells: a corner cell the chain steps past diagonally gets a sample of its own where its
+    #: height-field crossing lies farther than this off the step's chord (teapot z 49.15, the
+    #: spout lip's rounded loop end, a cell in radius, lay in such a cell: cut 0.9 eps short)
+    tip_gap: float = 0.25
+    #: degrees: the turn of the samples across such a step (before it to after it) above which
+    #: its corner cell is looked at (a loop's end turns back: 130 to 150 at the lip's)
+    tip_turn: float = 90.0
     #: cells per cell: a flatter height field's zero set is not a curve
     min_gradient: float = 1e-3
     #: cells: a height-field crossing must lie in the sample's own cell give or take this (the

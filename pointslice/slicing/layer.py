@@ -11,6 +11,7 @@ import shapely
 
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
+from ..fitting.codes import Mark
 from ..planar import shoelace_area
 from ..tol import polyline_tolerance, tol
 from .boundary import order_curve, unfold_flat
@@ -36,6 +37,8 @@ from .repair import is_black, repair_chain
 from .slivers import place_sides
 
 ON_PLANE = tol.layer.on_plane
+TIP_GAP = tol.refine.tip_gap
+TIP_TURN = tol.refine.tip_turn
 NEARLY_CLOSED = tol.layer.nearly_closed
 
 
@@ -121,6 +124,95 @@ def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups)
     return bend(xy, np.where(sided, np.nan, spread), closed), ok, sided
 
 
+def tip_samples(xy, ok, sided, chain, closed, cells: LayerCells, lookups: PointLookups):
+    """Step 4a': samples for the corner cells the chain steps past diagonally (removed as the
+    paper removes corners, :func:`.boundary.remove_corners`) where the section turns inside
+    them: their own crossing (:func:`_tip_crossing`) farther than TIP_GAP off the step's chord
+    is inserted between the step's samples.
+
+    A loop end a cell or so in radius (the teapot spout's lip, z 49.15 and 49.45, a ridge's
+    crest ending) lies in such a cell, and the samples either side of it cut it short by
+    most of a cell. Returns xy, ok, sided and chain with the samples added, and the samples
+    added ((t, 2) grid units).
+    """
+    n = len(chain)
+    none = np.zeros((0, 2))
+    if n < 4 or lookups.cell_points is None:
+        return xy, ok, sided, chain, none
+    steps = _tip_steps(xy, chain, closed)
+    found = []
+    for i, corner in steps:
+        p = _tip_crossing(corner, cells, lookups)
+        if p is not None and _segment_distance(p, xy[i], xy[(i + 1) % n]) > TIP_GAP:
+            found.append((i, corner, p))
+    if not found:
+        return xy, ok, sided, chain, none
+    at = np.array([i + 1 for i, _, _ in found])
+    tips = np.array([p for _, _, p in found])
+    xy = np.insert(xy, at, tips, axis=0)
+    chain = np.insert(chain, at, [c for _, c, _ in found], axis=0)
+    return xy, np.insert(ok, at, True), np.insert(sided, at, False), chain, tips
+
+
+def _arc_marks(xy, marks, tips):
+    """Marks with ARC at the samples of ``tips`` still in the chain (unmarked ones): a loop
+    end a cell in radius turns past the fit's corner angle within a few samples, and its
+    lines' crossing would stand far off the tip (teapot z 49.15, 0.3 mm)."""
+    if not len(tips):
+        return marks
+    at = np.nonzero((xy[:, None, :] == tips[None, :, :]).all(axis=2).any(axis=1))[0]
+    if not len(at):
+        return marks
+    marks = np.zeros(len(xy), np.int8) if marks is None else marks.copy()
+    marks[at[marks[at] == Mark.NONE]] = Mark.ARC
+    return marks
+
+
+def _tip_steps(xy, chain, closed):
+    """(i, corner cell) of the chain's diagonal steps i -> i + 1 where the samples turn back
+    (by more than TIP_TURN degrees from i - 1 -> i to i + 1 -> i + 2: a loop's end), with the
+    one corner cell of the step that the chain does not pass."""
+    n = len(chain)
+    nxt = np.roll(chain, -1, axis=0)
+    step = np.abs(nxt - chain)
+    before = xy - np.roll(xy, 1, axis=0)
+    after = np.roll(xy, -2, axis=0) - np.roll(xy, -1, axis=0)
+    cos = (before * after).sum(axis=1) / np.maximum(np.linalg.norm(before, axis=1) * np.linalg.norm(after, axis=1), 1e-300)
+    pick = (step[:, 0] == 1) & (step[:, 1] == 1) & (cos < np.cos(np.radians(TIP_TURN)))
+    if not closed:
+        pick[[0, n - 2, n - 1]] = False
+    keys = set((chain[:, 1] * (chain[:, 0].max() + 2) + chain[:, 0]).tolist())
+    out = []
+    for i in np.nonzero(pick)[0]:
+        for corner in ((chain[i, 0], nxt[i, 1]), (nxt[i, 0], chain[i, 1])):
+            # the chain passes it elsewhere (a thin band): not a removed corner
+            if corner[1] * (chain[:, 0].max() + 2) + corner[0] not in keys:
+                out.append((i, np.array(corner, np.int64)))
+    return out
+
+
+def _tip_crossing(cell, cells: LayerCells, lookups: PointLookups):
+    """A corner cell's own crossing (grid units), or None: where the cell is BLACK from its
+    own points and its box is nearly parallel to the plane (|n_xy| under HEIGHT_SLOPE, a
+    crest's end), the height field's crossing (:func:`_height_place`)."""
+    row = cells.rows(cell[None])[0]
+    if row < 0 or not cells.first_black[row]:
+        return None
+    key = np.array([cell[1] * cells.width + cell[0]], np.int64)
+    if box_slopes(key, cells, lookups.moments)[0] >= HEIGHT_SLOPE:
+        return None
+    xy, ok = (cell + 0.5)[None].astype(float), np.zeros(1, bool)
+    placed = _height_place(xy, ok, np.array([0]), cell[None], cells, lookups.cell_points, one_face=True)
+    return xy[0] if placed[0] else None
+
+
+def _segment_distance(p, a, b):
+    """Distance from point ``p`` to the segment a-b."""
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-300), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
 def corner_marks(xy, chain, closed, cells: LayerCells, lookups: PointLookups, corner_angle):
     """Step 4c: fillets, steps and creases from the faces (:mod:`.corners`), and the marks
     (:class:`~pointslice.fitting.codes.Mark`) they leave for the fit."""
@@ -151,10 +243,12 @@ def boundary_piece(members, cells: LayerCells, grid: Grid, lookups: PointLookups
         (xy, chain, marks), closed = sliver, True
     elif lookups.moments is not None:
         xy, ok, sided = place_samples(chain[:, 1] * grid.width + chain[:, 0], chain, closed, cells, lookups)
+        xy, ok, sided, chain, tips = tip_samples(xy, ok, sided, chain, closed, cells, lookups)
         xy, chain, cut = repair_chain(xy, chain, ok, closed, cells, sided)
         # the cut spikes' sites, from grid units to mm
         sites = [(*grid.to_mm(np.array([[x, y]]))[0], length * grid.eps, width * grid.eps) for x, y, length, width in cut]
         xy, chain, marks = corner_marks(xy, chain, closed, cells, lookups, corner_angle)
+        marks = _arc_marks(xy, marks, tips)
     else:
         xy = chain + 0.5
     if sliver is None:  # a sliver's two crossings enclose its (thin) strip: a ring, not a fold

@@ -336,3 +336,24 @@ def test_bottle_thread_flank_meets_the_neck(shared_model):
     # 1.2 to 1.3 eps, region 0.85 to 0.94 eps extra)
     res, stats = checked(shared_model, "occ_bottle.brep", 1.0, [51.45, 52.85, 53.25])
     assert_within_bounds(stats, 3)
+
+
+def test_screw_dome_trace_ends_at_the_dome(shared_model):
+    # z 41.95: where the slot's wall meets the cap's dome at the slot's tip, the by-surface fit
+    # (the box's points on one plane refused) took the dome's own plane, whose trace runs on
+    # 0.67 cells past the dome's edge into the tip; the cells near the sample held the dome's
+    # edge points, so the cell test let it through (region 0.73 eps extra)
+    res, stats = checked(shared_model, "screw.step", 1.0, [41.95])
+    assert_within_bounds(stats, 1)
+
+
+def test_teapot_spout_lip_loop_ends():
+    # the built-in teapot at z 49.15 and 49.45: the plane runs just under the crest of the
+    # spout's lip, whose section is a thin loop with rounded ends about a cell in radius. The
+    # end lay in a corner cell the chain steps past diagonally (the paper's corner removal),
+    # and the samples either side cut it short by most of a cell (curve 0.88 and 0.62 eps)
+    from pointslice.evaluation.accuracy import surfaces_to_shape
+
+    res = slice_planes("teapot", SliceParams(0.1, EPS, jobs=1), heights=[49.15, 49.45])
+    stats = exact_statistics(res, surfaces_to_shape(res.model))
+    assert_within_bounds(stats, 2)

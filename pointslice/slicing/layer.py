@@ -139,12 +139,13 @@ def tip_samples(xy, ok, sided, chain, closed, cells: LayerCells, lookups: PointL
     none = np.zeros((0, 2))
     if n < 4 or lookups.cell_points is None:
         return xy, ok, sided, chain, none
-    steps = _tip_steps(xy, chain, closed)
-    found = []
-    for i, corner in steps:
+    best = {}  # step -> (gap, corner, crossing): one sample a step, the farther of its two corners
+    for i, corner in _tip_steps(xy, chain, closed):
         p = _tip_crossing(corner, cells, lookups)
-        if p is not None and _segment_distance(p, xy[i], xy[(i + 1) % n]) > TIP_GAP:
-            found.append((i, corner, p))
+        gap = -1.0 if p is None else _segment_distance(p, xy[i], xy[(i + 1) % n])
+        if gap > TIP_GAP and gap > best.get(i, (0.0,))[0]:
+            best[i] = (gap, corner, p)
+    found = [(i, corner, p) for i, (_, corner, p) in sorted(best.items())]
     if not found:
         return xy, ok, sided, chain, none
     at = np.array([i + 1 for i, _, _ in found])
@@ -181,12 +182,13 @@ def _tip_steps(xy, chain, closed):
     pick = (step[:, 0] == 1) & (step[:, 1] == 1) & (cos < np.cos(np.radians(TIP_TURN)))
     if not closed:
         pick[[0, n - 2, n - 1]] = False
-    keys = set((chain[:, 1] * (chain[:, 0].max() + 2) + chain[:, 0]).tolist())
+    width = int(chain[:, 0].max()) + 2
+    keys = set((chain[:, 1] * width + chain[:, 0]).tolist())
     out = []
     for i in np.nonzero(pick)[0]:
         for corner in ((chain[i, 0], nxt[i, 1]), (nxt[i, 0], chain[i, 1])):
             # the chain passes it elsewhere (a thin band): not a removed corner
-            if corner[1] * (chain[:, 0].max() + 2) + corner[0] not in keys:
+            if corner[1] * width + corner[0] not in keys:
                 out.append((i, np.array(corner, np.int64)))
     return out
 

@@ -36,6 +36,12 @@ class RefineTol:
     #: edge of a 3 x 3 box), which fixes no plane, so no trace (propeller.rle x0.1 z 2.45: such
     #: a row, 0.0046, put a sample of the hub's reflex corner 1.3 cells off)
     min_plane_spread: float = 0.01
+    #: cells: a by-surface trace needs its surface's points above and below the plane within
+    #: this of the sample (in the plane); beyond a face's edge its plane's trace runs on, the
+    #: face not (screw.step z 41.95: the dome's trace 0.67 cells past its edge into the slot's
+    #: tip, its nearest points above 0.91 cells off; on faces crossing the plane, at most 0.68
+    #: in the 40-layer checks of the screw, the bottle, the propeller and 20 of the teapot)
+    max_trace_gap: float = 0.8
     #: surfaces per 3 x 3 box the by-surface fit looks at (a budget: more are ignored)
     max_surfaces: int = 8
     #: 1 / cells: above this curvature the chain's own estimate is too rough to correct by
@@ -49,6 +55,13 @@ class RefineTol:
     #: thousandth of a cell) moves its trace by that over the slope (bearing.iges x1000
     #: z 31.35, a face 1 to 2 degrees off the plane: 0.34 cells)
     height_slope: float = 0.1
+    #: cells: a corner cell the chain steps past diagonally gets a sample of its own where its
+    #: height-field crossing lies farther than this off the step's chord (teapot z 49.15, the
+    #: spout lip's rounded loop end, a cell in radius, lay in such a cell: cut 0.9 eps short)
+    tip_gap: float = 0.25
+    #: degrees: the turn of the samples across such a step (before it to after it) above which
+    #: its corner cell is looked at (a loop's end turns back: 130 to 150 at the lip's)
+    tip_turn: float = 90.0
     #: cells per cell: a flatter height field's zero set is not a curve
     min_gradient: float = 1e-3
     #: cells: a height-field crossing must lie in the sample's own cell give or take this (the

@@ -209,3 +209,38 @@ def test_info_lists_unusable_faces(monkeypatch, capsys):
     out = capsys.readouterr().out
     assert "faces it cannot use: 1" in out
     assert "face 3: OffsetSurface, 0.5 mm^2, z 10 to 15 mm, not used" in out, out
+
+
+
+def test_converted_trims_lie_on_the_edges(shared_model):
+    # NurbsConvert approximates an analytic face's p-curves in the new parameters: soapbox.stp
+    # face 84's (a cylinder) ran 0.012 mm off its edge, whose tolerance is 0.0077 mm; the edge
+    # meets z 19.25 at 2 degrees, so the face's section ran on 0.3 mm past its neighbour's.
+    # Every face's trim vertices within its edges' own tolerance of its outer wire.
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+    from OCP.BRepTools import BRepTools
+    from OCP.gp import gp_Pnt
+    from OCP.ShapeUpgrade import ShapeUpgrade_ShapeDivideClosed
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    div = ShapeUpgrade_ShapeDivideClosed(occ.read_shape(shared_model("soapbox.stp")))
+    div.Perform()
+    shape = div.Result()
+    surfaces, _ = occ.shape_to_surfaces(shape)
+    faces = list(occ._faces(shape))
+    assert len(surfaces) == len(faces)
+    for k in (84, 85, 40, 20):
+        wire = BRepTools.OuterWire_s(faces[k])
+        ex, tol = TopExp_Explorer(wire, TopAbs_EDGE), 0.0
+        while ex.More():
+            tol = max(tol, BRep_Tool.Tolerance_s(TopoDS.Edge(ex.Current())))
+            ex.Next()
+        uv = surfaces[k].trims[0][::5]
+        for q in surfaces[k].evaluate(uv[:, 0], uv[:, 1]):
+            d = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(gp_Pnt(*q)).Vertex(), wire)
+            d.Perform()
+            assert d.Value() <= tol, (k, q, d.Value(), tol)

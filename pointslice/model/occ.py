@@ -186,35 +186,113 @@ def _surface_arrays(bs):
     return (bs.UDegree(), bs.VDegree()), ku, kv, ctrl, w
 
 
-def _wire_polygon(wire, face):
-    """(k, 2) float64: a wire's p-curves, in order, as one (u, v) polygon."""
-    from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d
-    from OCP.BRepTools import BRepTools_WireExplorer
+def _edge_params(edge, curve2d):
+    """The parameters at which an edge's p-curve is sampled, in the wire's direction."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
     from OCP.GCPnts import GCPnts_AbscissaPoint
-    from OCP.gp import gp_Pnt2d
     from OCP.TopAbs import TopAbs_REVERSED
 
-    pts = []
+    t0, t1 = curve2d.FirstParameter(), curve2d.LastParameter()
+    try:
+        length = GCPnts_AbscissaPoint.Length_s(BRepAdaptor_Curve(edge))
+    except Exception:
+        length = 0.0
+    n = int(np.clip(length / 0.05, MIN_EDGE_POINTS, MAX_EDGE_POINTS))
+    ts = np.linspace(t0, t1, n)
+    return ts[::-1] if edge.Orientation() == TopAbs_REVERSED else ts
+
+
+def _wire_polygon(wire, face, exact=None):
+    """(k, 2) float64: a wire's p-curves, in order, as one (u, v) polygon.
+
+    ``exact``: the face's Surface, where ``face`` is an analytic face converted: the points
+    are then moved onto the edges' 3-D curves (:func:`_onto_edges`).
+    """
+    pieces, targets = _wire_points(wire, face, exact is not None)
+    if exact is not None:
+        _onto_edges(exact, pieces, targets)
+    pts = [uv[:-1] for uv in pieces]
+    return np.concatenate(pts) if pts else np.empty((0, 2))
+
+
+def _wire_points(wire, face, targets=False):
+    """A wire's edges' p-curve points, each (n, 2), and (``targets``) the points of the edges'
+    3-D curves at the same parameters with the edge's tolerance, (n, 3) and float (None for
+    a degenerate edge)."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d
+    from OCP.BRepTools import BRepTools_WireExplorer
+    from OCP.gp import gp_Pnt, gp_Pnt2d
+
+    pieces, goals = [], []
     ex = BRepTools_WireExplorer(wire, face)
     while ex.More():
         edge = ex.Current()
         c2 = BRepAdaptor_Curve2d(edge, face)
-        t0, t1 = c2.FirstParameter(), c2.LastParameter()
-        try:
-            length = GCPnts_AbscissaPoint.Length_s(BRepAdaptor_Curve(edge))
-        except Exception:
-            length = 0.0
-        n = int(np.clip(length / 0.05, MIN_EDGE_POINTS, MAX_EDGE_POINTS))
-        ts = np.linspace(t0, t1, n)
-        if edge.Orientation() == TopAbs_REVERSED:
-            ts = ts[::-1]
+        ts = _edge_params(edge, c2)
         # one call per point is what OCP offers; map and Coord keep the Python around it thin
-        pts.extend(map(gp_Pnt2d.Coord, map(c2.Value, ts[:-1].tolist())))
+        pieces.append(np.array(list(map(gp_Pnt2d.Coord, map(c2.Value, ts.tolist()))), np.float64).reshape(-1, 2))
+        goal = None
+        if targets and not BRep_Tool.Degenerated_s(edge):
+            c3 = BRepAdaptor_Curve(edge)
+            goal = (np.array(list(map(gp_Pnt.Coord, map(c3.Value, ts.tolist()))), np.float64).reshape(-1, 3),
+                    BRep_Tool.Tolerance_s(edge))
+        goals.append(goal)
         ex.Next()
-    return np.array(pts, dtype=np.float64).reshape(-1, 2)
+    return pieces, goals
 
 
-def _trims(face):
+#: Newton steps of :func:`_onto_edges`, and the residual (relative to the coordinates) a point
+#: must reach to be moved (or its edge's tolerance, where that is more).
+ONTO_STEPS, ONTO_RESIDUAL = 8, 1e-7
+
+
+def _onto_edges(surf: Surface, pieces, targets):
+    """Each edge's (u, v) points (``pieces``, in place) moved to where ``surf`` comes nearest
+    the edge's 3-D curve at the same parameters (``targets``: (points, tolerance) or None).
+
+    NurbsConvert approximates an analytic face's p-curves in the new parameters, within a
+    tolerance it raises to match: soapbox.stp face 84's (a cylinder) ran 0.012 mm off its edge,
+    which meets z 19.25 at 2 degrees, so the face's section ran on 0.3 mm past its
+    neighbour's (a 0.7 eps bulge). Gauss-Newton on ``surf``, from the nearest point of the
+    converted p-curve; a point that does not come within the edge's tolerance stays.
+    """
+    from scipy.spatial import cKDTree
+
+    which = [i for i, t in enumerate(targets) if t is not None and len(t[0])]
+    if not which:
+        return
+    start, goal, tol = [], [], []
+    for i in which:
+        uv = pieces[i]
+        _, k = cKDTree(surf.evaluate(uv[:, 0], uv[:, 1])).query(targets[i][0])
+        start.append(uv[k])
+        goal.append(targets[i][0])
+        tol.append(np.full(len(uv), targets[i][1]))
+    x, goal, tol = np.concatenate(start), np.concatenate(goal), np.concatenate(tol)
+    (u0, u1), (v0, v1) = surf.domain
+    limit = ONTO_RESIDUAL * max(1.0, float(np.abs(goal).max()))
+    for _ in range(ONTO_STEPS):
+        s, su, sv = surf.derivatives(x[:, 0], x[:, 1])
+        jac = np.stack([su, sv], axis=2)  # (k, 3, 2)
+        jtj = np.einsum("kia,kib->kab", jac, jac)
+        rhs = np.einsum("kia,ki->ka", jac, goal - s)
+        ok = np.abs(np.linalg.det(jtj)) > 1e-300
+        delta = np.zeros_like(x)
+        delta[ok] = np.linalg.solve(jtj[ok], rhs[ok][..., None])[..., 0]
+        x = np.c_[np.clip(x[:, 0] + delta[:, 0], u0, u1), np.clip(x[:, 1] + delta[:, 1], v0, v1)]
+        if np.abs(delta).max() < 1e-12 * max(u1 - u0, v1 - v0):
+            break
+    done = np.linalg.norm(surf.evaluate(x[:, 0], x[:, 1]) - goal, axis=1) <= np.maximum(tol, limit)
+    at = 0
+    for i in which:
+        n = len(pieces[i])
+        pieces[i] = np.where(done[at:at + n, None], x[at:at + n], pieces[i])
+        at += n
+
+
+def _trims(face, exact=None):
+    """The (u, v) trim loops of a face, the outer first; ``exact``: see :func:`_wire_polygon`."""
     from OCP.BRepTools import BRepTools
     from OCP.TopAbs import TopAbs_WIRE
     from OCP.TopExp import TopExp_Explorer
@@ -223,12 +301,12 @@ def _trims(face):
     outer = BRepTools.OuterWire_s(face)
     loops = []
     if not outer.IsNull():
-        loops.append(_wire_polygon(outer, face))
+        loops.append(_wire_polygon(outer, face, exact))
     ex = TopExp_Explorer(face, TopAbs_WIRE)
     while ex.More():
         w = TopoDS.Wire(ex.Current())
         if not w.IsSame(outer):
-            loops.append(_wire_polygon(w, face))
+            loops.append(_wire_polygon(w, face, exact))
         ex.Next()
     return [lp for lp in loops if len(lp) >= 3]
 
@@ -365,8 +443,12 @@ def _candidates(face, name, tolerance, area):
     def converted():
         conv, bs = _convert(face, area)
         deg, ku, kv, ctrl, w = _surface_arrays(bs)
-        loops, _ = repaired_loops(_trims(conv))
-        return Surface(deg, ku, kv, ctrl, w, trims=tuple(loops), name=name), 0.0
+        surf = Surface(deg, ku, kv, ctrl, w, name=name)
+        # an analytic face's p-curves were approximated in the new parameters: moved back onto
+        # the edges (a B-spline face keeps its own)
+        exact = None if _bspline_of(face) is not None else surf
+        loops, _ = repaired_loops(_trims(conv, exact))
+        return replace(surf, trims=tuple(loops)), 0.0
 
     def own():
         bs = _bspline_of(face)

@@ -103,6 +103,9 @@ class LayerTol:
     fold_radius: float = 0.3
     #: cells^2 per sample: a folded stretch enclosing less is a zero-width spike
     spike_width: float = 0.25
+    #: cells: a folded stretch whose two passes lie apart by more than this (the median over
+    #: the stretch) is material thinner than a cell, a wedge tapering to its tip, not a sheet
+    spike_apart: float = 0.05
     #: cells: |dz| below this is on the plane
     on_plane: float = 1e-7
     #: of its length: an open curve whose ends are closer than this is a loop with a gap (the

@@ -243,6 +243,23 @@ def test_soapbox_wedge_tips(shared_model):
     assert_within_bounds(stats, 2)
 
 
+
+def test_soapbox_slot_tip_against_a_wall(shared_model):
+    # z 16.05: a slot's end tapers to its tip against a wall standing on a grid line (0.3
+    # cells wide six cells from the tip); its two passes lie on two faces, apart, but the
+    # stretch enclosed too little area and was cut as a sheet's spike, 0.3 mm short (5.9 eps)
+    res, stats = checked(shared_model, "soapbox.stp", 1.0, [16.05])
+    assert_within_bounds(stats, 1)
+    assert res.layers[0].spikes == 0
+
+
+def test_soapbox_wall_edge_at_two_degrees(shared_model):
+    # z 19.15 and 19.25: a cylinder's (face 84) top edge meets the plane at 2 degrees; its
+    # converted p-curve ran 0.012 mm off the edge, so the wall's section ran on 0.3 mm past
+    # face 85's (region 0.64 and 0.70 eps)
+    res, stats = checked(shared_model, "soapbox.stp", 1.0, [19.15, 19.25])
+    assert_within_bounds(stats, 2)
+
 def test_bearing_line_into_tight_arc_is_no_crease(shared_model):
     # bearing.iges x1000 z 10.45 near (-5.01, -30.63): face 168's straight trace runs into face
     # 5's, which bends at once (both faces 7 to 9 degrees off the plane); the turn over the

@@ -13,6 +13,7 @@ from .corners import splice
 MAX_DROPPED_RUN = tol.layer.max_dropped_run
 FOLD_RADIUS = tol.layer.fold_radius
 SPIKE_WIDTH = tol.layer.spike_width
+SPIKE_APART = tol.layer.spike_apart
 
 
 def short_runs(mask, closed, longest):
@@ -190,11 +191,33 @@ def wedges(spike, sided):
     return keep
 
 
+def apart(xy, spike):
+    """The samples of the spikes (runs of ``spike`` along a closed chain) whose two passes lie
+    apart: out along one face and back along another, however close, rather than twice along
+    one sheet (whose passes the fits put on the same points). Soapbox.stp z 16.05: a slot's
+    end tapering to its tip against a wall over six cells, 0.3 cells wide where it starts, was
+    cut as a spike, 0.3 mm short. The median over a pass of the distance to the other."""
+    import shapely
+
+    keep = np.zeros(len(spike), bool)
+    for start, count in cyclic_runs(spike):
+        if count < 5:
+            continue
+        idx = (start + np.arange(count)) % len(spike)
+        half = count // 2
+        out, back = xy[idx[:half]], xy[idx[count - half:]]
+        gap = shapely.distance(shapely.points(out), shapely.LineString(back))
+        if np.median(gap) > SPIKE_APART:
+            keep[idx] = True
+    return keep
+
+
 def repair_chain(xy, chain, ok, closed, cells: LayerCells, sided=None):
     """Step 4b of a layer: a chain's placed samples (grid units) repaired.
 
     A zero-width spike is cut off (:func:`spikes`), unless most of its samples lie on one of
-    two faces side by side (``sided``, :func:`wedges`); short runs of samples the plane fits
+    two faces side by side (``sided``, :func:`wedges`) or its two passes lie apart
+    (:func:`apart`); short runs of samples the plane fits
     refused (``~ok``) are dropped, bridged at a crease by its corner (:func:`bridge`).
     Returns xy, chain and the sites of the spikes cut (:func:`spike_sites`, grid units).
     """
@@ -205,6 +228,8 @@ def repair_chain(xy, chain, ok, closed, cells: LayerCells, sided=None):
         spike = spikes(xy, closed)
         if spike.any() and sided is not None:
             spike &= ~wedges(spike, sided)
+        if spike.any():
+            spike &= ~apart(xy, spike)
         if spike.any() and (~spike).sum() >= 8:
             cut = spike_sites(xy, spike)
             xy, chain, ok = xy[~spike], chain[~spike], ok[~spike]

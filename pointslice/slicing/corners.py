@@ -318,11 +318,14 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
         return xy, chain, marks
     candidates = _step_candidates(np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(marks, np.int8),
                                   bool(closed), hi, np.cos(np.radians(STEP_TURN)))
-    locate = None
+    locate = riser = None
     if pairs is not None:
 
+        def riser(c, before, after):
+            return _third_points(c, before, after, chain, cells.rows, pairs(), cell_points)
+
         def locate(c, before, after):
-            pts = _third_points(c, before, after, chain, cells.rows, pairs(), cell_points)
+            pts = riser(c, before, after)
             return None if pts is None else pts.mean(axis=0)
 
     found = {}
@@ -331,6 +334,8 @@ def square_steps(xy, chain, closed, marks=None, cells: LayerCells | None = None,
         if c - last <= hi:
             continue
         hit = _step(xy, int(c), n, locate)
+        if hit is None and riser is not None:
+            hit = _notch(xy, int(c), n, riser)
         if hit is not None:
             found[hit[0]] = hit
             last = c
@@ -407,6 +412,43 @@ def _step(xy, c, n, locate=None):
         return None
     return where, between, feet
 
+
+def _notch(xy, c, n, riser):
+    """A step whose two sides are not parallel (a notch in a wall: soapbox.stp z 7.15, a riser
+    of 1.4 cells across the end of a face 13 degrees off the wall's line), from its riser:
+    the line through the trace of the face crossing there and on neither side
+    (:func:`_third_points`), straight and across both sides; the feet where it meets them.
+    (index where the feet go, indices of the samples they replace, the two feet), or None."""
+    lo, hi = SIDE
+    before, after = np.arange(c - hi, c - lo + 1) % n, np.arange(c + lo, c + hi + 1) % n
+    (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
+    if max(r1, r2) > NOTCH_SIDE_RMS:
+        return None
+    pts = riser(c, before, after)
+    if pts is None or len(pts) < 3:
+        return None
+    pr, dr, rr = line_through(pts)
+    if rr > 0.1 or np.ptp((pts - pr) @ dr) < 0.5:
+        return None
+    a, b = line_crossing(p1, d1, pr, dr, 0.5), line_crossing(pr, dr, p2, d2, 0.5)
+    if a is None or b is None:
+        return None
+    feet = [a[0], b[0]]
+    rise = np.linalg.norm(feet[1] - feet[0])
+    if not STEP_OFFSET[0] <= rise <= NOTCH_RISE or max(np.linalg.norm(f - xy[c]) for f in feet) > NOTCH_REACH:
+        return None
+    near = np.arange(c - lo + 1, c + lo) % n
+    # the feet in the chain's order: the first on the side before, each past its side's samples
+    if np.dot(xy[before[-1]] - xy[before[0]], feet[0] - xy[before[-1]]) < 0:
+        return None
+    if np.dot(xy[after[-1]] - xy[after[0]], xy[after[0]] - feet[1]) < 0:
+        return None
+    return int(near[0]), near, feet
+
+
+#: cells: a notch's sides may lie this far off their lines (rms), its riser be this long, and
+#: its feet lie this far from the sample where the chain turns
+NOTCH_SIDE_RMS, NOTCH_RISE, NOTCH_REACH = 0.15, 3.0, 2.5
 
 CREASE_ANGLE = tol.corners.crease_angle
 #: a turn whose sides meet at less than this (degrees) is a tangent junction, no crease

@@ -266,11 +266,10 @@ def test_soapbox_notch_in_the_wall(shared_model):
     # across the end of a face 13 degrees off the wall's line: no step of two parallel sides,
     # and the fit cut across it (curve and region 0.98 eps). z 7.25: the corner where the
     # notch's end face x = -18.5 (4.6 cells long, two samples) meets the wall was bridged by
-    # nothing, the side before it not four samples on a line (1.5 eps)
+    # nothing, the side before it not four samples on a line (1.5 eps); and the fit's corner
+    # at its foot took that face's side through the corner above it (1.1 eps)
     res, stats = checked(shared_model, "soapbox.stp", 1.0, [7.15, 7.25])
-    notch = stats.layers[0]
-    assert notch.open_contours == 0 and not notch.reference_incomplete
-    assert notch.curve <= EPS and notch.region <= EPS / 2, notch
+    assert_within_bounds(stats, 2)
     ref = ExactSections(placed_file_shape(res)).reference(res.layers[1].z, EPS / 2)
     corner = np.array([-18.5, 60.67])
     outline = np.vstack(ref.outline)

@@ -20,7 +20,10 @@ A sliver a little wider (up to about five cells of BLACK band) the tracer does c
 its border cells then hold both crossings and the plane fits place them between the two
 (a lying cylinder's crest came out 25% too wide or too narrow); such a closed curve is read
 the same way when all its cells lie near one middle line (its longest path, or, where the two
-crossings were traced as two lines joined at the ends, its principal axis).
+crossings were traced as two lines joined at the ends, its principal axis). A band too short
+for that middle line (a crest's tip a few cells long) is read along its principal axis, and
+a crest too low for the height fit (a fraction of its residual above the plane) between its
+points' columns.
 
 Checked against exact answers in tests/test_flats.py. Not handled here: wider bands (their
 error is the plane fits' on a nearly flat surface) and the acute tips of a wide sliver (the

@@ -272,6 +272,24 @@ def _sides(q, c, closed, skip, window):
     return q[max(c - window, 0) : max(c - skip, 0)], q[c + 1 + skip : c + 1 + window]
 
 
+def _between_corners(q, c, corners, closed, window):
+    """:func:`_sides` of corner ``c``, each cut short of the next corner within ``window``
+    (where two samples or more are left): a face between two corners fewer than ``window``
+    samples apart (soapbox.stp z 7.25, a notch's end face 4.6 cells long, three samples) is
+    still a straight side of each."""
+    before, after = _sides(q, c, closed, 0, window)
+    m = len(q)
+    gap = (np.asarray(corners) - c) % m if closed else np.asarray(corners) - c
+    ahead = gap[(gap > 0) & (gap <= window)]
+    behind = (m - gap if closed else -gap)
+    behind = behind[(behind > 0) & (behind <= window)]
+    if len(behind) and behind.min() - 1 >= 2:
+        before = before[len(before) - (behind.min() - 1):]
+    if len(ahead) and ahead.min() - 1 >= 2:
+        after = after[: ahead.min() - 1]
+    return before, after
+
+
 def _crossing(before, after, spacing):
     """Where the lines through two runs of samples cross: (point, |sin| of their angle,
     both runs straight), or None when the lines are nearly parallel (no crease to find)."""
@@ -292,7 +310,7 @@ def _sharpen(q, corners, closed, window=CORNER_WINDOW):
     # closed chains come counter-clockwise (or clockwise): a reflex corner turns the other way
     orient = np.sign(shoelace_area(q)) if closed else 0.0
     for c in corners:
-        before, after = _sides(q, c, closed, 0, window)
+        before, after = _between_corners(q, c, corners, closed, window)
         if len(before) < 2 or len(after) < 2:
             continue
         spacing = np.median(np.linalg.norm(np.diff(before, axis=0), axis=1))

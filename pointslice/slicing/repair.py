@@ -107,6 +107,31 @@ def curves_cross(before, after, x, iterations=8):
     return point if np.linalg.norm(point - x) < 1.0 else x
 
 
+#: cells: the rms off its line of a side shorter than four samples
+SHORT_SIDE_RMS = 0.02
+
+
+def _straight_side(pts):
+    """:func:`line_through` of the longest run of ``pts`` from the first (the sample next to
+    the dropped run) that lies on a line, of 4, 3 or 2: a side shorter than four samples (a
+    notch's end face 4.6 cells long, soapbox.stp z 7.25, two samples on it before the corner
+    it makes with the floor) is still a side.
+
+    Not where the samples past the first lie on a line: then the first is the odd one, a
+    sample whose box mixes the two faces at the corner (occ_bottle.brep z 51.45, where the
+    thread's flank meets the neck: the three past it 0.0001 cells off their line, the notch's
+    0.23), and the side is no shorter."""
+    fit = line_through(pts)
+    if fit[2] <= 0.1 or line_through(pts[1:])[2] <= SHORT_SIDE_RMS:
+        return fit
+    for k in range(len(pts) - 1, 1, -1):
+        # a shorter side straight as a face is (a turn within it shows as 0.07 cells on 3)
+        short = line_through(pts[:k])
+        if short[2] <= SHORT_SIDE_RMS:
+            return short
+    return fit
+
+
 def bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
     """Remove the short runs ``drop`` of unrefined samples; where the refined samples on either
     side lie on two lines that cross within the run's cells (a crease, or two surfaces passing
@@ -136,7 +161,7 @@ def bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
         idx_before, idx_after = idx_before % n, idx_after % n
         if drop[idx_before].any() or drop[idx_after].any():
             continue
-        (p1, d1, r1), (p2, d2, r2) = line_through(xy[idx_before]), line_through(xy[idx_after])
+        (p1, d1, r1), (p2, d2, r2) = _straight_side(xy[idx_before][::-1]), _straight_side(xy[idx_after])
         hit = line_crossing(p1, d1, p2, d2, 0.2)
         if hit is None or max(r1, r2) > 0.1:
             continue
@@ -145,7 +170,8 @@ def bridge(xy, chain, drop, closed, cells: LayerCells, side=4):
         # line: the two sides' parabolas cross where the tip is
         # (not the sample next to the run: its box holds the other side's points too)
         far_before, far_after = np.arange(a - 1 - CURVED_SIDE, a - 1), np.arange(b + 1, b + 1 + CURVED_SIDE)
-        if closed or (far_before.min() >= 0 and far_after.max() < n):
+        whole = line_through(xy[idx_before])[2] <= 0.1 and line_through(xy[idx_after])[2] <= 0.1
+        if whole and (closed or (far_before.min() >= 0 and far_after.max() < n)):
             far_before, far_after = far_before % n, far_after % n
             if not drop[far_before].any() and not drop[far_after].any():
                 x = curves_cross(xy[far_before], xy[far_after], x)

@@ -264,9 +264,19 @@ def test_soapbox_wall_edge_at_two_degrees(shared_model):
 def test_soapbox_notch_in_the_wall(shared_model):
     # z 7.15: a notch 0.07 mm deep (1.4 cells) in the wall at x = -16.5, its riser a plane
     # across the end of a face 13 degrees off the wall's line: no step of two parallel sides,
-    # and the fit cut across it (curve and region 0.98 eps)
-    res, stats = checked(shared_model, "soapbox.stp", 1.0, [7.15])
-    assert_within_bounds(stats, 1)
+    # and the fit cut across it (curve and region 0.98 eps). z 7.25: the corner where the
+    # notch's end face x = -18.5 (4.6 cells long, two samples) meets the wall was bridged by
+    # nothing, the side before it not four samples on a line (1.5 eps); and the fit's corner
+    # at its foot took that face's side through the corner above it (1.1 eps)
+    res, stats = checked(shared_model, "soapbox.stp", 1.0, [7.15, 7.25])
+    assert_within_bounds(stats, 2)
+    ref = ExactSections(placed_file_shape(res)).reference(res.layers[1].z, EPS / 2)
+    corner = np.array([-18.5, 60.67])
+    outline = np.vstack(ref.outline)
+    exact = outline[np.argmin(np.linalg.norm(outline - corner, axis=1))]
+    assert np.linalg.norm(exact - corner) < 0.01  # the notch's end meets the wall there
+    ours = np.vstack([c.sample(spacing=EPS / 20) for c in res.layers[1].contours])
+    assert np.linalg.norm(ours - exact, axis=1).min() <= EPS / 2
 
 
 def test_bearing_line_into_tight_arc_is_no_crease(shared_model):

@@ -120,3 +120,20 @@ def test_tight_bend_is_not_a_corner():
         side = np.arange(1, 9.0)[:, None]
         q = np.r_[-side[::-1] * [1, 0], [[0, 0]], side * [np.cos(a), np.sin(a)]]
         assert list(find_corners(q, False, 40)) == [8], turn
+
+
+def test_short_face_between_two_corners_sharpens_both():
+    # a step: a wall y = 0, a face x = 15 4.6 samples long (three samples between its two
+    # corners, fewer than the corner window), a floor y = -4.6; each corner sample rounded
+    # off. Each corner's side along the face stops short of the other corner: both go to the
+    # faces' crossings (15, 0) and (15, -4.6)
+    from pointslice.fitting.bspline import _sharpen, find_corners
+
+    wall = np.c_[np.arange(0, 14.0), np.zeros(14)]
+    face = np.c_[np.full(3, 15.0), [-1.2, -2.3, -3.4]]
+    floor = np.c_[np.arange(16, 31.0), np.full(15, -4.6)]
+    q = np.vstack([wall, [[14.7, -0.3]], face, [[15.3, -4.3]], floor])
+    assert find_corners(q, False, 40).tolist() == [14, 18]
+    s = _sharpen(q, [14, 18], False)
+    assert np.linalg.norm(s[14] - [15.0, 0.0]) < 1e-9
+    assert np.linalg.norm(s[18] - [15.0, -4.6]) < 1e-9

@@ -140,7 +140,7 @@ def tip_samples(xy, ok, sided, chain, closed, cells: LayerCells, lookups: PointL
     if n < 4 or lookups.cell_points is None:
         return xy, ok, sided, chain, none
     best = {}  # step -> (gap, corner, crossing): one sample a step, the farther of its two corners
-    for i, corner in _tip_steps(xy, chain, closed):
+    for i, corner in _tip_steps(xy, chain, closed, cells.width):
         p = _tip_crossing(corner, cells, lookups)
         gap = -1.0 if p is None else _segment_distance(p, xy[i], xy[(i + 1) % n])
         if gap > TIP_GAP and gap > best.get(i, (0.0,))[0]:
@@ -169,10 +169,11 @@ def _arc_marks(xy, marks, tips):
     return marks
 
 
-def _tip_steps(xy, chain, closed):
+def _tip_steps(xy, chain, closed, width):
     """(i, corner cell) of the chain's diagonal steps i -> i + 1 where the samples turn back
     (by more than TIP_TURN degrees from i - 1 -> i to i + 1 -> i + 2: a loop's end), with the
-    one corner cell of the step that the chain does not pass."""
+    one corner cell of the step that the chain does not pass (cell keys y * ``width`` + x, as
+    the grid's)."""
     n = len(chain)
     nxt = np.roll(chain, -1, axis=0)
     step = np.abs(nxt - chain)
@@ -182,7 +183,6 @@ def _tip_steps(xy, chain, closed):
     pick = (step[:, 0] == 1) & (step[:, 1] == 1) & (cos < np.cos(np.radians(TIP_TURN)))
     if not closed:
         pick[[0, n - 2, n - 1]] = False
-    width = int(chain[:, 0].max()) + 2
     keys = set((chain[:, 1] * width + chain[:, 0]).tolist())
     out = []
     for i in np.nonzero(pick)[0]:

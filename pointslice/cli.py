@@ -504,6 +504,28 @@ def cmd_view(args):
     return 0
 
 
+#: What ``warm-up`` slices, so that each kernel is compiled with the signatures a real run calls
+#: it with: the built-in teapot, coarse (many surfaces), and a small sphere with every output
+#: format (the teapot does not fit the SL1 display). A few seconds once compiled.
+WARM_UP_SLICES = (["slice", "teapot", "--epsilon", "0.5", "--layer-height", "2", "--adaptive", "0.5", "--jobs", "1", "-q"],
+                  ["slice", "sphere", "--scale", "0.25", "--format", "all", "--jobs", "1", "-q"])
+
+
+def cmd_warm_up(args):
+    """Fill numba's on-disk cache (after ``pip install``): the first real run is then a warm one."""
+    import tempfile
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="pointslice-warm-up-") as tmp:
+        for i, argv in enumerate(WARM_UP_SLICES):
+            sub = build_parser().parse_args([*argv, "-o", str(Path(tmp) / str(i))])
+            # its own notes (the coarse teapot's open spout, say) are not the user's
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                sub.func(sub)
+    print(f"compiled kernels cached in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def cmd_batch(args):
     from .batch.cli import run_from_args
 
@@ -614,6 +636,8 @@ def build_parser():
     v.add_argument("folder", metavar="DIR", help="a folder pointslice slice wrote (with layers.json)")
     v.add_argument("-o", "--output", help="page to write (default DIR/preview.html)")
     v.set_defaults(func=cmd_view)
+    w = sub.add_parser("warm-up", help="compile the kernels into numba's on-disk cache once, after installing")
+    w.set_defaults(func=cmd_warm_up)
     from .batch.cli import add_batch_parser
 
     add_batch_parser(sub, s).set_defaults(func=cmd_batch)

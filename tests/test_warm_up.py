@@ -27,3 +27,30 @@ def test_fit_compiles_one_apply_signature():
     curve.sample(count=50)
     bspline.check_points(curve, 0.01)
     assert len(bspline._apply.signatures) == 1
+
+
+def test_warm_up_compiles_the_per_surface_traces():
+    # layer._tip_steps' traces: the one kernel a first propeller run still compiled in a worker
+    api.warm_up()
+    assert refine._traces_kernel.signatures
+
+
+def test_a_run_after_the_warm_up_command_compiles_nothing(tmp_path):
+    # as after `pip install`: an empty numba cache, `pointslice warm-up`, then a run with other
+    # settings, a model of several surfaces and printer files adds no kernel to the cache
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    cli = [sys.executable, "-m", "pointslice"]
+    done = subprocess.run([*cli, "warm-up"], env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "compiled kernels cached" in done.stdout
+    cached = set((tmp_path / "cache").rglob("*.nbi"))
+    assert len(cached) > 20
+    run = [*cli, "slice", "teapot", "--epsilon", "0.4", "--layer-height", "0.4", "--format", "svg,gcode,3mf",
+           "-o", str(tmp_path / "out"), "-q"]
+    done = subprocess.run(run, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert set((tmp_path / "cache").rglob("*.nbi")) == cached

@@ -691,3 +691,5 @@ def warm_up():
                                  np.zeros(0), 0)
     _by_surface_kernel(np.zeros((0, 9), np.int64), np.zeros(0, np.int64), *by_surface, OFFSETS.astype(np.float64),
                        np.zeros((0, 2)), np.zeros(0, bool))
+    _traces_kernel(np.zeros((0, 9), np.int64), *by_surface, OFFSETS.astype(np.float64),
+                   np.zeros((0, MAX_SURFACES, TRACE)), np.zeros(0, np.int64))

@@ -213,6 +213,11 @@ class FlatsTol:
     beyond: float = 0.25
     #: cells, rms residual above which a height-field fit of one surface is not trusted
     max_residual: float = 0.05
+    #: cells: points of one surface this close across the band are one column of its profile
+    column_gap: float = 0.2
+    #: cells: a closed curve shorter than min_band_length is read as a straight band from
+    #: this length on
+    min_short_band: int = 3
 
 
 @dataclass(frozen=True)

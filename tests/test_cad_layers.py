@@ -393,3 +393,15 @@ def test_teapot_spout_lip_loop_ends():
     res = slice_planes("teapot", SliceParams(0.1, EPS, jobs=1), heights=[49.15, 49.45])
     stats = exact_statistics(res, surfaces_to_shape(res.model))
     assert_within_bounds(stats, 2)
+
+
+def test_teapot_spout_top_tiny_loop_is_closed():
+    # the built-in teapot at z 49.55, 57 nm under the spout's highest point (on the seam of
+    # patches 18 and 19): the exact section is a loop about 0.02 x 0.16 mm, inside one column
+    # of four cells. It came out open (a 0.15 mm gap): its band too short for a sliver's
+    # middle line, and the crest a tenth of the height fits' residual above the plane
+    from pointslice.evaluation.accuracy import surfaces_to_shape
+
+    res = slice_planes("teapot", SliceParams(0.1, EPS, jobs=1), heights=[49.55])
+    stats = exact_statistics(res, surfaces_to_shape(res.model))
+    assert_within_bounds(stats, 1)

@@ -161,3 +161,115 @@ def test_groove_tapering_to_its_tips_is_a_closed_hole():
     segment = shapely.Point(-c + x0, y0).buffer(r, 4096).intersection(shapely.box(x0, y0 - 5, x0 + 5, y0 + 5))
     # its area that of the segment, to within 10 um along its outline
     assert abs(region.area - (100 - segment.area)) < 0.01 * segment.length
+
+
+
+def _ellipsoid(a, b, c, cut):
+    """The solid x^2/a^2 + y^2/b^2 + z^2/c^2 <= 1 (a unit sphere scaled along the axes), the
+    part x < -``cut`` cut off: the grid, placed from the bounding box, then has the top's
+    section inside one column of cells."""
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_GTransform
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeSphere
+    from OCP.gp import gp_GTrsf
+
+    g = gp_GTrsf()
+    for i, v in enumerate((a, b, c), start=1):
+        g.SetValue(i, i, v)
+    e = BRepBuilderAPI_GTransform(BRepPrimAPI_MakeSphere(gp_Pnt(0, 0, 0), 1.0).Shape(), g, True).Shape()
+    half = BRepPrimAPI_MakeBox(gp_Pnt(-2 * a, -2 * b, -2 * c), 2 * a - cut, 4 * b, 4 * c).Shape()
+    return BRepAlgoAPI_Cut(e, half).Shape()
+
+
+def test_crest_tip_a_fraction_of_a_cell_wide_is_a_closed_loop():
+    """An ellipsoid (3, 24, 10) mm, the plane 56 nm under its top: the section is the ellipse
+    of semi-axes (a, b) sqrt(1 - (1 - d/c)^2), 0.02 x 0.16 mm (0.4 x 3.3 cells), like the
+    teapot's spout top at z 49.55 (its crest's curvature across the band, 1 / 0.9 mm, too).
+    Its band, three cells of one column, was read as an open curve: too short for a sliver's
+    middle line (and read along the axis, two of its cells fell in one bin). Closed, within
+    eps of the ellipse both ways."""
+    a, b, c, d = 3.0, 24.0, 10.0, 5.6e-5
+    solid = _Sliced(_ellipsoid(a, b, c, 2.0125))
+    z = solid.top - d
+    layer = solid.layer(z)
+    assert [k.closed for k in layer.contours] == [True]
+    f = np.sqrt(1 - (1 - d / c) ** 2)
+    assert 0.3 < 2 * a * f / EPS < 0.5 and 3 < 2 * b * f / EPS < 3.5
+    x0, y0 = solid.model.translate[:2]
+    th = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    ellipse = np.column_stack([x0 + a * f * np.cos(th), y0 + b * f * np.sin(th)])
+    pts = layer.contours[0].sample(spacing=EPS / 20)
+    to_ellipse = max(shapely.LinearRing(ellipse).distance(shapely.Point(p)) for p in pts)
+    to_loop = max(shapely.LinearRing(pts).distance(shapely.Point(p)) for p in ellipse)
+    assert max(to_ellipse, to_loop) <= EPS
+    assert compare_layer(layer, exact_section(solid.shape, z)).max <= EPS
+
+
+def test_crest_above_the_plane_by_a_fraction_of_the_fits_residual():
+    """A crest 0.001 cells above the plane on a crease (a parabola of curvature 0.03 / cell^2
+    on one side, a face falling 0.05 per cell on the other: the teapot's spout top at z 49.55
+    lies on a patch's edge), sampled in columns half a cell apart, one 0.03 cells from the
+    crest. The height field fitted across the band misses the crest (it peaks under the
+    plane): the crossings are read between the columns, within a column's spacing of the
+    exact ones, -sqrt(0.001 / 0.03) and 0.001 / 0.05."""
+    from pointslice.slicing.flats import _surface_crossings
+
+    s = np.repeat(np.arange(-2.5, 2.5, 0.5) + 0.47, 3)
+    u = np.tile([-0.8, -0.15, 0.5], len(s) // 3)
+    h = np.where(s < 0, 0.001 - 0.03 * s * s, 0.001 - 0.05 * s)
+    roots, rising, _ = _surface_crossings(s, u, h)
+    exact = np.array([-np.sqrt(0.001 / 0.03), 0.001 / 0.05])
+    assert list(rising) == [1, -1]
+    assert np.abs(roots - exact).max() < 0.5
+    assert exact[0] <= roots[0] < roots[1] <= exact[1]  # chords under the crest: inside it
+
+
+def test_short_bands_of_every_degenerate_shape():
+    """A closed band shorter than a sliver's middle line is read along its principal axis
+    (slicing/flats.py, ``_straight_middle``), down to a single cell: cad12 raised IndexError
+    on a one-cell band (a random cloud, a truncated .xyz, the cracked teapot). Each case:
+    None, or the centroids of its unit bins along the axis."""
+    from pointslice.slicing.flats import _band_path
+
+    def band(cells):
+        return _band_path(np.array(cells, dtype=np.int64) + 40)
+
+    # one cell (its SVD has one axis), two cells: too short for three bins
+    assert band([(0, 0)]) is None
+    assert band([(0, 0), (0, 1)]) is None
+    assert band([(0, 0), (1, 1)]) is None
+    # one column, one row: no spread across the axis; every cell its own bin, in order
+    for cells in ([(0, y) for y in range(3)], [(0, y) for y in range(7)], [(x, 0) for x in range(5)]):
+        mid = band(cells)
+        want = np.array(cells, float) + 40.5
+        assert mid is not None and len(mid) == len(cells)
+        o = np.argsort(mid @ (want[-1] - want[0]))
+        assert np.allclose(mid[o], want)
+    # a diagonal row: cells sqrt(2) apart along it, three still fill three bins, four leave one empty
+    assert len(band([(i, i) for i in range(3)])) == 3
+    assert band([(i, i) for i in range(4)]) is None
+    # two columns side by side: each bin the middle of its pair
+    mid = band([(x, y) for y in range(4) for x in (0, 1)])
+    assert np.allclose(np.sort(mid[:, 1]), 40.5 + np.arange(4)) and np.allclose(mid[:, 0], 41.0)
+
+
+def test_every_small_band_is_read_without_error():
+    # every connected set of cells in a 3 x 3 block (the short-band reader's whole domain at
+    # this size, compact blobs and L shapes included): None, or three or more points inside
+    import itertools
+
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial.distance import cdist
+
+    from pointslice.slicing.flats import _band_path
+
+    block = [(x, y) for y in range(3) for x in range(3)]
+    for r in range(1, 10):
+        for cells in itertools.combinations(block, r):
+            c = np.array(cells, dtype=np.int64)
+            if connected_components(cdist(c, c, "chebyshev") <= 1)[0] != 1:
+                continue
+            mid = _band_path(c)
+            if mid is not None:
+                assert len(mid) >= 3
+                assert (mid >= c.min(axis=0)).all() and (mid <= c.max(axis=0) + 1).all()

@@ -42,6 +42,9 @@ def dense_simple(contour, spacing=0.002):
 
 # teapot layers where two bodies meet (spout and handle into the body) and the spout's tip
 TEAPOT_BAD = (165, 194, 264, 409, 493, 494, 495)
+# z 49.55, 57 nm under the spout's highest point: its exact section there is a loop about
+# 0.02 x 0.16 mm, itself under eps^2 in area
+SPOUT_TOP = 495
 # acute notches where the handle meets the body (z 17.45 and 17.95)
 TEAPOT_NOTCH = (174, 179)
 
@@ -61,22 +64,35 @@ def test_teapot_junction_layers_valid(teapot_bad):
         for c in layer.contours:
             assert dense_simple(c), (layer.index, "self-crossing")
             if c.closed:
-                assert shapely.Polygon(c.sample(spacing=0.01)).area > EPS**2, (layer.index, "zero area")
+                # (the spout top's loop is smaller than eps^2: measured against the exact
+                # section in the next test)
+                least = 0.0 if layer.index == SPOUT_TOP else EPS**2
+                assert shapely.Polygon(c.sample(spacing=0.002)).area > least, (layer.index, "zero area")
         region = layer_polygons(layer, EPS / 20)
         assert region.is_valid and not region.is_empty
 
 
-def test_teapot_spout_tip_is_open_not_a_flat_outer(teapot_bad):
+def test_teapot_spout_top_is_the_exact_tiny_loop(teapot_bad):
+    # the spout lip's highest point (z 49.550057) lies on the seam of patches 18 and 19: the
+    # exact section at z 49.55 is a closed loop about 0.02 x 0.16 mm, not an open stretch
+    # (it came out open, a 0.15 mm gap, its band four cells of one column). Every contour
+    # closed, enclosing area, and the layer within eps/2 of OpenCascade's section both ways
+    # (the section's side finds the tip loop: the next contour is 40 mm away)
+    pytest.importorskip("OCP")
+    from pointslice.evaluation.accuracy import surfaces_to_shape
+    from pointslice.evaluation.exact import compare_layer, exact_section
+    from pointslice.model import load_model
+
     layers, _ = teapot_bad
-    (top,) = [layer for layer in layers if layer.index == 495]
+    (top,) = [layer for layer in layers if layer.index == SPOUT_TOP]
+    assert top.contours and all(c.closed for c in top.contours) and not top.gaps
     for c, role in zip(top.contours, top.roles):
-        if c.closed:
-            assert role in ("outer", "hole")
-            assert shapely.Polygon(c.sample(spacing=0.01)).area > EPS**2
-    # the spout's tip: a stretch of open surface, kept and reported as open
-    tips = [c for c in top.contours if not c.closed]
-    assert len(tips) == 1 and np.abs(tips[0].sample(20)[:, 0] - 68.48).max() < 0.1
-    assert len(top.gaps) == 1
+        assert role in ("outer", "hole")
+        assert shapely.Polygon(c.sample(spacing=0.002)).area > 0
+    assert validate_layer(top, EPS) == []
+    exact = exact_section(surfaces_to_shape(load_model("teapot")), top.z)
+    far = compare_layer(top, exact, step=0.002)
+    assert far.to_exact_max < EPS / 2 and far.to_contours_max < EPS / 2, far
 
 
 def test_teapot_handle_notch_matches_the_exact_outline(teapot_bad):

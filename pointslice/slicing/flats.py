@@ -20,7 +20,10 @@ A sliver a little wider (up to about five cells of BLACK band) the tracer does c
 its border cells then hold both crossings and the plane fits place them between the two
 (a lying cylinder's crest came out 25% too wide or too narrow); such a closed curve is read
 the same way when all its cells lie near one middle line (its longest path, or, where the two
-crossings were traced as two lines joined at the ends, its principal axis).
+crossings were traced as two lines joined at the ends, its principal axis). A band too short
+for that middle line (a crest's tip a few cells long) is read along its principal axis, and
+a crest too low for the height fit (a fraction of its residual above the plane) between its
+points' columns.
 
 Checked against exact answers in tests/test_flats.py. Not handled here: wider bands (their
 error is the plane fits' on a nearly flat surface) and the acute tips of a wide sliver (the
@@ -52,6 +55,8 @@ SAME_CROSSING = tol.flats.same_crossing
 QUAD_SPREAD = tol.flats.quad_spread
 BEYOND = tol.flats.beyond
 MAX_RESIDUAL = tol.flats.max_residual
+COLUMN_GAP = tol.flats.column_gap
+MIN_SHORT_BAND = tol.flats.min_short_band
 
 
 def _frames(chain):
@@ -120,12 +125,36 @@ def _surface_crossings(s, u, h):
     else:
         disc = c1 * c1 - 4 * c2 * c0
         if disc < 0:
-            return none
+            # a crest a fraction of the fit's residual above the plane, its own points above
+            # it: the fit misses it (teapot z 49.55, 0.001 cells under the spout's top)
+            return _profile_crossings(s, h) if h.min() < 0 < h.max() else none
         r = np.sqrt(disc)
         roots = np.sort(np.array([(-c1 - r) / (2 * c2), (-c1 + r) / (2 * c2)]))
     # a root beyond the surface's own points is where its extension would cross, not it
     roots = roots[(roots >= s.min() - BEYOND) & (roots <= s.max() + BEYOND)]
     return roots, np.sign(c1 + 2 * c2 * roots).astype(np.int8), height
+
+
+def _profile_crossings(s, h):
+    """Crossings of one surface's height profile across the band, read between its points.
+
+    The points come in columns across the band (their spacing, about half a cell): each
+    column's mean height, joined by straight lines, crosses the plane where the sign changes.
+    Between two columns the profile is a chord: under a crest it puts the crossings inside
+    the sliver, by less than a column's spacing.
+
+    Returns
+    -------
+    roots, rising, height : as :func:`_surface_crossings`
+    """
+    o = np.argsort(s)
+    s, h = s[o], h[o]
+    col = np.r_[0, np.cumsum(np.diff(s) > COLUMN_GAP)]
+    count = np.bincount(col)
+    cs, ch = np.bincount(col, s) / count, np.bincount(col, h) / count
+    i = np.nonzero(np.sign(ch[:-1]) * np.sign(ch[1:]) < 0)[0]
+    roots = cs[i] - ch[i] * (cs[i + 1] - cs[i]) / (ch[i + 1] - ch[i])
+    return roots, np.sign(ch[i + 1] - ch[i]).astype(np.int8), lambda x: np.interp(x, cs, ch)
 
 
 def _strip_crossings(g, h, sid, centre, t, n, reach=REACH):
@@ -252,7 +281,10 @@ def _band_path(members):
     srt = np.argsort(keys)
     path = members[srt[longest_path(neighbour_graph(keys[srt], width), np.arange(len(members)))]]
     if len(path) < MIN_BAND_LENGTH:
-        return None
+        # too short for the middle below (its disc spans the band's whole length, and every
+        # strip would be read at one point, in no direction): the tip of a crest, a few
+        # cells long (teapot z 49.55, the spout's top)
+        return _straight_middle(members, MIN_SHORT_BAND)
     # the path may hug one side of a wide band: the strips are read from its middle
     tree = cKDTree(members + 0.5)
     near = tree.query_ball_point(path + 0.5, BAND_HALF_WIDTH + 0.5)
@@ -262,22 +294,32 @@ def _band_path(members):
     return _straight_middle(members)
 
 
-def _straight_middle(members):
+def _straight_middle(members, min_length=MIN_BAND_LENGTH):
     """The middle line of a straight band, or None: the centroids of its cells in unit bins
     along its principal axis, where every cell lies within BAND_HALF_WIDTH of the axis.
 
     The longest path misses a band whose two crossings were traced as two lines joined at
     the ends (a ring around cells of one colour): straight, it is still one sliver.
+
+    Degenerate bands (short ones come here from :func:`_band_path`, down to a single cell):
+    fewer cells than ``min_length`` cannot fill ``min_length`` unit bins (one cell, whose SVD
+    has a single axis, and two cells: None); a band of one column or one row has no spread
+    across its axis (``across`` all 0: kept); a diagonal row of cells sqrt(2) apart leaves
+    an empty bin from four cells on (None); a compact blob (2 x 2) has no principal axis, and
+    any axis SVD picks bins it within BAND_HALF_WIDTH.
     """
+    if len(members) < max(min_length, 2):
+        return None
     p = members + 0.5
     m = p.mean(axis=0)
     _, _, vt = np.linalg.svd(p - m, full_matrices=False)
     along, across = (p - m) @ vt[0], (p - m) @ vt[1]
     if np.abs(across - np.median(across)).max() > BAND_HALF_WIDTH:
         return None
-    bins = np.floor(along - along.min()).astype(np.int64)
+    # (a band along a grid axis has its cells a whole number apart: rounding must not merge two)
+    bins = np.floor(along - along.min() + 1e-9).astype(np.int64)
     count = np.bincount(bins)
-    if (count == 0).any() or len(count) < MIN_BAND_LENGTH:
+    if (count == 0).any() or len(count) < min_length:
         return None
     return np.column_stack([np.bincount(bins, p[:, j]) / count for j in range(2)])
 

@@ -10,7 +10,9 @@ def shoelace_area(p):
     """Signed area of the closed polygon through the rows of ``p`` (k, 2): positive when
     counter-clockwise in x, y; in the points' units squared."""
     x, y = p[:, 0].astype(float), p[:, 1].astype(float)
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    # np.roll(., -1) by hand: the same arrays, without roll's generic axis handling (most of
+    # this function's time on a 2000-sample chain)
+    return 0.5 * float(np.dot(x, np.concatenate((y[1:], y[:1]))) - np.dot(np.concatenate((x[1:], x[:1])), y))
 
 
 def line_through(pts):

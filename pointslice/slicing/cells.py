@@ -170,10 +170,60 @@ def classify(ix, iy, above, width) -> LayerCells:
     """
     keys = np.ascontiguousarray(iy * width + ix, np.int64)
     # one sort, then one compiled pass: the same cells and colours as np.unique, two bincounts
-    # and a sorted lookup per direction (which took three times as long)
-    order = np.argsort(keys)
+    # and a sorted lookup per direction (which took three times as long); the order among
+    # equal keys does not matter to the pass, so a radix sort (2 / 3 of np.argsort's time)
+    order = _radix_argsort(keys)
     uk, inv, colour, marked = _classify_kernel(keys, order, np.ascontiguousarray(above, np.bool_), int(width))
     return LayerCells(width=width, keys=uk, colour=marked, first_black=colour == BLACK, point_cell=inv, sides=colour)
+
+
+RADIX_BITS = 11
+
+
+@njit(cache=True)
+def _radix_argsort(keys):
+    """Stable argsort of int64 ``keys`` (np.argsort(kind="stable")), least significant
+    RADIX_BITS first: a few counting passes over the keys' span instead of a comparison sort."""
+    n = len(keys)
+    order = np.arange(n)
+    if n < 2:
+        return order
+    lo = keys.min()
+    span = keys.max() - lo
+    size = 1 << RADIX_BITS
+    tmp = np.empty(n, np.int64)
+    shift = 0
+    while shift == 0 or (span >> shift) > 0:
+        count = np.zeros(size + 1, np.int64)
+        for i in range(n):
+            count[((keys[i] - lo) >> shift & (size - 1)) + 1] += 1
+        for d in range(size):
+            count[d + 1] += count[d]
+        for i in range(n):
+            p = order[i]
+            d = (keys[p] - lo) >> shift & (size - 1)
+            tmp[count[d]] = p
+            count[d] += 1
+        order, tmp = tmp, order
+        shift += RADIX_BITS
+    return order
+
+
+@njit(cache=True)
+def by_cell(point_cell, m):
+    """Points grouped by cell, (order, start): cell i's points are order[start[i]:start[i + 1]],
+    in their own order (np.argsort(point_cell, kind="stable"), by one counting pass)."""
+    start = np.zeros(m + 1, np.int64)
+    for c in point_cell:
+        start[c + 1] += 1
+    for i in range(m):
+        start[i + 1] += start[i]
+    at = start[:-1].copy()
+    order = np.empty(len(point_cell), np.int64)
+    for p in range(len(point_cell)):
+        order[at[point_cell[p]]] = p
+        at[point_cell[p]] += 1
+    return order, start
 
 
 @njit(cache=True)
@@ -238,10 +288,18 @@ def _label8(keys, width):
     # five times as much as the labelling itself
     m = len(keys)
     parent = np.arange(m)
+    steps = np.array([1, width - 1, width, width + 1], np.int64)
+    # each neighbour's position only moves forward as i does: a walk, not a binary search
+    # (numba's scalar searchsorted made this ten times slower)
+    at = np.zeros(4, np.int64)
     for i in range(m):
-        for step in (1, width - 1, width, width + 1):
-            j = np.searchsorted(keys, keys[i] + step)
-            if j < m and keys[j] == keys[i] + step:
+        for s in range(4):
+            target = keys[i] + steps[s]
+            j = at[s]
+            while j < m and keys[j] < target:
+                j += 1
+            at[s] = j
+            if j < m and keys[j] == target:
                 a, b = i, j
                 while parent[a] != a:
                     parent[a] = parent[parent[a]]
@@ -290,3 +348,4 @@ def warm_up():
     box_rows(np.array([5, 6], np.int64), np.array([5], np.int64), 4)
     runs_of(np.arange(2), np.array([0, 1, 2]), np.array([-1, 1]))
     repeated(np.array([3, 1, 3], np.int64))
+    by_cell(np.array([1, 0, 1], np.int64), 2)

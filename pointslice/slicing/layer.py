@@ -8,6 +8,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
+from numba import njit
 
 from ..fitting import Contour, fit_chain
 from ..fitting.bspline import find_corners
@@ -15,7 +16,7 @@ from ..fitting.codes import Mark
 from ..planar import shoelace_area
 from ..tol import polyline_tolerance, tol
 from .boundary import order_curve, unfold_flat
-from .cells import LayerCells, classify, repeated, runs_of, separate
+from .cells import LayerCells, by_cell, classify, repeated, runs_of, separate
 from .corners import mark_creases, round_fillets, square_steps
 from .flats import sliver_loop
 from .gaps import SAME_SURFACE, Piece, bridged, contour_ends, extend_ends, join, true_gaps
@@ -88,10 +89,10 @@ def point_lookups(slab: Slab, surface_ids):
     lx, ly = gx - slab.ix - 0.5, gy - slab.iy - 0.5
     moments = cell_moments(cells, lx, ly, dz)
     # the points by cell, for the few samples that need more than the moments
-    by_cell = functools.cache(lambda: _by_cell(cells.point_cell, len(cells.keys)))
+    grouped = functools.cache(lambda: by_cell(np.ascontiguousarray(cells.point_cell, np.int64), len(cells.keys)))
 
     def cell_points(rows):
-        order, start = by_cell()
+        order, start = grouped()
         idx = runs_of(order, start, np.ascontiguousarray(rows, np.int64))
         sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
         return np.c_[gx[idx], gy[idx]], dz[idx], sid
@@ -175,14 +176,12 @@ def _tip_steps(xy, chain, closed, width):
     one corner cell of the step that the chain does not pass (cell keys y * ``width`` + x, as
     the grid's)."""
     n = len(chain)
-    nxt = np.roll(chain, -1, axis=0)
-    step = np.abs(nxt - chain)
-    before = xy - np.roll(xy, 1, axis=0)
-    after = np.roll(xy, -2, axis=0) - np.roll(xy, -1, axis=0)
-    cos = (before * after).sum(axis=1) / np.maximum(np.linalg.norm(before, axis=1) * np.linalg.norm(after, axis=1), 1e-300)
-    pick = (step[:, 0] == 1) & (step[:, 1] == 1) & (cos < np.cos(np.radians(TIP_TURN)))
+    pick = _turns_back(np.ascontiguousarray(xy, np.float64), np.ascontiguousarray(chain, np.int64), TIP_COS)
     if not closed:
         pick[[0, n - 2, n - 1]] = False
+    if not pick.any():
+        return []
+    nxt = np.roll(chain, -1, axis=0)
     keys = set((chain[:, 1] * width + chain[:, 0]).tolist())
     out = []
     for i in np.nonzero(pick)[0]:
@@ -191,6 +190,29 @@ def _tip_steps(xy, chain, closed, width):
             if corner[1] * width + corner[0] not in keys:
                 out.append((i, np.array(corner, np.int64)))
     return out
+
+
+TIP_COS = float(np.cos(np.radians(TIP_TURN)))
+
+
+@njit(cache=True)
+def _turns_back(xy, chain, min_cos):
+    """(n,) bool: the diagonal steps i -> i + 1 of a chain (cyclic) whose samples turn back,
+    the cosine from i - 1 -> i to i + 1 -> i + 2 under ``min_cos``; operation for operation
+    the whole-chain numpy form (rolls, norms), in one pass."""
+    n = len(chain)
+    pick = np.zeros(n, np.bool_)
+    for i in range(n):
+        j, k, h = (i + 1) % n, (i + 2) % n, (i - 1 if i > 0 else n - 1)
+        if abs(chain[j, 0] - chain[i, 0]) != 1 or abs(chain[j, 1] - chain[i, 1]) != 1:
+            continue
+        bx, by = xy[i, 0] - xy[h, 0], xy[i, 1] - xy[h, 1]
+        ax, ay = xy[k, 0] - xy[j, 0], xy[k, 1] - xy[j, 1]
+        norms = np.sqrt(bx * bx + by * by) * np.sqrt(ax * ax + ay * ay)
+        if norms < 1e-300:  # as np.maximum: a NaN stays one
+            norms = 1e-300
+        pick[i] = (bx * ax + by * ay) / norms < min_cos
+    return pick
 
 
 def _tip_crossing(cell, cells: LayerCells, lookups: PointLookups):
@@ -375,12 +397,6 @@ def _crossing_surface(box, h, sid, m):
     return ~one[box] | crossing[inv]
 
 
-def _by_cell(point_cell, m):
-    """Points grouped by cell: (order, start), cell i's points are order[start[i]:start[i + 1]]."""
-    order = np.argsort(point_cell, kind="stable")
-    return order, np.searchsorted(point_cell[order], np.arange(m + 1))
-
-
 def _fit_piece(piece: Piece, eps, **fit):
     """(Contour, Piece): a closed piece turned counter-clockwise, and its fitted B-spline."""
     if piece.closed and shoelace_area(piece.xy) < 0:
@@ -445,6 +461,11 @@ def _outside_material(contours, eps):
     except shapely.errors.GEOSException:
         keep[:] = True  # no region to test against: every open curve stays, and is reported
     return keep
+
+
+def warm_up():
+    """Compile (or load from numba's cache) this module's kernel on a tiny chain."""
+    _turns_back(np.zeros((4, 2)), np.zeros((4, 2), np.int64), TIP_COS)
 
 
 __all__ = ["Contour", "slice_layer"]

@@ -275,9 +275,10 @@ def warm_up():
     they fork (or each worker would do it again): each module warms up its own."""
     from .fitting import bspline
     from .model import surface
+    from .sampling import density
     from .slicing import boundary, cells, corners, layer, refine
 
-    for module in (surface, boundary, refine, cells, corners, layer, bspline):
+    for module in (surface, density, boundary, refine, cells, corners, layer, bspline):
         module.warm_up()
     slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
     slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)

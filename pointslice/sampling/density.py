@@ -25,6 +25,7 @@ from math import comb
 
 import numpy as np
 import shapely
+from numba import njit
 
 from ..basis import basis_rows
 from ..model import Model, Surface
@@ -476,21 +477,8 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         sizes, group = np.unique(nodes, axis=0, return_inverse=True)
         for gi, (a, b) in enumerate(sizes):
             rs = sel[group.ravel() == gi]
-            bs = bernstein_cached(cache, a, p)
-            bt = bernstein_cached(cache, b, q)
-            h = np.matmul(bs, ps.control[rs].reshape(len(rs), p + 1, -1))  # (g, a, (q+1) 4)
-            h = np.matmul(h.reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
-            pts = (h[:, :, :3] / h[:, :, 3:]).transpose(0, 1, 3, 2).reshape(len(rs), a * b, 3)
-            if ps.trim_state is not None:
-                cut = ps.trim_state[rs] == TrimState.CROSSED
-                if cut.any():
-                    keep = np.ones((len(rs), a * b), bool)
-                    for j in np.nonzero(cut)[0]:
-                        keep[j] = inside_region(ps.region, ps.rects[rs[j]], a, b)
-                    chunks.append(pts[keep])
-                    owners.append((len(chunks[-1]), ps.surface))
-                    continue
-            chunks.append(pts.reshape(-1, 3))
+            pts, mask = _evaluate(ps, rs, bernstein_cached(cache, a, p), bernstein_cached(cache, b, q))
+            chunks.append(pts.reshape(-1, 3) if mask is None else pts[mask])
             owners.append((len(chunks[-1]), ps.surface))
     ts = plan.triangles
     if ts is not None:
@@ -517,6 +505,39 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
     return (pts, ids) if with_ids else pts
 
 
+def _evaluate(ps, rs, bs, bt):
+    """The grid points of sub-patches ``rs`` of ``ps`` ((g, a b, 3), row-major) and, where a
+    trim loop crosses one, the mask of those inside ((g, a b) bool, or None)."""
+    a, b = len(bs), len(bt)
+    p1, q1 = bs.shape[1], bt.shape[1]
+    h = np.matmul(bs, ps.control[rs].reshape(len(rs), p1, -1))  # (g, a, (q+1) 4)
+    h = np.matmul(h.reshape(len(rs), a, q1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
+    pts = _dehomogenise(h)
+    if ps.trim_state is not None:
+        cut = ps.trim_state[rs] == TrimState.CROSSED
+        if cut.any():
+            mask = np.ones((len(rs), a * b), bool)
+            for j in np.nonzero(cut)[0]:
+                mask[j] = inside_region(ps.region, ps.rects[rs[j]], a, b)
+            return pts, mask
+    return pts, None
+
+
+@njit(cache=True)
+def _dehomogenise(h):
+    """(g, a b, 3): h[..., :3, :] / h[..., 3:, :] of (g, a, 4, b) homogeneous points, node
+    (i, j) at row i b + j (the division, transpose and reshape in one pass, no temporaries)."""
+    g, a, _, b = h.shape
+    out = np.empty((g, a * b, 3))
+    for k in range(g):
+        for i in range(a):
+            for j in range(b):
+                w = h[k, i, 3, j]
+                for c in range(3):
+                    out[k, i * b + j, c] = h[k, i, c, j] / w
+    return out
+
+
 def _classify_rects(surf: Surface, rects):
     """Which sub-patch rectangles lie inside, outside or across the trim loops."""
     region = trim_region(surf)
@@ -531,3 +552,8 @@ def inside_region(region, rect, a, b):
     u = np.linspace(rect[0], rect[1], a)
     v = np.linspace(rect[2], rect[3], b)
     return shapely.contains_xy(region, np.repeat(u, b), np.tile(v, a))
+
+
+def warm_up():
+    """Compile (or load from numba's cache) this module's kernel on a tiny input."""
+    _dehomogenise(np.ones((1, 1, 4, 1)))

@@ -123,19 +123,48 @@ def _fill(mask, cells, lo):
     return sx, sy
 
 
+@njit(cache=True)
+def _clear(mask, seen, cells, lo, path):
+    """Clear what a trace wrote: ``mask`` at the cells, ``seen`` around the path's cells (the
+    trace marks only the 8 neighbours of the cells it steps on)."""
+    for i in range(len(cells)):
+        mask[cells[i, 1] - lo[1], cells[i, 0] - lo[0]] = False
+    for i in range(len(path)):
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                seen[path[i, 0] + dy, path[i, 1] + dx] = False
+
+
+#: The traces' boxes, kept between calls (all False outside a trace): a new zeroed box for each
+#: curve cost a memset of its whole area (most of the trace's time on a large ring).
+_SCRATCH = {"buf": np.zeros(0, np.bool_), "dirty": False}
+
+
+def _boxes(h, w):
+    """Two all-False (h, w) boxes (mask, seen) from the scratch buffer."""
+    size = h * w
+    if _SCRATCH["dirty"] or len(_SCRATCH["buf"]) < 2 * size:
+        # a trace that did not finish may have left cells set: start again from zeros
+        _SCRATCH["buf"] = np.zeros(max(2 * size, len(_SCRATCH["buf"])), np.bool_)
+    buf = _SCRATCH["buf"]
+    return buf[:size].reshape(h, w), buf[size : 2 * size].reshape(h, w)
+
+
 def _trace(cells):
     """(border, distinct): :func:`trace_outer` and the number of distinct cells in it."""
     cells = np.ascontiguousarray(cells, np.int64)
     lo, shape = _box(cells)
-    mask = np.zeros((shape[1], shape[0]), np.bool_)
+    mask, seen = _boxes(int(shape[1]), int(shape[0]))
+    _SCRATCH["dirty"] = True
     # start at the left-most cell (lowest row among those): its west neighbour is outside
     sx, sy = _fill(mask, cells, lo)
-    seen = np.zeros(mask.shape, np.bool_)  # calloc'd: zeros_like would write every byte of the box
     seen[int(sy), int(sx) - 1] = True
     path = _moore(mask, seen, int(sy), int(sx), 4 * len(cells) + 8)
     # keep the cells the paper's 4-connected outside flood fill reaches: those with an outside
     # 4-neighbour (the trace also steps through cells that touch the outside only diagonally)
     keep, distinct = _facing_out(path, seen, mask)
+    _clear(mask, seen, cells, lo, path)
+    _SCRATCH["dirty"] = False
     return path[keep][:, ::-1] + lo, distinct
 
 

@@ -71,16 +71,28 @@ class PointLookups:
 
 def classify_slab(points, z, grid: Grid):
     """Step 1: the slab's points on the grid, and its cells coloured (:func:`.cells.classify`)."""
-    eps = grid.eps
-    gx = (points[:, 0] - grid.x0) / eps
-    gy = (points[:, 1] - grid.y0) / eps
-    ix = np.floor(gx).astype(np.int64)
-    iy = np.floor(gy).astype(np.int64)
-    dz = (points[:, 2] - z) / eps
-    # a flat face lying on the plane evaluates to z +- rounding noise: put all of it on one
-    # side (above), or its cells speckle RED and BLUE into spurious curves
-    dz[np.abs(dz) < ON_PLANE] = 0.0
+    gx, gy, ix, iy, dz = _on_grid(np.ascontiguousarray(points, np.float64), float(z), float(grid.x0),
+                                  float(grid.y0), float(grid.eps), ON_PLANE)
     return Slab(gx, gy, ix, iy, dz, classify(ix, iy, dz >= 0, grid.width))
+
+
+@njit(cache=True)
+def _on_grid(points, z, x0, y0, eps, on_plane):
+    """The points in cells: (gx, gy) positions, (ix, iy) cells, dz heights over the plane;
+    operation for operation the whole-array form ((x - x0) / eps, floor), in one pass."""
+    n = len(points)
+    gx, gy, dz = np.empty(n), np.empty(n), np.empty(n)
+    ix, iy = np.empty(n, np.int64), np.empty(n, np.int64)
+    for p in range(n):
+        gx[p] = (points[p, 0] - x0) / eps
+        gy[p] = (points[p, 1] - y0) / eps
+        ix[p] = np.int64(np.floor(gx[p]))
+        iy[p] = np.int64(np.floor(gy[p]))
+        d = (points[p, 2] - z) / eps
+        # a flat face lying on the plane evaluates to z +- rounding noise: put all of it on
+        # one side (above), or its cells speckle RED and BLUE into spurious curves
+        dz[p] = 0.0 if abs(d) < on_plane else d
+    return gx, gy, ix, iy, dz
 
 
 def point_lookups(slab: Slab, surface_ids):
@@ -466,6 +478,7 @@ def _outside_material(contours, eps):
 def warm_up():
     """Compile (or load from numba's cache) this module's kernel on a tiny chain."""
     _turns_back(np.zeros((4, 2)), np.zeros((4, 2), np.int64), TIP_COS)
+    _on_grid(np.zeros((1, 3)), 0.0, 0.0, 0.0, 1.0, ON_PLANE)
 
 
 __all__ = ["Contour", "slice_layer"]

@@ -135,7 +135,7 @@ def _clear_corners(base, corner_u, u):
 
 def _chord_params(q, closed):
     seg = np.linalg.norm(np.diff(np.vstack([q, q[:1]]) if closed else q, axis=0), axis=1)
-    u = np.r_[0.0, np.cumsum(seg)]
+    u = np.concatenate(([0.0], np.cumsum(seg)))
     return (u[:-1], u[-1]) if closed else (u, u[-1])
 
 
@@ -150,19 +150,19 @@ def _complexity_knots(q, u, total, closed, spans):
     idx = np.arange(0, m, k)
     if closed:
         tang = q[(idx + k) % m] - q[(idx - k) % m]
-        uu = np.r_[u[idx], total]
+        uu = np.concatenate((u[idx], [total]))
         tang = np.vstack([tang, tang[:1]])
     else:
         tang = q[np.minimum(idx + k, m - 1)] - q[np.maximum(idx - k, 0)]
         uu = u[idx]
     ang = np.unwrap(np.arctan2(tang[:, 1], tang[:, 0]))
-    turn = np.r_[0.0, np.cumsum(np.abs(np.diff(ang)))]
+    turn = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(ang)))))
     if spans is None:
         # a span per TURN_PER_SPAN of turning, and at least one per MAX_SAMPLES_PER_SPAN samples
         spans = max(4 if closed else 1, int(np.ceil(turn[-1] / TURN_PER_SPAN)), int(np.ceil(m / MAX_SAMPLES_PER_SPAN)))
     g = uu / total + turn / max(turn[-1], 1e-12)
     if not closed:
-        g, uu = np.r_[g, g[-1]], np.r_[uu, total]
+        g, uu = np.concatenate((g, g[-1:])), np.concatenate((uu, [total]))
     b = np.interp(np.linspace(0, g[-1], spans + 1), g, uu)
     b[0], b[-1] = 0.0, total
     return np.unique(b)
@@ -507,7 +507,7 @@ def _between_error(t, c, degree, mode, u, q, total, corners=()):
     """
     ctrl = np.vstack([c, c[:degree]]) if mode == FitMode.PERIODIC else (np.vstack([c, c[:1]]) if mode == FitMode.LOOP else c)
     if mode == FitMode.PERIODIC:
-        u2 = np.r_[u, total]
+        u2 = np.concatenate((u, [total]))
         q2 = np.vstack([q, q[:1]])
     else:
         u2, q2 = u, q
@@ -518,10 +518,10 @@ def _between_error(t, c, degree, mode, u, q, total, corners=()):
         # the chords either side of each corner (a loop's ends are a corner too)
         near = (np.asarray(corners, np.int64)[:, None] + np.arange(-2, 2)).ravel()
         if mode == FitMode.LOOP:
-            near = np.r_[near, 0, 1, k - 2, k - 1]
+            near = np.concatenate((near, [0, 1, k - 2, k - 1]))
         near = np.unique(np.clip(near, 0, k - 1))
-        start = np.r_[start, near, near]
-        frac = np.r_[frac, np.full(len(near), 0.25), np.full(len(near), 0.75)]
+        start = np.concatenate((start, near, near))
+        frac = np.concatenate((frac, np.full(len(near), 0.25), np.full(len(near), 0.75)))
     return _between_kernel(t, degree, np.ascontiguousarray(ctrl), np.ascontiguousarray(q2), np.ascontiguousarray(u2),
                            np.ascontiguousarray(start, np.int64), np.ascontiguousarray(frac, np.float64), len(q))
 
@@ -581,10 +581,10 @@ def _design(u, base, degree, mode, corner_u=()):
     if mode == FitMode.PERIODIC:
         n = len(base) - 1
         total = base[-1]
-        t = np.r_[base[n - degree : n] - total, base, base[1 : degree + 1] + total]
+        t = np.concatenate((base[n - degree : n] - total, base, base[1 : degree + 1] + total))
         vals, first = basis_rows(u, t, degree)
         return vals, (first[:, None] + span) % n, n, t
-    t = np.sort(np.r_[[base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1)])
+    t = np.sort(np.concatenate(([base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1))))
     vals, first = basis_rows(np.clip(u, base[0], base[-1]), t, degree)
     n = len(t) - degree - 1
     cols = first[:, None] + span
@@ -751,7 +751,7 @@ def check_points(contour, spacing):
     frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
     per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
     count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
-    u = np.unique(np.r_[per_span, np.linspace(t0, t1, count), t1])
+    u = np.unique(np.concatenate((per_span, np.linspace(t0, t1, count), [t1])))
     pts = _check_kernel(u, t, k, np.ascontiguousarray(contour.control_points, np.float64), SAME_POINT)
     # the closing repeat as _distinct tests it
     if contour.closed and len(pts) > 1 and np.linalg.norm(pts[0] - pts[-1]) <= SAME_POINT:
@@ -912,7 +912,7 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
     q = np.asarray(points, dtype=np.float64)
     n_in = len(q)
     # drop repeated consecutive samples: they carry no shape and break chord parameters
-    keep = np.r_[True, np.any(np.diff(q, axis=0) != 0, axis=1)]
+    keep = np.concatenate(([True], np.any(np.diff(q, axis=0) != 0, axis=1)))
     q = q[keep]
     if closed and len(q) > 1 and np.all(q[0] == q[-1]):
         q = q[:-1]
@@ -947,11 +947,11 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
     if total <= 0:
         return _polyline(q[:1], closed, n_in)
     corner_u = u[corners]
-    base = np.unique(np.r_[_complexity_knots(q, u, total, mode == FitMode.PERIODIC, None), corner_u])
+    base = np.unique(np.concatenate((_complexity_knots(q, u, total, mode == FitMode.PERIODIC, None), corner_u)))
     if len(corner_u):
         base = _clear_corners(base, np.r_[corner_u, [0.0, total] if mode == FitMode.LOOP else []], u)
     if min_span > 0:
-        base = _spread_knots(base, np.r_[corner_u, 0.0, total], min_span)
+        base = _spread_knots(base, np.concatenate((corner_u, [0.0, total])), min_span)
     best = None
     for _ in range(MAX_ROUNDS):
         vals, cols, n, t = _design(u, base, degree, mode, corner_u)
@@ -973,7 +973,7 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         if not len(bad):
             break
         mids = 0.5 * (base[bad] + base[bad + 1])
-        base = np.unique(np.r_[base, mids])
+        base = np.unique(np.concatenate((base, mids)))
         if len(base) - 1 > len(q) // 4:
             break
     worst, t, c = best

@@ -107,7 +107,7 @@ def point_lookups(slab: Slab, surface_ids):
         order, start = grouped()
         idx = runs_of(order, start, np.ascontiguousarray(rows, np.int64))
         sid = None if surface_ids is None else np.asarray(surface_ids)[idx]
-        return np.c_[gx[idx], gy[idx]], dz[idx], sid
+        return np.column_stack((gx[idx], gy[idx])), dz[idx], sid
 
     by_surface = None
     if surface_ids is not None:

@@ -252,7 +252,9 @@ def run_chunk(span):
     lo, hi = span
     t0 = time.perf_counter()
     zlo, zhi = z[lo] - eps, z[hi - 1] + eps
-    pts, ids = sample(st["model"], st["plan"], zlo, zhi, clip=False, with_ids=True)
+    # only the points within the chunk's slabs' reach: the slabs see the same points, and
+    # those of the sub-patches across the chunk's edges outside it are never copied
+    pts, ids = sample(st["model"], st["plan"], zlo, zhi, sort=False, with_ids=True)
     uniform = params.adaptive is None and not params.snap_flats
     pts, starts, n_in, ids = slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi, ids, uniform)
     times.sampling += time.perf_counter() - t0

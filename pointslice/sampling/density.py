@@ -477,14 +477,17 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
         sizes, group = np.unique(nodes, axis=0, return_inverse=True)
         for gi, (a, b) in enumerate(sizes):
             rs = sel[group.ravel() == gi]
-            pts, mask = _evaluate(ps, rs, bernstein_cached(cache, a, p), bernstein_cached(cache, b, q))
-            chunks.append(pts.reshape(-1, 3) if mask is None else pts[mask])
+            # with ``clip``, the points outside [zlo, zhi] are dropped as they are computed (a
+            # sub-patch across a chunk's edge has many)
+            chunks.append(_evaluate(ps, rs, bernstein_cached(cache, a, p), bernstein_cached(cache, b, q),
+                                    (zlo, zhi) if clip else None))
             owners.append((len(chunks[-1]), ps.surface))
     ts = plan.triangles
     if ts is not None:
         sel = np.nonzero((ts.zrange[:, 1] >= zlo) & (ts.zrange[:, 0] <= zhi))[0]
         for part in np.array_split(sel, max(1, int(ts.counts[sel].sum() // 2_000_000) + 1)):
-            chunks.append(ts.sample(part))
+            tri = ts.sample(part)
+            chunks.append(tri[(tri[:, 2] >= zlo) & (tri[:, 2] <= zhi)] if clip else tri)
             owners.append((len(chunks[-1]), len(model.surfaces)))
     if plan.cloud is not None:
         a, b = np.searchsorted(plan.cloud[:, 2], [zlo, zhi], side="left")
@@ -495,47 +498,57 @@ def sample(model: Model, plan: SamplingPlan, zlo=-np.inf, zhi=np.inf, sort=True,
     if with_ids:
         counts, surf = (np.array(v, np.int64) for v in zip(*owners)) if owners else (np.zeros(0, np.int64),) * 2
         ids = np.repeat(surf.astype(np.int32), counts)
-    if clip:
-        keep = (pts[:, 2] >= zlo) & (pts[:, 2] <= zhi)
-        pts = pts[keep]
-        ids = ids[keep] if with_ids else None
-        if sort:
-            order = np.argsort(pts[:, 2], kind="stable")
-            pts, ids = pts[order], (ids[order] if with_ids else None)
+    # with ``clip``, each chunk holds only points within [zlo, zhi] already (the edge points'
+    # and the cloud's by their own tests)
+    if clip and sort:
+        order = np.argsort(pts[:, 2], kind="stable")
+        pts, ids = pts[order], (ids[order] if with_ids else None)
     return (pts, ids) if with_ids else pts
 
 
-def _evaluate(ps, rs, bs, bt):
-    """The grid points of sub-patches ``rs`` of ``ps`` ((g, a b, 3), row-major) and, where a
-    trim loop crosses one, the mask of those inside ((g, a b) bool, or None)."""
+def _evaluate(ps, rs, bs, bt, zclip=None):
+    """(k, 3) grid points of the sub-patches ``rs`` of ``ps``, sub-patch after sub-patch, each
+    row-major: where a trim loop crosses one, those inside; with ``zclip`` (zlo, zhi), those
+    with zlo <= z <= zhi."""
     a, b = len(bs), len(bt)
     p1, q1 = bs.shape[1], bt.shape[1]
     h = np.matmul(bs, ps.control[rs].reshape(len(rs), p1, -1))  # (g, a, (q+1) 4)
     h = np.matmul(h.reshape(len(rs), a, q1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
-    pts = _dehomogenise(h)
+    mask = np.ones((0, 0), np.bool_)
     if ps.trim_state is not None:
         cut = ps.trim_state[rs] == TrimState.CROSSED
         if cut.any():
-            mask = np.ones((len(rs), a * b), bool)
+            mask = np.ones((len(rs), a * b), np.bool_)
             for j in np.nonzero(cut)[0]:
                 mask[j] = inside_region(ps.region, ps.rects[rs[j]], a, b)
-            return pts, mask
-    return pts, None
+    zlo, zhi = zclip if zclip is not None else (0.0, 0.0)
+    return _dehomogenise(h, mask, zclip is not None, float(zlo), float(zhi))
 
 
 @njit(cache=True)
-def _dehomogenise(h):
-    """(g, a b, 3): h[..., :3, :] / h[..., 3:, :] of (g, a, 4, b) homogeneous points, node
-    (i, j) at row i b + j (the division, transpose and reshape in one pass, no temporaries)."""
+def _dehomogenise(h, mask, clip, zlo, zhi):
+    """(k, 3): h[..., :3, :] / h[..., 3:, :] of (g, a, 4, b) homogeneous points, node (i, j)
+    of sub-patch s at row (s a + i) b + j before any is left out: those ``mask`` (g, a b) clears
+    (when it has rows) and, with ``clip``, those outside zlo <= z <= zhi (the division,
+    transpose, reshape and masks of the whole-array form in one pass)."""
     g, a, _, b = h.shape
-    out = np.empty((g, a * b, 3))
+    masked = mask.shape[0] > 0
+    out = np.empty((g * a * b, 3))
+    n = 0
     for k in range(g):
         for i in range(a):
             for j in range(b):
+                if masked and not mask[k, i * b + j]:
+                    continue
                 w = h[k, i, 3, j]
-                for c in range(3):
-                    out[k, i * b + j, c] = h[k, i, c, j] / w
-    return out
+                z = h[k, i, 2, j] / w
+                if clip and not (z >= zlo and z <= zhi):
+                    continue
+                out[n, 0] = h[k, i, 0, j] / w
+                out[n, 1] = h[k, i, 1, j] / w
+                out[n, 2] = z
+                n += 1
+    return out[:n]
 
 
 def _classify_rects(surf: Surface, rects):
@@ -556,4 +569,4 @@ def inside_region(region, rect, a, b):
 
 def warm_up():
     """Compile (or load from numba's cache) this module's kernel on a tiny input."""
-    _dehomogenise(np.ones((1, 1, 4, 1)))
+    _dehomogenise(np.ones((1, 1, 4, 1)), np.ones((0, 0), np.bool_), True, 0.0, 2.0)

@@ -252,7 +252,9 @@ def run_chunk(span):
     lo, hi = span
     t0 = time.perf_counter()
     zlo, zhi = z[lo] - eps, z[hi - 1] + eps
-    pts, ids = sample(st["model"], st["plan"], zlo, zhi, clip=False, with_ids=True)
+    # only the points within the chunk's slabs' reach: the slabs see the same points, and
+    # those of the sub-patches across the chunk's edges outside it are never copied
+    pts, ids = sample(st["model"], st["plan"], zlo, zhi, sort=False, with_ids=True)
     uniform = params.adaptive is None and not params.snap_flats
     pts, starts, n_in, ids = slabs(pts, z[lo:hi], params.layer_height, eps, zlo, zhi, ids, uniform)
     times.sampling += time.perf_counter() - t0
@@ -275,9 +277,10 @@ def warm_up():
     they fork (or each worker would do it again): each module warms up its own."""
     from .fitting import bspline
     from .model import surface
-    from .slicing import boundary, cells, corners, refine
+    from .sampling import density
+    from .slicing import boundary, cells, corners, layer, refine
 
-    for module in (surface, boundary, refine, cells, corners, bspline):
+    for module in (surface, density, boundary, refine, cells, corners, layer, bspline):
         module.warm_up()
     slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5)
     slabs(np.zeros((1, 3)), np.array([0.0]), 1.0, 0.5, uniform=False)

@@ -1,6 +1,7 @@
 """B-spline basis functions, shared by the surfaces, the sampling and the curve fit.
 
-:func:`basis_rows` gives each parameter's nonzero basis values (Cox-de Boor, compiled);
+:func:`basis_rows` gives each parameter's nonzero basis values (Cox-de Boor, compiled), and
+:func:`basis_rows_d1` their first derivatives too;
 :func:`basis_matrix` the same as a sparse matrix (scipy's ``BSpline.design_matrix``), or
 their first derivatives.
 """
@@ -57,6 +58,65 @@ def basis_rows(u, t, k, span=None):
             vals[r, j] = saved
         first[r] = s - k
     return vals, first
+
+
+@njit(cache=True)
+def basis_rows_d1(u, t, k):
+    """Nonzero B-spline basis values and their first derivatives at each parameter.
+
+    The values as :func:`basis_rows`; the derivatives from the degree k - 1 values of the
+    same span, N'_{i,k} = k N_{i,k-1} / (t_{i+k} - t_i) - k N_{i+1,k-1} / (t_{i+k+1} - t_{i+1})
+    (The NURBS Book, eq. 2.7), a term with an empty support left out.
+
+    Parameters
+    ----------
+    u : (m,) float64
+    t : float64 array
+        Knots.
+    k : int
+        Degree.
+
+    Returns
+    -------
+    vals, ders : (m, k + 1) float64
+    first : (m,) int64
+        Index of each row's first basis function.
+    """
+    m, nt = len(u), len(t)
+    vals = np.empty((m, k + 1))
+    ders = np.zeros((m, k + 1))
+    first = np.empty(m, np.int64)
+    left = np.empty(k + 1)
+    right = np.empty(k + 1)
+    low = np.zeros(k + 1)
+    for r in range(m):
+        x = u[r]
+        s = min(max(np.searchsorted(t, x, side="right") - 1, k), nt - k - 2)
+        vals[r, 0] = 1.0
+        for j in range(1, k + 1):
+            if j == k:
+                low[:k] = vals[r, :k]  # N_{s-k+1+i, k-1}, i < k
+            left[j] = x - t[s + 1 - j]
+            right[j] = t[s + j] - x
+            saved = 0.0
+            for i in range(j):
+                temp = vals[r, i] / (right[i + 1] + left[j - i])
+                vals[r, i] = saved + right[i + 1] * temp
+                saved = left[j - i] * temp
+            vals[r, j] = saved
+        for i in range(k + 1):
+            d = 0.0
+            if i > 0:
+                span = t[s + i] - t[s - k + i]
+                if span > 0.0:
+                    d += k * low[i - 1] / span
+            if i < k:
+                span = t[s + i + 1] - t[s - k + i + 1]
+                if span > 0.0:
+                    d -= k * low[i] / span
+            ders[r, i] = d
+        first[r] = s - k
+    return vals, ders, first
 
 
 def basis_matrix(x, knots, degree, deriv=0):

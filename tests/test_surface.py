@@ -53,6 +53,32 @@ def test_derivatives_match_finite_differences():
     assert np.allclose(sv, fv, atol=1e-5 * 20)
 
 
+@settings(max_examples=25, deadline=None)
+@given(p=st.integers(1, 5), q=st.integers(1, 5), seed=st.integers(0, 2**16))
+def test_derivatives_match_scipy_design_matrix(p, q, seed):
+    # the compiled basis derivatives against scipy's BSpline.design_matrix of the hodograph
+    # (the sparse path), on random rational surfaces with a double knot, at the ends and knots
+    rng = np.random.default_rng(seed)
+    nu, nv = p + 4, q + 5
+    ku = np.r_[np.zeros(p + 1), np.sort(rng.random(nu - p - 1)), np.ones(p + 1)]
+    kv = np.r_[np.zeros(q + 1), np.sort(rng.random(nv - q - 1)), np.ones(q + 1)]
+    kv[q + 2] = kv[q + 1]
+    s = Surface((p, q), ku, kv, rng.random((nu, nv, 3)) * 10, 0.5 + rng.random((nu, nv)))
+    u = np.r_[rng.random(50), 0.0, 1.0, ku[p + 1 : -p - 1]]
+    v = np.r_[rng.random(50), 1.0, 0.0, kv[q + 1 : q + 1 + len(ku) - 2 * p - 2]]
+    n = min(len(u), len(v))
+    u, v = u[:n], v[:n]
+    pt, su, sv = s.derivatives(u, v)
+    h = s.evaluate_homogeneous(u, v)
+    hu = s.evaluate_homogeneous(u, v, du=1)
+    hv = s.evaluate_homogeneous(u, v, dv=1)
+    ref = h[:, :3] / h[:, 3:]
+    scale = np.abs(np.r_[su, sv]).max()
+    assert np.abs(pt - ref).max() < 1e-12
+    assert np.abs(su - (hu[:, :3] - hu[:, 3:] * ref) / h[:, 3:]).max() < 1e-12 * scale
+    assert np.abs(sv - (hv[:, :3] - hv[:, 3:] * ref) / h[:, 3:]).max() < 1e-12 * scale
+
+
 def test_bezier_extraction_reproduces_span():
     s = torus().surfaces[0]
     rect = np.array([[0.25, 0.5, 0.5, 0.75], [0.3, 0.4, 0.1, 0.2]])

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from ..basis import basis_matrix, basis_rows
+from ..basis import basis_matrix, basis_rows, basis_rows_d1
 from ..errors import ModelError
 
 
@@ -32,6 +32,23 @@ def _tensor_points(vu, fu, vv, fv, pw):
                 w = vu[r, i] * vv[r, j]
                 for c in range(pw.shape[2]):
                     out[r, c] += w * pw[fu[r] + i, fv[r] + j, c]
+    return out
+
+
+@njit(cache=True)
+def _tensor_derivs(vu, du, fu, vv, dv, fv, pw):
+    """(3, m, 4) float64: the homogeneous points and their u and v partials at each row, as
+    :func:`_tensor_points` with the basis derivatives ``du`` / ``dv`` in place of the values."""
+    out = np.zeros((3, vu.shape[0], pw.shape[2]))
+    for r in range(vu.shape[0]):
+        for i in range(vu.shape[1]):
+            for j in range(vv.shape[1]):
+                w, wu, wv = vu[r, i] * vv[r, j], du[r, i] * vv[r, j], vu[r, i] * dv[r, j]
+                for c in range(pw.shape[2]):
+                    x = pw[fu[r] + i, fv[r] + j, c]
+                    out[0, r, c] += w * x
+                    out[1, r, c] += wu * x
+                    out[2, r, c] += wv * x
     return out
 
 
@@ -212,10 +229,12 @@ class Surface:
         -------
         S, Su, Sv : (m, 3) float64 each
         """
-        u, v = np.atleast_1d(u), np.atleast_1d(v)
-        h = self.evaluate_homogeneous(u, v)
-        hu = self.evaluate_homogeneous(u, v, du=1)
-        hv = self.evaluate_homogeneous(u, v, dv=1)
+        (p, q), ku, kv = self.degree, self.knots_u, self.knots_v
+        u = np.clip(np.atleast_1d(np.asarray(u, np.float64)), ku[p], ku[-p - 1])
+        v = np.clip(np.atleast_1d(np.asarray(v, np.float64)), kv[q], kv[-q - 1])
+        # one compiled pass for all three: the Gauss-Newton loops (trims onto their edges,
+        # projections) call this a few hundred times a model, where sparse products cost ms
+        h, hu, hv = _tensor_derivs(*basis_rows_d1(u, ku, p), *basis_rows_d1(v, kv, q), self.homogeneous)
         w = h[:, 3:]
         s = h[:, :3] / w
         return s, (hu[:, :3] - hu[:, 3:] * s) / w, (hv[:, :3] - hv[:, 3:] * s) / w
@@ -310,5 +329,7 @@ def warm_up():
     """Compile (or load from numba's cache) the evaluation's kernels on a bilinear patch."""
     knots = np.array([0.0, 0.0, 1.0, 1.0])
     at = np.array([0.5])
-    Surface((1, 1), knots, knots, np.zeros((2, 2, 3)), np.ones((2, 2))).evaluate(at, at)
+    patch = Surface((1, 1), knots, knots, np.zeros((2, 2, 3)), np.ones((2, 2)))
+    patch.evaluate(at, at)
+    patch.derivatives(at, at)
     basis_rows(at, knots, 1, np.array([1], np.int64))  # spans given, as the sampling plan calls it

@@ -238,3 +238,34 @@ def test_polyline_rings_hold_eps_over_20_at_corners_and_tight_bends(discs_result
         dense = contour.sample(count=200000)
         worst = shapely.distance(shapely.LinearRing(ring.points), shapely.points(dense)).max()
         assert worst <= EPS / 20, worst
+
+
+@pytest.mark.parametrize("tol", [2e-4, 7.5e-4, 5e-3])
+def test_flat_polylines_hold_their_tolerance_both_ways(discs_result, tol):
+    # the G-code's wall rings (each Bezier segment halved until its control points bound it
+    # near its chord): within tol of the B-spline both ways (the curve densely sampled,
+    # 200000 points, against the polyline; the chords' points against that dense curve), the
+    # notches (corners of the curve) among the points, on the union of two discs and round
+    # a thin ellipse's ends (radius of curvature b^2 / a = 0.03 mm)
+    import shapely
+
+    from pointslice.export.regions import flat_polyline
+    from pointslice.fitting.bspline import fit_chain
+
+    result, _, _ = discs_result
+    t = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
+    ellipse = fit_chain(np.column_stack([3.0 * np.cos(t), 0.3 * np.sin(t)]), True, 2e-5, corner_angle=40)
+    for contour in (result.layers[0].contours[0], ellipse):
+        pts = flat_polyline(contour, tol)
+        ring = shapely.LinearRing(pts)
+        dense = contour.sample(count=200000)
+        assert shapely.distance(ring, shapely.points(dense)).max() <= tol
+        chords = shapely.points(shapely.get_coordinates(shapely.segmentize(ring, 0.001)))
+        # the dense polyline's chords are within 1e-8 mm of the curve (0.0002 mm apart, radii
+        # from 0.03 mm): the distance to the nearest of them
+        tree = shapely.STRtree(shapely.linestrings(np.stack([dense[:-1], dense[1:]], axis=1)))
+        assert tree.query_nearest(chords, return_distance=True)[1].max() <= tol + 1e-8
+    contour = result.layers[0].contours[0]
+    u, mult = np.unique(contour.knots[contour.degree:-contour.degree], return_counts=True)
+    corners = contour.spline()(np.r_[contour.knots[contour.degree], u[1:-1][mult[1:-1] >= contour.degree]])
+    assert len(corners) == 2 and cKDTree(flat_polyline(contour, 7.5e-4)).query(corners)[0].max() < 1e-9

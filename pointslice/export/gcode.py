@@ -6,15 +6,17 @@
   there); the other layers are the slices, each at the top of its slab.
 - Travels longer than ``retract_before_travel`` retract and lift (z-hop); paths are visited in
   nearest-neighbour order; speeds, temperatures and the fan follow the profile.
-- The walls are offsets of the exact B-spline contours: the contours sampled within
-  ``arc_tolerance`` x eps / 20 (every 0.02 mm by default, and at their corners, where
-  evenly spaced samples would cut the notch between two bodies), thinned within eps/100, offset by
-  shapely (round joins, which is the exact offset of the samples: every wall point lies at
-  the wall's distance from the sampled curve), then covered by G2/G3 arcs and G1 lines within
-  0.4 ``arc_tolerance`` x eps (:mod:`.arcs`); the sum stays within ``arc_tolerance`` x eps
-  (:func:`wall_tolerances`). With ``arcs`` off the same offsets are simplified within that
-  fit tolerance to lines, long where straight and short where curved. ``benchmarks/arcs.py``
-  measures the distance of the printed path from the exact offset.
+- The walls are offsets of the exact B-spline contours: the contours drawn as polylines
+  within 0.15 ``arc_tolerance`` x eps of the curves both ways (each Bezier segment halved
+  until its control points bound it near its chord, :func:`.regions.flat_polyline`: sparse
+  where straight, dense where curved, the corners among the points, where evenly spaced
+  samples would cut the notch between two bodies), offset by shapely (round joins, which is
+  the exact offset of the polyline: every wall point lies at the wall's distance from it),
+  then covered by G2/G3 arcs and G1 lines within 0.4 ``arc_tolerance`` x eps (:mod:`.arcs`);
+  the sum stays within ``arc_tolerance`` x eps (:func:`wall_tolerances`). With ``arcs`` off
+  the same offsets are simplified within that fit tolerance to lines, long where straight
+  and short where curved. ``benchmarks/arcs.py`` measures the distance of the printed path
+  from the exact offset.
 - Infill and skins are planned on the region simplified within eps/10 (they need no more).
 - Extrusion is relative (M83), with PrusaSlicer's bead cross-section (a rectangle with
   round ends).
@@ -32,7 +34,7 @@ from .arcs import arc_sweep, fit_arcs
 from .atomic import atomic_write
 from .common import check_positive, layer_span, layers_done
 from .raster import map_layers
-from .regions import layer_polygons, wall_rings
+from .regions import flat_rings, layer_polygons
 from .text import safe_text
 from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
 
@@ -191,31 +193,27 @@ def _speed(prof, kind, first):
 
 
 def wall_tolerances(prof, eps):
-    """(sampling, simplification, fit) tolerances of the walls, mm, which add up to
-    ``arc_tolerance`` x eps (t): the curves sampled within t/20 on radii down to 0.2 mm (so
-    within t/2 down to 0.02 mm: a small fillet where two faces meet is one), the samples
-    thinned (Douglas-Peucker) within t/10 before the offsets, the arcs fitted within 0.4 t."""
+    """(polyline, fit) tolerances of the walls, mm, within ``arc_tolerance`` x eps (t): the
+    curves drawn within 0.15 t (what sampling within t/20 and thinning within t/10 gave
+    before), the arcs fitted within 0.4 t."""
     t = prof.arc_tolerance * eps
-    return t / 20, t / 10, t * 0.4
+    return 0.15 * t, t * 0.4
 
 
-def _regions(result, plan, shift, tol, sample_tol, thin_tol):
-    """Per printed layer: the region as sampled within ``sample_tol`` and thinned within
-    ``thin_tol`` (for the walls), and simplified within ``tol`` (for the infill), both moved
-    by ``shift``. Layer by layer on a thread per core (GEOS and the sampling kernels run
-    without the GIL)."""
+def _regions(result, plan, shift, tol, wall_tol):
+    """Per printed layer: the region drawn within ``wall_tol`` of the curves (for the walls)
+    and that simplified within ``tol`` (for the infill), both moved by ``shift``. Layer by
+    layer on a thread per core (GEOS and the flattening kernel run without the GIL)."""
 
     def one(k):
         layer = result.layers[k]
-        # the contours' corners kept among the samples: an inset follows a corner cut by a chord
-        region = layer_polygons(layer, sample_tol, rings=wall_rings(layer, sample_tol))
+        region = layer_polygons(layer, wall_tol, rings=flat_rings(layer, wall_tol))
         region = shapely.affinity.translate(region, shift[0], shift[1])
-        thin = shapely.simplify(region, thin_tol, preserve_topology=False)
         # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
         # that one only where the fast one made rings cross
         fast = shapely.simplify(region, tol, preserve_topology=False)
         fast = fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True)
-        return fast, (thin if shapely.is_valid(thin) else region)
+        return fast, region
 
     both = list(map_layers(one, [k for k, _, _ in plan]))
     return [b[0] for b in both], [b[1] for b in both]
@@ -304,8 +302,8 @@ def gcode_lines(result, prof, center_on_bed=True):
     shift = placement(result.bbox, prof, center_on_bed)
     plan = print_layers(result, prof.first_layer_height)
     eps = result.params.epsilon
-    sample_tol, thin_tol, fit_tol = wall_tolerances(prof, eps)
-    regions, exact = _regions(result, plan, shift, eps / 10, sample_tol, thin_tol)
+    wall_tol, fit_tol = wall_tolerances(prof, eps)
+    regions, exact = _regions(result, plan, shift, eps / 10, wall_tol)
     fil_area = np.pi * (prof.filament_diameter / 2) ** 2
     out = _Writer(prof)
     out.emit(f"; generated by pointslice from {safe_text(result.model.source, ascii_only=True)}",

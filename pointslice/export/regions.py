@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from numba import njit
 
 from ..fitting.bspline import check_points
 from ..slicing.nesting import (  # noqa: F401  (re-exported for the exporters)
@@ -29,6 +30,7 @@ from ..slicing.nesting import (  # noqa: F401  (re-exported for the exporters)
     valid_regions,
 )
 from ..tol import polyline_tolerance, tol
+from .bezier import bezier_segments
 
 
 class Defect(enum.Enum):
@@ -95,6 +97,100 @@ def wall_rings(layer, tolerance):
     """The layer's rings (:func:`layer_rings`) drawn by :func:`corner_polyline`: for every
     format that has no splines, and for the G-code's walls, which are offsets of them."""
     return layer_rings(layer, tolerance, sample=corner_polyline)
+
+
+@njit(cache=True)
+def _off_chord(q, tol):
+    """Is the Bezier segment ``q`` (p + 1, 2) within ``tol`` of its chord (both ways)? The
+    curve is sum B_i(t) q_i: where every control point projects onto the chord, its distance
+    from the chord's line is at most (1 - 2^(1 - p)) (the most the inner Bernstein
+    polynomials add up to) times the control points' largest; else the convex hull's bound,
+    the largest distance of a control point from the chord. Either way each point of the
+    chord is as near the curve (the curve's projections sweep the chord)."""
+    p = q.shape[0] - 1
+    ax, ay = q[0, 0], q[0, 1]
+    dx, dy = q[p, 0] - ax, q[p, 1] - ay
+    ll = dx * dx + dy * dy
+    line, seg, inside = 0.0, 0.0, ll > 0.0
+    for i in range(1, p):
+        vx, vy = q[i, 0] - ax, q[i, 1] - ay
+        t = (vx * dx + vy * dy) / ll if ll > 0.0 else 0.0
+        if t < 0.0 or t > 1.0:
+            inside = False
+        c = min(max(t, 0.0), 1.0)
+        ex, ey = vx - c * dx, vy - c * dy
+        seg = max(seg, np.sqrt(ex * ex + ey * ey))
+        if ll > 0.0:
+            line = max(line, abs(vx * dy - vy * dx) / np.sqrt(ll))
+    bound = (1.0 - 2.0 ** (1 - p)) * line if inside else seg
+    return bound > tol
+
+
+@njit(cache=True, nogil=True)  # the G-code's layers are sampled on a thread per core
+def _flatten(segs, tol, max_depth):
+    """The start of every piece of the Bezier segments ``segs`` (m, p + 1, 2), each halved
+    (de Casteljau) until it lies within ``tol`` of its chord, in order; (k, 2)."""
+    m, n = segs.shape[0], segs.shape[1]
+    out = np.empty((max(4 * m, 16), 2))
+    k = 0
+    stack = np.empty((max_depth + 1, n, 2))
+    depth = np.empty(max_depth + 1, np.int64)
+    left = np.empty((n, 2))
+    right = np.empty((n, 2))
+    q = np.empty((n, 2))
+    for s in range(m):
+        stack[0] = segs[s]
+        depth[0] = 0
+        top = 1
+        while top > 0:
+            top -= 1
+            q[:] = stack[top]
+            d = depth[top]
+            if d < max_depth and _off_chord(q, tol):
+                # de Casteljau at 1/2: level r's first point is the left half's r-th, its
+                # last the right half's (p - r)-th
+                for r in range(n):
+                    left[r] = q[0]
+                    right[n - 1 - r] = q[n - 1 - r]
+                    for i in range(n - 1 - r):
+                        q[i] = 0.5 * (q[i] + q[i + 1])
+                stack[top] = right
+                stack[top + 1] = left  # the left half comes off first
+                depth[top] = depth[top + 1] = d + 1
+                top += 2
+                continue
+            if k == out.shape[0]:
+                grown = np.empty((2 * k, 2))
+                grown[:k] = out
+                out = grown
+            out[k] = q[0]
+            k += 1
+    return out[:k]
+
+
+#: Halvings of a Bezier segment at most (a piece 2^-40 of it is a point at any scale).
+FLAT_DEPTH = 40
+
+
+def flat_polyline(contour, tolerance):
+    """(k, 2) points along a contour whose chords lie within ``tolerance`` of the curve both
+    ways (the Hausdorff distance of polyline and curve), spaced as the curve bends.
+
+    Each Bezier segment of the B-spline (:func:`.bezier.bezier_segments`) is halved until its
+    control points bound it within ``tolerance`` of its chord (:func:`_off_chord`): a bound,
+    not a test at a few points, so no bend is missed however tight, and the corners (knots of
+    full multiplicity, where segments meet) are among the points. A closed contour repeats
+    no point.
+    """
+    segs = np.ascontiguousarray(bezier_segments(contour), np.float64)
+    pts = _flatten(segs, float(tolerance), FLAT_DEPTH)
+    return pts if contour.closed else np.vstack([pts, segs[-1, -1:]])
+
+
+def flat_rings(layer, tolerance):
+    """The layer's rings (:func:`layer_rings`) drawn by :func:`flat_polyline`: the G-code's
+    walls, which are offsets of them."""
+    return layer_rings(layer, tolerance, sample=flat_polyline)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,8 @@ import numpy as np
 
 from ..errors import PointsliceError
 from .atomic import atomic_write
-from .common import each_layer, rings
+from .common import layers_done, rings
+from .raster import map_layers
 from .text import format_rows, safe_xml
 
 CORE_NS = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
@@ -117,13 +118,17 @@ def model_xml(result):
 
 def model_parts(result):
     """:func:`model_xml` in pieces (the head, each slice and the newline after it, the
-    tail): the zip compresses them one by one, so the whole text is never copied into one."""
+    tail), as a list."""
+    return list(model_stream(result))
+
+
+def model_stream(result):
+    """The pieces of :func:`model_parts` as they are made: the slices on a thread per core
+    (their numbers are formatted without the GIL), in order, so the zip deflates one (zlib
+    releases the GIL too) while the next are made, and the whole text is never held."""
     tops = slice_tops(result)
     name = safe_xml(Path(result.model.source).stem or "part")
-    slices = []
-    for layer, t in zip(each_layer(result.layers), tops):
-        slices += [_slice_xml(result, layer, t), b"\n"]
-    head = (
+    yield (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         f'<model unit="millimeter" xml:lang="en-US" xmlns="{CORE_NS}" xmlns:s="{SLICE_NS}" '
         'requiredextensions="s">\n'
@@ -131,30 +136,57 @@ def model_parts(result):
         f'<metadata name="Title">{name}</metadata>\n'
         "<resources>\n"
         f'<s:slicestack id="{SLICESTACK_ID}" zbottom="{_num(result.bbox[0, 2])}">\n'
-    )
-    tail = (
+    ).encode()
+    n = len(result.layers)
+    made = map_layers(lambda k: _slice_xml(result, result.layers[k], tops[k]), range(n))
+    for k, xml in enumerate(made):
+        if k:
+            yield b"\n"
+        yield xml
+        layers_done(k + 1, n)  # here: the driver's context is this thread's
+    yield (
         "\n</s:slicestack>\n"
         f'<object id="{OBJECT_ID}" type="model" name="{name}" s:slicestackid="{SLICESTACK_ID}" '
         f's:meshresolution="lowres">{_box_mesh(result.bbox)}</object>\n'
         "</resources>\n"
         f'<build><item objectid="{OBJECT_ID}"/></build>\n'
         "</model>\n"
-    )
-    return [head.encode()] + slices[:-1] + [tail.encode()]
+    ).encode()
+
+
+class _Zip64(Exception):
+    """The model's text came out too long for a zip entry without Zip64 extensions."""
 
 
 def write_3mf(result, outdir, options):
-    """Write ``layers.3mf``; returns [path]."""
+    """Write ``layers.3mf``; returns [path]. The model is deflated as it is made; its entry
+    uses Zip64 where its text is over 1/1.05 of the Zip64 limit (what ``writestr`` would
+    choose from the size), found out at its end and then written again with it."""
     path = Path(outdir) / "layers.3mf"
-    parts = model_parts(result)  # built first: a refusal writes nothing
-    size = sum(len(p) for p in parts)
+    slice_tops(result)  # a refusal before any file is opened
+    try:
+        _write(path, result, False)
+    except _Zip64:
+        _write(path, result, True)
+    return [path]
+
+
+def _write(path, result, zip64):
+    # an error while the model is made leaves nothing (atomic_write)
     with atomic_write(path, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         # deflate level 1: on the propeller's 15 MB of XML 0.10 s against level 6's 0.37 s,
         # for a file 13% larger
         zf.writestr("[Content_Types].xml", CONTENT_TYPES)
         zf.writestr("_rels/.rels", RELS)
-        # as writestr would (its Zip64 choice from the size), without joining the pieces
-        with zf.open(MODEL_PATH, "w", force_zip64=size * 1.05 > zipfile.ZIP64_LIMIT) as dest:
-            for p in parts:
-                dest.write(p)
-    return [path]
+        size = 0
+        try:
+            with zf.open(MODEL_PATH, "w", force_zip64=zip64) as dest:
+                for p in model_stream(result):
+                    dest.write(p)
+                    size += len(p)
+        except RuntimeError as exc:  # zipfile's "File size too large" without Zip64
+            if zip64:
+                raise
+            raise _Zip64 from exc
+        if not zip64 and size * 1.05 > zipfile.ZIP64_LIMIT:
+            raise _Zip64

@@ -220,7 +220,8 @@ def _regions(result, plan, shift, tol, wall_tol):
 
 
 def _layer_paths(regions, exact, i, prof, angle):
-    """(walls, solid infill lines, sparse infill lines, infill area) of printed layer ``i``."""
+    """(walls, [(kind, inside, lines)] of the two skins, (inside, lines, spacing) of the
+    sparse infill) of printed layer ``i`` (``inside``: :func:`_inside`)."""
     w = prof.extrusion_width
     walls, _ = perimeters(exact[i], w, prof.perimeters, join_style="round", core=False)
     _, core = perimeters(regions[i], w, prof.perimeters, walls=False)
@@ -232,21 +233,28 @@ def _layer_paths(regions, exact, i, prof, angle):
     # the top surface (nothing of the next layer over it) is PrusaSlicer's "Top solid infill"
     top = solid if i + 1 >= n or solid.is_empty else polygons_only(solid.difference(regions[i + 1]))
     inner = polygons_only(solid.difference(top)) if not top.is_empty else solid
-    skins = [(Kind.TOP, top, infill_lines(top, w, angle)), (Kind.SOLID, inner, infill_lines(inner, w, angle))]
+    skins = [(Kind.TOP, *_inside(top, infill_lines(top, w, angle))),
+             (Kind.SOLID, *_inside(inner, infill_lines(inner, w, angle)))]
     sparse_lines = infill_lines(sparse, w / prof.infill_density, angle) if prof.infill_density > 0 else []
-    return walls, skins, (sparse, sparse_lines, w / max(prof.infill_density, 1e-9))
+    return walls, skins, (*_inside(sparse, sparse_lines), w / max(prof.infill_density, 1e-9))
 
 
-def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
-    """Infill lines in nearest-neighbour order; short hops that stay inside the area are
-    extruded (connected infill) instead of travelled."""
+def _inside(area, lines):
+    """(what a hop between the infill ``lines`` must stay in to be extruded: the area grown
+    by 1e-6 mm, None where there are no lines; the lines), made on the planning thread;
+    :func:`_infill` prepares it on the writing one."""
+    return (area.buffer(1e-6) if lines else None), lines
+
+
+def _infill(writer, inside, lines, spacing, kind, z, e_per_mm, feed):
+    """Infill lines in nearest-neighbour order; short hops that stay ``inside`` (the
+    :func:`_inside` of the area) are extruded (connected infill) instead of travelled."""
     from .toolpath import ToolPath
 
     paths, _ = order_paths([ToolPath(s, kind, False) for s in lines], writer.pos if writer.pos is not None else (0, 0))
     if not paths:
         return
     writer.emit(f";TYPE:{kind}")
-    inside = area.buffer(1e-6)
     shapely.prepare(inside)  # many hops against one polygon
     # the hops between consecutive paths are known once the order is: tested all at once
     starts = np.array([p.points[0] for p in paths])
@@ -328,7 +336,7 @@ def gcode_lines(result, prof, center_on_bed=True):
         out.emit(";LAYER_CHANGE", f";Z:{z:.4f}", f";HEIGHT:{height:.4f}")
         if i == prof.disable_fan_first_layers and prof.fan_speed > 0:
             out.emit(f"M106 S{round(prof.fan_speed * 2.55)}")
-        walls, skins, (sparse, sparse_lines, spacing) = paths
+        walls, skins, (sparse_inside, sparse_lines, spacing) = paths
         walls, _ = order_paths(walls, out.pos if out.pos is not None else prof.bed_centre)
         out.emit(f";WIDTH:{w:g}")
         kind = None
@@ -343,9 +351,9 @@ def gcode_lines(result, prof, center_on_bed=True):
                 out.extrude_pieces(loop, fit_arcs(loop, fit_tol), e_per_mm, feed)
             else:
                 out.extrude(_simplified(loop, fit_tol), e_per_mm, feed)
-        for kind, area, lines in skins:
-            _infill(out, area, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
-        _infill(out, sparse, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
+        for kind, inside, lines in skins:
+            _infill(out, inside, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
+        _infill(out, sparse_inside, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
         layers_done(i + 1, len(plan))
     if prof.retract_length > 0:
         out.emit(f"G1 E{-prof.retract_length:.5f} F{prof.retract_speed * 60:.0f}")

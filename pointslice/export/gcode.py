@@ -6,15 +6,17 @@
   there); the other layers are the slices, each at the top of its slab.
 - Travels longer than ``retract_before_travel`` retract and lift (z-hop); paths are visited in
   nearest-neighbour order; speeds, temperatures and the fan follow the profile.
-- The walls are offsets of the exact B-spline contours: the contours sampled within
-  ``arc_tolerance`` x eps / 20 (every 0.02 mm by default, and at their corners, where
-  evenly spaced samples would cut the notch between two bodies), thinned within eps/100, offset by
-  shapely (round joins, which is the exact offset of the samples: every wall point lies at
-  the wall's distance from the sampled curve), then covered by G2/G3 arcs and G1 lines within
-  0.4 ``arc_tolerance`` x eps (:mod:`.arcs`); the sum stays within ``arc_tolerance`` x eps
-  (:func:`wall_tolerances`). With ``arcs`` off the same offsets are simplified within that
-  fit tolerance to lines, long where straight and short where curved. ``benchmarks/arcs.py``
-  measures the distance of the printed path from the exact offset.
+- The walls are offsets of the exact B-spline contours: the contours drawn as polylines
+  within 0.15 ``arc_tolerance`` x eps of the curves both ways (each Bezier segment halved
+  until its control points bound it near its chord, :func:`.regions.flat_polyline`: sparse
+  where straight, dense where curved, the corners among the points, where evenly spaced
+  samples would cut the notch between two bodies), offset by shapely (round joins, which is
+  the exact offset of the polyline: every wall point lies at the wall's distance from it),
+  then covered by G2/G3 arcs and G1 lines within 0.4 ``arc_tolerance`` x eps (:mod:`.arcs`);
+  the sum stays within ``arc_tolerance`` x eps (:func:`wall_tolerances`). With ``arcs`` off
+  the same offsets are simplified within that fit tolerance to lines, long where straight
+  and short where curved. ``benchmarks/arcs.py`` measures the distance of the printed path
+  from the exact offset.
 - Infill and skins are planned on the region simplified within eps/10 (they need no more).
 - Extrusion is relative (M83), with PrusaSlicer's bead cross-section (a rectangle with
   round ends).
@@ -32,7 +34,7 @@ from .arcs import arc_sweep, fit_arcs
 from .atomic import atomic_write
 from .common import check_positive, layer_span, layers_done
 from .raster import map_layers
-from .regions import layer_polygons, wall_rings
+from .regions import flat_rings, layer_polygons
 from .text import safe_text
 from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
 
@@ -191,38 +193,35 @@ def _speed(prof, kind, first):
 
 
 def wall_tolerances(prof, eps):
-    """(sampling, simplification, fit) tolerances of the walls, mm, which add up to
-    ``arc_tolerance`` x eps (t): the curves sampled within t/20 on radii down to 0.2 mm (so
-    within t/2 down to 0.02 mm: a small fillet where two faces meet is one), the samples
-    thinned (Douglas-Peucker) within t/10 before the offsets, the arcs fitted within 0.4 t."""
+    """(polyline, fit) tolerances of the walls, mm, within ``arc_tolerance`` x eps (t): the
+    curves drawn within 0.15 t (what sampling within t/20 and thinning within t/10 gave
+    before), the arcs fitted within 0.4 t."""
     t = prof.arc_tolerance * eps
-    return t / 20, t / 10, t * 0.4
+    return 0.15 * t, t * 0.4
 
 
-def _regions(result, plan, shift, tol, sample_tol, thin_tol):
-    """Per printed layer: the region as sampled within ``sample_tol`` and thinned within
-    ``thin_tol`` (for the walls), and simplified within ``tol`` (for the infill), both moved
-    by ``shift``. Layer by layer on a thread per core (GEOS and the sampling kernels run
-    without the GIL)."""
+def _regions(result, plan, shift, tol, wall_tol):
+    """Per printed layer: the region drawn within ``wall_tol`` of the curves (for the walls)
+    and that simplified within ``tol`` (for the infill), both moved by ``shift``. Layer by
+    layer on a thread per core (GEOS and the flattening kernel run without the GIL)."""
 
     def one(k):
         layer = result.layers[k]
-        # the contours' corners kept among the samples: an inset follows a corner cut by a chord
-        region = layer_polygons(layer, sample_tol, rings=wall_rings(layer, sample_tol))
+        region = layer_polygons(layer, wall_tol, rings=flat_rings(layer, wall_tol))
         region = shapely.affinity.translate(region, shift[0], shift[1])
-        thin = shapely.simplify(region, thin_tol, preserve_topology=False)
         # Douglas-Peucker ring by ring is 10x faster than the topology-preserving variant;
         # that one only where the fast one made rings cross
         fast = shapely.simplify(region, tol, preserve_topology=False)
         fast = fast if shapely.is_valid(fast) else shapely.simplify(region, tol, preserve_topology=True)
-        return fast, (thin if shapely.is_valid(thin) else region)
+        return fast, region
 
     both = list(map_layers(one, [k for k, _, _ in plan]))
     return [b[0] for b in both], [b[1] for b in both]
 
 
 def _layer_paths(regions, exact, i, prof, angle):
-    """(walls, solid infill lines, sparse infill lines, infill area) of printed layer ``i``."""
+    """(walls, [(kind, inside, lines)] of the two skins, (inside, lines, spacing) of the
+    sparse infill) of printed layer ``i`` (``inside``: :func:`_inside`)."""
     w = prof.extrusion_width
     walls, _ = perimeters(exact[i], w, prof.perimeters, join_style="round", core=False)
     _, core = perimeters(regions[i], w, prof.perimeters, walls=False)
@@ -234,21 +233,28 @@ def _layer_paths(regions, exact, i, prof, angle):
     # the top surface (nothing of the next layer over it) is PrusaSlicer's "Top solid infill"
     top = solid if i + 1 >= n or solid.is_empty else polygons_only(solid.difference(regions[i + 1]))
     inner = polygons_only(solid.difference(top)) if not top.is_empty else solid
-    skins = [(Kind.TOP, top, infill_lines(top, w, angle)), (Kind.SOLID, inner, infill_lines(inner, w, angle))]
+    skins = [(Kind.TOP, *_inside(top, infill_lines(top, w, angle))),
+             (Kind.SOLID, *_inside(inner, infill_lines(inner, w, angle)))]
     sparse_lines = infill_lines(sparse, w / prof.infill_density, angle) if prof.infill_density > 0 else []
-    return walls, skins, (sparse, sparse_lines, w / max(prof.infill_density, 1e-9))
+    return walls, skins, (*_inside(sparse, sparse_lines), w / max(prof.infill_density, 1e-9))
 
 
-def _infill(writer, area, lines, spacing, kind, z, e_per_mm, feed):
-    """Infill lines in nearest-neighbour order; short hops that stay inside the area are
-    extruded (connected infill) instead of travelled."""
+def _inside(area, lines):
+    """(what a hop between the infill ``lines`` must stay in to be extruded: the area grown
+    by 1e-6 mm, None where there are no lines; the lines), made on the planning thread;
+    :func:`_infill` prepares it on the writing one."""
+    return (area.buffer(1e-6) if lines else None), lines
+
+
+def _infill(writer, inside, lines, spacing, kind, z, e_per_mm, feed):
+    """Infill lines in nearest-neighbour order; short hops that stay ``inside`` (the
+    :func:`_inside` of the area) are extruded (connected infill) instead of travelled."""
     from .toolpath import ToolPath
 
     paths, _ = order_paths([ToolPath(s, kind, False) for s in lines], writer.pos if writer.pos is not None else (0, 0))
     if not paths:
         return
     writer.emit(f";TYPE:{kind}")
-    inside = area.buffer(1e-6)
     shapely.prepare(inside)  # many hops against one polygon
     # the hops between consecutive paths are known once the order is: tested all at once
     starts = np.array([p.points[0] for p in paths])
@@ -304,8 +310,8 @@ def gcode_lines(result, prof, center_on_bed=True):
     shift = placement(result.bbox, prof, center_on_bed)
     plan = print_layers(result, prof.first_layer_height)
     eps = result.params.epsilon
-    sample_tol, thin_tol, fit_tol = wall_tolerances(prof, eps)
-    regions, exact = _regions(result, plan, shift, eps / 10, sample_tol, thin_tol)
+    wall_tol, fit_tol = wall_tolerances(prof, eps)
+    regions, exact = _regions(result, plan, shift, eps / 10, wall_tol)
     fil_area = np.pi * (prof.filament_diameter / 2) ** 2
     out = _Writer(prof)
     out.emit(f"; generated by pointslice from {safe_text(result.model.source, ascii_only=True)}",
@@ -330,7 +336,7 @@ def gcode_lines(result, prof, center_on_bed=True):
         out.emit(";LAYER_CHANGE", f";Z:{z:.4f}", f";HEIGHT:{height:.4f}")
         if i == prof.disable_fan_first_layers and prof.fan_speed > 0:
             out.emit(f"M106 S{round(prof.fan_speed * 2.55)}")
-        walls, skins, (sparse, sparse_lines, spacing) = paths
+        walls, skins, (sparse_inside, sparse_lines, spacing) = paths
         walls, _ = order_paths(walls, out.pos if out.pos is not None else prof.bed_centre)
         out.emit(f";WIDTH:{w:g}")
         kind = None
@@ -345,9 +351,9 @@ def gcode_lines(result, prof, center_on_bed=True):
                 out.extrude_pieces(loop, fit_arcs(loop, fit_tol), e_per_mm, feed)
             else:
                 out.extrude(_simplified(loop, fit_tol), e_per_mm, feed)
-        for kind, area, lines in skins:
-            _infill(out, area, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
-        _infill(out, sparse, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
+        for kind, inside, lines in skins:
+            _infill(out, inside, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
+        _infill(out, sparse_inside, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
         layers_done(i + 1, len(plan))
     if prof.retract_length > 0:
         out.emit(f"G1 E{-prof.retract_length:.5f} F{prof.retract_speed * 60:.0f}")

@@ -119,7 +119,7 @@ def place_samples(keys, chain, closed, cells: LayerCells, lookups: PointLookups)
     # two passes the fits put on the same point: on one face, or on the 3 x 3 plane between two
     # faces less than a tenth of a cell apart)
     mixed = ~ok | repeated(np.ascontiguousarray(keys, np.int64))
-    sided = place_sides(xy, ok, chain, closed, cells, lookups.by_surface, mixed)
+    sided = place_sides(xy, ok, chain, closed, cells, lookups.by_surface, mixed, lookups.cell_points)
     # a sample moved onto one face has no chord bias of the 3 x 3 fit to undo
     return bend(xy, np.where(sided, np.nan, spread), closed), ok, sided
 

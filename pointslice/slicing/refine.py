@@ -475,15 +475,21 @@ def _near_points(keys, shifts, cells: LayerCells, by_surface, cell_points):
     into the slot's tip).
     """
     traces, _ = surface_traces(keys, cells, by_surface)
-    ok = np.zeros(len(keys), bool)
-    centres = cells.xy(keys) + 0.5
-    for k in range(len(keys)):
-        g, h, sid = cell_points(cells.rows(centres[k].astype(np.int64) + OFFSETS))
-        mine = sid == traces[k, 0, 2]
-        d = np.linalg.norm(g[mine] - (centres[k] + shifts[k]), axis=1)
-        up = h[mine] >= 0
-        ok[k] = (d[up] <= MAX_TRACE_GAP).any() and (d[~up] <= MAX_TRACE_GAP).any()
-    return ok
+    cols = cells.xy(keys)
+    centres = cols + 0.5
+    return np.array([has_points(cols[k], centres[k] + shifts[k], traces[k, 0, 2], cells, cell_points)
+                     for k in range(len(keys))], bool)
+
+
+def has_points(cell, at, surface, cells: LayerCells, cell_points):
+    """Whether ``surface`` has points above and below the plane within MAX_TRACE_GAP of the
+    point ``at`` (grid units) among the points of ``cell``'s 3 x 3 box: beyond a face's edge
+    its trace runs on, the face not (:func:`_near_points`)."""
+    g, h, sid = cell_points(cells.rows(np.asarray(cell, np.int64) + OFFSETS))
+    mine = sid == surface
+    d = np.linalg.norm(g[mine] - at, axis=1)
+    up = h[mine] >= 0
+    return bool((d[up] <= MAX_TRACE_GAP).any() and (d[~up] <= MAX_TRACE_GAP).any())
 
 
 MAX_BEND_CURVATURE = tol.refine.max_bend_curvature

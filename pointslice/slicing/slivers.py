@@ -23,7 +23,7 @@ import numpy as np
 from ..planar import shoelace_area
 from ..tol import tol
 from .cells import LayerCells
-from .refine import surface_traces
+from .refine import has_points, surface_traces
 
 SLIVER_ANGLE = tol.refine.sliver_angle
 TIP_MARGIN = tol.refine.tip_margin
@@ -55,7 +55,7 @@ def _tip(traces, centre):
     return x if np.all(np.abs(x - centre) <= 0.5 + TIP_MARGIN) else None
 
 
-def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface, mixed):
+def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface, mixed, cell_points=None):
     """Samples whose box holds two faces side by side, placed on the one nearest the chain's
     outside (in place).
 
@@ -76,6 +76,10 @@ def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface, mixed):
         twice (the fits put both passes on the same point). Not the others: moving those too
         put the teapot's z 17.95 4.7 eps off where its handle meets the body (why was not
         looked into).
+    cell_points : callable, optional
+        The points of some cells (:func:`.layer.point_lookups`): a trace whose surface has no
+        points above and below near its sample (:func:`.refine.has_points`) runs on past the
+        face's edge and is passed over where another is not.
 
     Returns
     -------
@@ -102,7 +106,23 @@ def place_sides(xy, ok, chain, closed, cells: LayerCells, by_surface, mixed):
             # meeting at a seam): left as the fits placed it
             continue
         else:
-            x = tr[int(np.argmax((tr[:, :2] - centre) @ outside[r])), :2]
+            x = _outermost(tr, chain[k], outside[r], cells, cell_points)
         if x is not None:
             xy[k], ok[k], sided[k] = x, True, True
     return sided
+
+
+def _outermost(traces, cell, outside, cells: LayerCells, cell_points):
+    """The sample of the trace farthest towards ``outside`` of those whose surface has points
+    near it (all, where none has or the points are unknown).
+
+    At a corner between two faces less than SLIVER_ANGLE apart, the trace of the one that
+    ends runs on past its edge, outside the other: soapbox.stp z 14.15, the wall x = 16.5
+    meeting face 68 at 18 degrees, where face 68's trace put a sample 1.1 cells past the
+    corner 0.017 mm outside the wall (its points below the plane 1.27 cells off).
+    """
+    if cell_points is not None:
+        near = [has_points(cell, t[:2], t[2], cells, cell_points) for t in traces]
+        if any(near):
+            traces = traces[np.array(near)]
+    return traces[int(np.argmax((traces[:, :2] - (cell + 0.5)) @ outside)), :2]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("OCP", reason="needs the cad extra: pip install 'pointslice[cad]'")
-pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
+shapely = pytest.importorskip("shapely", reason="needs shapely (the cad extra)")
 
 from pointslice.evaluation.accuracy import exact_statistics, placed_file_shape  # noqa: E402
 from pointslice.evaluation.planes import slice_planes  # noqa: E402
@@ -277,6 +277,25 @@ def test_soapbox_notch_in_the_wall(shared_model):
     assert np.linalg.norm(exact - corner) < 0.01  # the notch's end meets the wall there
     ours = np.vstack([c.sample(spacing=EPS / 20) for c in res.layers[1].contours])
     assert np.linalg.norm(ours - exact, axis=1).min() <= EPS / 2
+
+
+def test_soapbox_wall_corner_at_18_degrees(shared_model):
+    # z 14.15: the wall x = 16.5 meets face 68, 18 degrees off it in plan, at (16.5, 51.69),
+    # where face 68's edge dips under the plane. Of two faces side by side, a sample went on
+    # the trace farthest out: face 68's, 1.1 cells before the corner, which runs on past the
+    # face's edge outside the wall (its points below the plane 1.3 cells off): a bump
+    # 0.017 mm out (0.34 eps). Near the corner the curve stays within eps / 4 of the section.
+    res, stats = checked(shared_model, "soapbox.stp", 1.0, [14.15])
+    assert_within_bounds(stats, 1)
+    ref = ExactSections(placed_file_shape(res)).reference(res.layers[0].z, EPS / 2)
+    corner = np.array([16.5, 51.6924])
+    outline = np.vstack(ref.outline)
+    assert np.linalg.norm(outline - corner, axis=1).min() < 0.001  # the section's corner
+    ours = np.vstack([c.sample(spacing=EPS / 20) for c in res.layers[0].contours])
+    near = ours[np.linalg.norm(ours - corner, axis=1) < 0.1]
+    assert len(near)
+    exact = shapely.MultiLineString([shapely.LineString(o) for o in ref.outline])
+    assert shapely.distance(shapely.points(near), exact).max() <= EPS / 4
 
 
 def test_bearing_line_into_tight_arc_is_no_crease(shared_model):

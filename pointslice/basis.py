@@ -14,6 +14,21 @@ from numba import njit
 
 
 @njit(cache=True)
+def _raise_degree(x, t, s, j0, j1, row, left, right):
+    """Cox-de Boor's triangle from degree j0 - 1 to j1 in place: ``row[:j0]`` holds the
+    degree j0 - 1 values at ``x`` on span ``s``, and ``left`` / ``right`` their differences."""
+    for j in range(j0, j1 + 1):
+        left[j] = x - t[s + 1 - j]
+        right[j] = t[s + j] - x
+        saved = 0.0
+        for i in range(j):
+            temp = row[i] / (right[i + 1] + left[j - i])
+            row[i] = saved + right[i + 1] * temp
+            saved = left[j - i] * temp
+        row[j] = saved
+
+
+@njit(cache=True)
 def basis_rows(u, t, k, span=None):
     """Nonzero B-spline basis values at each parameter (Cox-de Boor, The NURBS Book A2.2).
 
@@ -47,15 +62,7 @@ def basis_rows(u, t, k, span=None):
         else:
             s = span[r]
         vals[r, 0] = 1.0
-        for j in range(1, k + 1):
-            left[j] = x - t[s + 1 - j]
-            right[j] = t[s + j] - x
-            saved = 0.0
-            for i in range(j):
-                temp = vals[r, i] / (right[i + 1] + left[j - i])
-                vals[r, i] = saved + right[i + 1] * temp
-                saved = left[j - i] * temp
-            vals[r, j] = saved
+        _raise_degree(x, t, s, 1, k, vals[r], left, right)
         first[r] = s - k
     return vals, first
 
@@ -93,17 +100,10 @@ def basis_rows_d1(u, t, k):
         x = u[r]
         s = min(max(np.searchsorted(t, x, side="right") - 1, k), nt - k - 2)
         vals[r, 0] = 1.0
-        for j in range(1, k + 1):
-            if j == k:
-                low[:k] = vals[r, :k]  # N_{s-k+1+i, k-1}, i < k
-            left[j] = x - t[s + 1 - j]
-            right[j] = t[s + j] - x
-            saved = 0.0
-            for i in range(j):
-                temp = vals[r, i] / (right[i + 1] + left[j - i])
-                vals[r, i] = saved + right[i + 1] * temp
-                saved = left[j - i] * temp
-            vals[r, j] = saved
+        if k > 0:
+            _raise_degree(x, t, s, 1, k - 1, vals[r], left, right)
+            low[:k] = vals[r, :k]  # N_{s-k+1+i, k-1}, i < k
+            _raise_degree(x, t, s, k, k, vals[r], left, right)
         for i in range(k + 1):
             d = 0.0
             if i > 0:

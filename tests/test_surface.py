@@ -134,3 +134,17 @@ def test_projection_onto_sphere_is_radial():
     assert np.allclose(dist, np.abs(np.linalg.norm(pts, axis=1) - 20), atol=1e-6)
     foot = s.evaluate(u, v)
     assert np.allclose(foot, d * 20, atol=1e-5)
+
+
+def test_basis_rows_d1_values_are_basis_rows(seed=5):
+    # both share one Cox-de Boor triangle: the values must agree to the bit, degree 0 included
+    from pointslice.basis import basis_rows, basis_rows_d1
+
+    rng = np.random.default_rng(seed)
+    for k in range(6):
+        t = np.r_[np.zeros(k + 1), np.sort(rng.random(6)), np.ones(k + 1)]
+        u = np.r_[rng.random(500), 0.0, 1.0, t[k + 1 : -k - 1]]
+        vals, first = basis_rows(u, t, k)
+        vals1, ders, first1 = basis_rows_d1(u, t, k)
+        assert np.array_equal(vals, vals1) and np.array_equal(first, first1)
+        assert np.allclose(vals.sum(axis=1), 1.0) and np.allclose(ders.sum(axis=1), 0.0, atol=1e-9)

@@ -113,19 +113,14 @@ def _box_mesh(bbox):
 
 def model_xml(result):
     """The text of ``3D/3dmodel.model``, UTF-8."""
-    return b"".join(model_parts(result))
-
-
-def model_parts(result):
-    """:func:`model_xml` in pieces (the head, each slice and the newline after it, the
-    tail), as a list."""
-    return list(model_stream(result))
+    return b"".join(model_stream(result))
 
 
 def model_stream(result):
-    """The pieces of :func:`model_parts` as they are made: the slices on a thread per core
-    (their numbers are formatted without the GIL), in order, so the zip deflates one (zlib
-    releases the GIL too) while the next are made, and the whole text is never held."""
+    """:func:`model_xml` in pieces (the head, each slice and the newline after it, the tail)
+    as they are made: the slices on a thread per core (their numbers are formatted without
+    the GIL), in order, so the zip deflates one (zlib releases the GIL too) while the next
+    are made, and the whole text is never held."""
     tops = slice_tops(result)
     name = safe_xml(Path(result.model.source).stem or "part")
     yield (

@@ -477,15 +477,20 @@ def _near_points(keys, shifts, cells: LayerCells, by_surface, cell_points):
     traces, _ = surface_traces(keys, cells, by_surface)
     cols = cells.xy(keys)
     centres = cols + 0.5
-    return np.array([has_points(cols[k], centres[k] + shifts[k], traces[k, 0, 2], cells, cell_points)
+    return np.array([has_points(box_points(cols[k], cells, cell_points), centres[k] + shifts[k], traces[k, 0, 2])
                      for k in range(len(keys))], bool)
 
 
-def has_points(cell, at, surface, cells: LayerCells, cell_points):
+def box_points(cell, cells: LayerCells, cell_points):
+    """The points of ``cell``'s 3 x 3 box: (g, h, sid) as ``cell_points`` gives them."""
+    return cell_points(cells.rows(np.asarray(cell, np.int64) + OFFSETS))
+
+
+def has_points(points, at, surface):
     """Whether ``surface`` has points above and below the plane within MAX_TRACE_GAP of the
-    point ``at`` (grid units) among the points of ``cell``'s 3 x 3 box: beyond a face's edge
-    its trace runs on, the face not (:func:`_near_points`)."""
-    g, h, sid = cell_points(cells.rows(np.asarray(cell, np.int64) + OFFSETS))
+    point ``at`` (grid units) among ``points`` (:func:`box_points` of the sample's cell):
+    beyond a face's edge its trace runs on, the face not (:func:`_near_points`)."""
+    g, h, sid = points
     mine = sid == surface
     d = np.linalg.norm(g[mine] - at, axis=1)
     up = h[mine] >= 0

@@ -23,7 +23,7 @@ import numpy as np
 from ..planar import shoelace_area
 from ..tol import tol
 from .cells import LayerCells
-from .refine import has_points, surface_traces
+from .refine import box_points, has_points, surface_traces
 
 SLIVER_ANGLE = tol.refine.sliver_angle
 TIP_MARGIN = tol.refine.tip_margin
@@ -122,7 +122,8 @@ def _outermost(traces, cell, outside, cells: LayerCells, cell_points):
     corner 0.017 mm outside the wall (its points below the plane 1.27 cells off).
     """
     if cell_points is not None:
-        near = [has_points(cell, t[:2], t[2], cells, cell_points) for t in traces]
+        points = box_points(cell, cells, cell_points)  # one lookup for all the traces
+        near = [has_points(points, t[:2], t[2]) for t in traces]
         if any(near):
             traces = traces[np.array(near)]
     return traces[int(np.argmax((traces[:, :2] - (cell + 0.5)) @ outside)), :2]

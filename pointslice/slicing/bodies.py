@@ -25,6 +25,7 @@ import numpy as np
 import shapely
 
 from ..fitting import fit_chain
+from ..planar import shoelace_area
 from ..tol import polyline_tolerance, tol
 from .gaps import contour_ends, true_gaps
 from .layer import slice_layer
@@ -231,8 +232,7 @@ def _refit(xy, junction, eps, tolerance, degree, corner_angle):
     cross); the fit finds the corners among the samples and sharpens them. Short runs of
     samples in a ``junction`` are left out (see BRIDGE).
     """
-    x, y = xy[:, 0], xy[:, 1]
-    if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:
+    if shoelace_area(xy) < 0:
         xy = xy[::-1]
     d_in = xy - np.roll(xy, 1, axis=0)
     d_out = np.roll(xy, -1, axis=0) - xy

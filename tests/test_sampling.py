@@ -95,3 +95,19 @@ def test_guarantee_on_triangles_including_slivers():
     w = rng.dirichlet([1, 1, 1], size=(len(tri), 2000))
     q = np.einsum("tkw,twc->tkc", w, tri).reshape(-1, 3)
     assert tree.query(q)[0].max() < delta
+
+
+def test_plan_past_the_net_budget_keeps_no_nets_and_samples_the_same(monkeypatch):
+    """A model whose Bezier nets pass ``NET_BUDGET`` is planned without them (peak memory must
+    not grow with the area) and each chunk re-makes the nets it samples: the same points,
+    the teapot's collapsed patches included."""
+    from pointslice.sampling import density
+
+    m = teapot()
+    kept = plan_sampling(m, 0.3)
+    monkeypatch.setattr(density, "NET_BUDGET", 0)
+    bare = plan_sampling(m, 0.3)
+    assert all(ps.control is not None for ps in kept.patches)
+    assert all(ps.control is None for ps in bare.patches)
+    for zlo, zhi in [(-np.inf, np.inf), (10.0, 10.7), (30.0, 45.0)]:
+        np.testing.assert_array_equal(sample(m, kept, zlo, zhi), sample(m, bare, zlo, zhi))

@@ -36,6 +36,12 @@ NODES_PER_SUBPATCH = 32
 MAX_SPLIT = 512
 PRESPLIT = 4
 BEZIER_BLOCK = 4096  # rectangles per evaluation block
+#: The plan keeps its sub-patches' Bezier nets while they take at most this many bytes in all;
+#: past it (a large model: an 80 mm sphere's 220k nets are 61 MiB, which made peak memory grow
+#: with the surface area) each chunk makes the nets it samples again. Below it they are kept,
+#: since re-making many small groups' nets per chunk costs more than they weigh (the teapot's
+#: 20 MiB would cost about 1 s a run).
+NET_BUDGET = 32 * 2**20
 
 
 class TrimState(IntEnum):
@@ -128,6 +134,30 @@ def derivative_bounds(control):
     return bound(1, p), bound(2, q)
 
 
+def net_bounds(surface: Surface, rects, keep=True):
+    """The rectangles' Bezier nets (or None), :func:`derivative_bounds` and z ranges, made a
+    block of ``BEZIER_BLOCK`` at a time so that nets not kept are never all held.
+
+    Returns
+    -------
+    control : (r, p + 1, q + 1, 4) float64 or None
+    ms, mt : (r,) float64
+    zrange : (r, 2) float64
+        The smallest and largest z of each net's points (bounds the patch: weights are positive).
+    """
+    nets, ms, mt, zr = [], [], [], []
+    for i in range(0, max(len(rects), 1), BEZIER_BLOCK):
+        ctrl = bezier_control(surface, rects[i : i + BEZIER_BLOCK])
+        a, b = derivative_bounds(ctrl)
+        z = ctrl[..., 2] / ctrl[..., 3]
+        nets.append(ctrl if keep else None)
+        ms.append(a)
+        mt.append(b)
+        zr.append(np.column_stack([z.min(axis=(1, 2)), z.max(axis=(1, 2))]))
+    control = np.concatenate(nets) if keep else None
+    return control, np.concatenate(ms), np.concatenate(mt), np.concatenate(zr)
+
+
 def _nodes(bound, spacing):
     return np.maximum(2, np.ceil(bound / spacing * (1 + 1e-12)).astype(np.int64) + 1)
 
@@ -154,8 +184,9 @@ class PatchSet:
         Index into the model's surfaces.
     rects : (r, 4) float64
         Parameter rectangles (u0, u1, v0, v1).
-    control : (r, p + 1, q + 1, 4) float64
-        Homogeneous Bezier control nets.
+    control : (r, p + 1, q + 1, 4) float64 or None
+        Homogeneous Bezier control nets; None where the plan did not keep them
+        (``NET_BUDGET``): :meth:`nets` makes them again.
     nodes : (r, 2) int64
         Grid nodes in s and t.
     zrange : (r, 2) float64
@@ -173,10 +204,18 @@ class PatchSet:
     edge_points: np.ndarray = None
     trim_state: np.ndarray = None  # per rect, a TrimState (None: untrimmed)
     region: object = None  # prepared shapely polygon of the trims, for the crossed rects
+    source: Surface = None  # the surface itself, for :meth:`nets` when ``control`` is None
 
     @property
     def counts(self):
         return self.nodes[:, 0] * self.nodes[:, 1]
+
+    def nets(self, rs):
+        """(len(rs), p + 1, q + 1, 4) float64: the Bezier nets of the sub-patches ``rs``, kept or
+        made again (each net depends on its own rectangle only, so both are the same numbers)."""
+        if self.control is not None:
+            return self.control[rs]
+        return bezier_control(self.source, self.rects[rs])
 
 
 def trim_edge_points(surf: Surface, spacing):
@@ -377,6 +416,7 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
     """
     sets = []
     est_counts, est_z = [], []
+    budget = NET_BUDGET
     for k, surf in enumerate(model.surfaces):
         su, sv = surf.spans()
         ii, jj = np.meshgrid(np.arange(len(su)), np.arange(len(sv)), indexing="ij")
@@ -396,16 +436,18 @@ def plan_sampling(model: Model, spacing: float, estimate_only=False):
         split_u = np.clip(np.ceil(_nodes(ms, spacing) / NODES_PER_SUBPATCH), 1, MAX_SPLIT)
         split_v = np.clip(np.ceil(_nodes(mt, spacing) / NODES_PER_SUBPATCH), 1, MAX_SPLIT)
         rects = _split(spans, split_u.astype(int), split_v.astype(int))
-        ctrl = bezier_control(surf, rects)
-        ms, mt = derivative_bounds(ctrl)
-        z = ctrl[..., 2] / ctrl[..., 3]
+        size = len(rects) * (surf.degree[0] + 1) * (surf.degree[1] + 1) * 32
+        keep = size <= budget
+        budget -= size if keep else 0
+        ctrl, ms, mt, zrange = net_bounds(surf, rects, keep)
         sets.append(
             PatchSet(
                 surface=k,
                 rects=rects,
                 control=ctrl,
                 nodes=np.column_stack([_nodes(ms, spacing), _nodes(mt, spacing)]),
-                zrange=np.column_stack([z.min(axis=(1, 2)), z.max(axis=(1, 2))]),
+                zrange=zrange,
+                source=surf,
                 edge_points=trim_edge_points(surf, spacing) if surf.trims else np.empty((0, 3)),
                 **(_classify_rects(surf, rects) if surf.trims else {}),
             )
@@ -512,7 +554,7 @@ def _evaluate(ps, rs, bs, bt, zclip=None):
     with zlo <= z <= zhi."""
     a, b = len(bs), len(bt)
     p1, q1 = bs.shape[1], bt.shape[1]
-    h = np.matmul(bs, ps.control[rs].reshape(len(rs), p1, -1))  # (g, a, (q+1) 4)
+    h = np.matmul(bs, ps.nets(rs).reshape(len(rs), p1, -1))  # (g, a, (q+1) 4)
     h = np.matmul(h.reshape(len(rs), a, q1, 4).transpose(0, 1, 3, 2), bt.T)  # (g, a, 4, b)
     mask = np.ones((0, 0), np.bool_)
     if ps.trim_state is not None:

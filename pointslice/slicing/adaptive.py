@@ -224,7 +224,7 @@ def _patch_quads(ps, rs, nodes, degree, basis, inside_region, bound=True):
     one PatchSet (``bound``:
     the corners' largest |n_z| raised by half their normals' spread, else the corners' own)."""
     (a, b), (p, q), (bs, bt, ds, dt) = nodes, degree, basis
-    net = ps.control[rs].reshape(len(rs), p + 1, -1)
+    net = ps.nets(rs).reshape(len(rs), p + 1, -1)
 
     def grid(mu, mv):
         h = np.matmul(mu, net).reshape(len(rs), a, q + 1, 4).transpose(0, 1, 3, 2)

@@ -13,6 +13,7 @@ from numba import njit
 from ..planar import shoelace_area
 from .atomic import atomic_write
 from .common import check_positive, layers_done, rings
+from .deflate import zlib_rle
 
 
 def rasterise(result, layer, pixel, origin, shape, antialias=True):
@@ -262,11 +263,10 @@ def _chunk(kind, data):
 
 def png_bytes(mask):
     """An 8-bit greyscale PNG of a (h, w) uint8 mask, written here: every row unfiltered and
-    the image deflated with zlib's run-length strategy (masks are runs of 0 and 255 with
-    grey edges), 8x faster than Pillow's encoder and smaller. memLevel 6 (not 9): the
-    run-length strategy never uses zlib's hash table, but zlib still slides it every 32 KiB
-    of input; the smaller table takes a third off the time (teapot, 4 Mpixel masks: 5.6 ms
-    against 8.9 ms a layer) for files 1.6% larger (smaller symbol buffers: more blocks)."""
+    the image deflated as zlib's run-length strategy would (masks are runs of 0 and 255 with
+    grey edges), by :func:`deflate.zlib_rle`, which takes the bytes a run at a time: 7x
+    faster than zlib's own ``Z_RLE`` (teapot, 4 Mpixel masks: 0.8 ms against 5.6 ms a layer)
+    and 1.5% smaller (one block, one Huffman code)."""
     mask = np.asarray(mask, np.uint8)
     h, w = mask.shape
     if _png_rows(mask):
@@ -274,10 +274,8 @@ def png_bytes(mask):
     else:
         raw = np.zeros((h, w + 1), np.uint8)  # a 0 (no filter) byte before each row
         raw[:, 1:] = mask
-    z = zlib.compressobj(6, zlib.DEFLATED, 15, 6, zlib.Z_RLE)
-    data = z.compress(raw) + z.flush()
     return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0))
-            + _chunk(b"IDAT", data) + _chunk(b"IEND", b""))
+            + _chunk(b"IDAT", zlib_rle(raw.reshape(-1))) + _chunk(b"IEND", b""))
 
 
 def write_png(result, outdir, options):

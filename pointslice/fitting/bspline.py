@@ -23,13 +23,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 import shapely
 from numba import njit
+from scipy.linalg.lapack import dpotrf, dpotrs
 from scipy.sparse.linalg import spsolve
 
-from ..basis import basis_rows
+from ..basis import _raise_degree, basis_rows
 from ..planar import line_crossing, line_through, shoelace_area
 from ..tol import tol
 from .codes import FitMode, Mark
@@ -561,7 +561,7 @@ def _chord_deviation(vals, first, ctrl, q2, start, n_out):
     return out
 
 
-def _design(u, base, degree, mode, corner_u=()):
+def _design(u, base, degree, mode, corner_u=(), q=None):
     """Design matrix rows and full knot vector for base knots ``base``.
 
     ``mode``: a :class:`FitMode`: PERIODIC (closed, smooth), OPEN (clamped), or LOOP (clamped,
@@ -576,21 +576,64 @@ def _design(u, base, degree, mode, corner_u=()):
         Control points solved for.
     t : float64 array
         Knots.
+    normal : tuple of (n, n) and (n, d) float64, or None
+        A^T A and A^T q, assembled with the rows, where ``q`` is given and n <= DENSE_MAX.
     """
-    span = np.arange(degree + 1)
     if mode == FitMode.PERIODIC:
         n = len(base) - 1
         total = base[-1]
         t = np.concatenate((base[n - degree : n] - total, base, base[1 : degree + 1] + total))
-        vals, first = basis_rows(u, t, degree)
-        return vals, (first[:, None] + span) % n, n, t
-    t = np.sort(np.concatenate(([base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1))))
-    vals, first = basis_rows(np.clip(u, base[0], base[-1]), t, degree)
-    n = len(t) - degree - 1
-    cols = first[:, None] + span
-    if mode == FitMode.LOOP:
-        return vals, np.where(cols == n - 1, 0, cols), n - 1, t
-    return vals, cols, n, t
+        lo, hi = -np.inf, np.inf
+    else:
+        t = np.sort(np.concatenate(([base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1))))
+        n = len(t) - degree - 1 - (mode == FitMode.LOOP)
+        lo, hi = base[0], base[-1]
+    dense = q is not None and n <= DENSE_MAX
+    qq = np.ascontiguousarray(q if dense else np.zeros((0, 2)), np.float64)
+    vals, cols, ata, atq = _rows_kernel(np.ascontiguousarray(u, np.float64), t, degree, n, _MODE_CODE[mode], lo, hi, qq,
+                                        dense)
+    return vals, cols, n, t, ((ata, atq) if dense else None)
+
+
+_MODE_CODE = {FitMode.PERIODIC: 0, FitMode.OPEN: 1, FitMode.LOOP: 2}  # for the kernels
+
+
+@njit(cache=True)
+def _rows_kernel(u, t, k, n, mode, lo, hi, q, dense):
+    """The design rows (as :func:`basis_rows`, with the columns wrapped for ``mode``) and,
+    where ``dense``, :func:`_normal_kernel`'s sums in the same pass and order: one kernel
+    instead of the basis array, the columns' temporaries and a second pass.
+
+    PERIODIC (0) wraps the columns modulo ``n``; the clamped modes clip ``u`` to
+    ``[lo, hi]``, and LOOP (2) folds the last column onto the first."""
+    m, nt = len(u), len(t)
+    vals = np.empty((m, k + 1))
+    cols = np.empty((m, k + 1), np.int64)
+    left = np.empty(k + 1)
+    right = np.empty(k + 1)
+    size = n if dense else 0
+    ata = np.zeros((size, size))
+    atq = np.zeros((size, q.shape[1]))
+    for r in range(m):
+        x = min(max(u[r], lo), hi)
+        s = min(max(np.searchsorted(t, x, side="right") - 1, k), nt - k - 2)
+        vals[r, 0] = 1.0
+        _raise_degree(x, t, s, 1, k, vals[r], left, right)
+        for i in range(k + 1):
+            c = s - k + i
+            if mode == 0:
+                c = c % n
+            elif mode == 2 and c == n:
+                c = 0
+            cols[r, i] = c
+        if dense:
+            for i in range(k + 1):
+                ci, vi = cols[r, i], vals[r, i]
+                for d in range(q.shape[1]):
+                    atq[ci, d] += vi * q[r, d]
+                for j in range(k + 1):
+                    ata[ci, cols[r, j]] += vi * vals[r, j]
+    return vals, cols, ata, atq
 
 
 @njit(cache=True)
@@ -658,7 +701,7 @@ def _penalty(n, closed):
     return sp.csr_array((np.tile(np.outer(w, w).ravel(), len(i)), (rows, cols)), shape=(n, n))
 
 
-def _solve(vals, cols, n, q, closed):
+def _solve(vals, cols, n, q, closed, normal=None):
     """Least squares with a faint second-difference penalty on the control polygon.
 
     The penalty (1e-6 of the data term's scale) changes nothing where a span holds data, but
@@ -668,13 +711,15 @@ def _solve(vals, cols, n, q, closed):
     above DENSE_MAX unknowns, sparse LU.
     """
     if n <= DENSE_MAX:
-        ata, atq = _normal_kernel(vals, cols, q, n)
+        ata, atq = normal if normal is not None else _normal_kernel(vals, cols, q, n)
         diag = np.diagonal(ata)
         _add_penalty(ata, closed, 1e-6 * diag.mean() if n >= 3 else 0.0, 1e-12 * max(diag.max(), 1e-300))
-        try:
-            return scipy.linalg.cho_solve(scipy.linalg.cho_factor(ata, check_finite=False), atq, check_finite=False)
-        except np.linalg.LinAlgError:
-            return np.linalg.lstsq(ata, atq, rcond=None)[0]
+        # LAPACK's potrf / potrs as cho_factor / cho_solve call them, without their
+        # per-call checks and wrappers (a third of the solve on curves of tens of unknowns)
+        factor, info = dpotrf(ata, lower=0, clean=0)
+        if info == 0:
+            return dpotrs(factor, atq, lower=0)[0]
+        return np.linalg.lstsq(ata, atq, rcond=None)[0]
     m, k1 = vals.shape
     a = sp.csr_array((vals.ravel(), cols.ravel(), np.arange(0, m * k1 + 1, k1)), shape=(m, n))
     ata = (a.T @ a).tocsc()
@@ -751,8 +796,11 @@ def check_points(contour, spacing):
     frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
     per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
     count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
-    u = np.unique(np.concatenate((per_span, np.linspace(t0, t1, count), [t1])))
-    pts = _check_kernel(u, t, k, np.ascontiguousarray(contour.control_points, np.float64), SAME_POINT)
+    even = np.linspace(t0, t1, count)  # ends at t1 exactly
+    ctrl = np.ascontiguousarray(contour.control_points, np.float64)
+    ok, pts = _check_merged(per_span, even, t, k, ctrl, SAME_POINT)
+    if not ok:  # not both sorted (rounding in a knot span of a few ulps): sort them
+        pts = _check_kernel(np.unique(np.concatenate((per_span, even))), t, k, ctrl, SAME_POINT)
     # the closing repeat as _distinct tests it
     if contour.closed and len(pts) > 1 and np.linalg.norm(pts[0] - pts[-1]) <= SAME_POINT:
         pts = pts[:-1]
@@ -784,6 +832,47 @@ def _check_kernel(u, t, k, ctrl, same):
             out[n, 0], out[n, 1] = px, py
             n += 1
     return out[:n]
+
+
+@njit(cache=True)
+def _check_merged(a, b, t, k, ctrl, same):
+    """:func:`_check_kernel` at ``np.unique(np.concatenate((a, b)))`` for sorted ``a`` and
+    ``b``, merged as it goes: no sort of the millions of parameters, no basis array, and the
+    knot span found by stepping on from the last one. Returns (False, empty) where ``a`` or
+    ``b`` is not sorted."""
+    for arr in (a, b):
+        for i in range(1, len(arr)):
+            if arr[i] < arr[i - 1]:
+                return False, np.empty((0, ctrl.shape[1]))
+    out = np.empty((len(a) + len(b), ctrl.shape[1]))
+    row, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
+    n, s, i, j, last_s = 0, k, 0, 0, len(t) - k - 2
+    lx = ly = prev = 0.0
+    started = False
+    while i < len(a) or j < len(b):
+        if j >= len(b) or (i < len(a) and a[i] <= b[j]):
+            x = a[i]
+            i += 1
+        else:
+            x = b[j]
+            j += 1
+        if started and x == prev:  # a repeat, as np.unique drops it
+            continue
+        while s < last_s and t[s + 1] <= x:
+            s += 1
+        row[0] = 1.0
+        _raise_degree(x, t, s, 1, k, row, left, right)
+        px = 0.0
+        py = 0.0
+        for m in range(k + 1):
+            px += row[m] * ctrl[s - k + m, 0]
+            py += row[m] * ctrl[s - k + m, 1]
+        dx, dy = px - lx, py - ly
+        if not started or np.sqrt(dx * dx + dy * dy) > same:
+            out[n, 0], out[n, 1] = px, py
+            n += 1
+        lx, ly, prev, started = px, py, x, True
+    return True, out[:n]
 
 
 SAME_POINT = tol.fit.same_point
@@ -954,8 +1043,8 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         base = _spread_knots(base, np.concatenate((corner_u, [0.0, total])), min_span)
     best = None
     for _ in range(MAX_ROUNDS):
-        vals, cols, n, t = _design(u, base, degree, mode, corner_u)
-        c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC)
+        vals, cols, n, t, normal = _design(u, base, degree, mode, corner_u, q)
+        c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC, normal)
         # C order, as every caller passes: one compiled signature (the solve may give F order)
         err = _sample_error(vals, cols, np.ascontiguousarray(c), np.ascontiguousarray(q))
         # between samples too: the curve at mid-parameters against the chord between them

@@ -498,66 +498,79 @@ def _densify_at_corners(q, corners, loop):
     return out, where[np.asarray(corners, np.int64)]
 
 
-def _between_error(t, c, degree, mode, u, q, total, corners=()):
-    """Per-sample bound of the curve's distance from the chords between consecutive samples.
+def _fit_error(vals, cols, c, q, u, total, t, degree, mode, corners):
+    """(m,) float64 per-sample error: |C(u_i) - Q_i|, or the curve's distance from the chord
+    that starts at the sample where that is more (:func:`_error_kernel`)."""
+    return _error_kernel(vals, cols, np.ascontiguousarray(c), np.ascontiguousarray(q), u, total, t, degree,
+                         _MODE_CODE[mode], np.ascontiguousarray(corners, np.int64))
 
-    The curve is measured half way between samples, and also a quarter and three quarters of
-    the way next to a corner (a knot of full multiplicity), where it can swing out past the
+
+@njit(cache=True)
+def _near_corners(corners, chords, loop):
+    """Mask of the chords either side of each corner (a loop's ends are a corner too)."""
+    near = np.zeros(chords, np.bool_)
+    for c in corners:
+        for d in range(-2, 2):
+            near[min(max(c + d, 0), chords - 1)] = True
+    if loop:
+        for j in (0, 1, chords - 2, chords - 1):
+            near[min(max(j, 0), chords - 1)] = True
+    return near
+
+
+@njit(cache=True)
+def _error_kernel(vals, cols, c, q, u, total, t, k, mode, corners):
+    """|A @ c - q| per sample (sum for sum as ``np.linalg.norm``), and, where more, the
+    curve's distance from the chord to the next sample (the last to the first when
+    periodic), measured half way along it, and also a quarter and three quarters of the way
+    next to a corner (a knot of full multiplicity), where the curve can swing out past the
     corner and back between two samples with the middle near the chord.
-    """
-    ctrl = np.vstack([c, c[:degree]]) if mode == FitMode.PERIODIC else (np.vstack([c, c[:1]]) if mode == FitMode.LOOP else c)
-    if mode == FitMode.PERIODIC:
-        u2 = np.concatenate((u, [total]))
-        q2 = np.vstack([q, q[:1]])
-    else:
-        u2, q2 = u, q
-    k = len(u2) - 1
-    start = np.arange(k)
-    frac = np.full(k, 0.5)
-    if len(corners) or mode == FitMode.LOOP:
-        # the chords either side of each corner (a loop's ends are a corner too)
-        near = (np.asarray(corners, np.int64)[:, None] + np.arange(-2, 2)).ravel()
-        if mode == FitMode.LOOP:
-            near = np.concatenate((near, [0, 1, k - 2, k - 1]))
-        near = np.unique(np.clip(near, 0, k - 1))
-        start = np.concatenate((start, near, near))
-        frac = np.concatenate((frac, np.full(len(near), 0.25), np.full(len(near), 0.75)))
-    return _between_kernel(t, degree, np.ascontiguousarray(ctrl), np.ascontiguousarray(q2), np.ascontiguousarray(u2),
-                           np.ascontiguousarray(start, np.int64), np.ascontiguousarray(frac, np.float64), len(q))
 
-
-@njit(cache=True)
-def _between_kernel(t, degree, ctrl, q2, u2, start, frac, n_out):
-    """:func:`_chord_deviation` at the parameters ``frac`` of the way along each chord
-    ``start`` (as the whole-array ``u2[s] + frac * (u2[s + 1] - u2[s])``)."""
-    um = np.empty(len(start))
-    for r in range(len(start)):
-        j = start[r]
-        um[r] = u2[j] + frac[r] * (u2[j + 1] - u2[j])
-    vals, first = basis_rows(um, t, degree)
-    return _chord_deviation(vals, first, ctrl, q2, start, n_out)
-
-
-@njit(cache=True)
-def _chord_deviation(vals, first, ctrl, q2, start, n_out):
-    """Max over each chord's test points of their distance from the chord (2-D), charged to
-    the sample that starts the chord."""
-    out = np.zeros(n_out)
-    for r in range(len(start)):
+    Between samples, the curve is evaluated as :func:`basis_rows` would at the parameters
+    ``u[j] + f * (u[j + 1] - u[j])`` (the knot span stepped to from the last one), on the
+    control points as the curve repeats them (index modulo their count)."""
+    m, n = q.shape[0], c.shape[0]
+    out = np.empty(m)
+    for r in range(m):
         px = 0.0
         py = 0.0
-        for i in range(vals.shape[1]):
-            px += vals[r, i] * ctrl[first[r] + i, 0]
-            py += vals[r, i] * ctrl[first[r] + i, 1]
-        j = start[r]
-        ax, ay = q2[j, 0], q2[j, 1]
-        bx, by = q2[j + 1, 0] - ax, q2[j + 1, 1] - ay
-        s = ((px - ax) * bx + (py - ay) * by) / max(bx * bx + by * by, 1e-300)
-        s = min(max(s, 0.0), 1.0)
-        d = np.hypot(px - ax - s * bx, py - ay - s * by)
-        o = min(j, n_out - 1)
-        if d > out[o]:
-            out[o] = d
+        for i in range(k + 1):
+            px += vals[r, i] * c[cols[r, i], 0]
+            py += vals[r, i] * c[cols[r, i], 1]
+        dx, dy = px - q[r, 0], py - q[r, 1]
+        out[r] = np.sqrt(dx * dx + dy * dy)
+    chords = m if mode == 0 else m - 1
+    near = _near_corners(corners, chords, mode == 2)
+    row, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
+    fracs = np.array([0.25, 0.5, 0.75])
+    s = k
+    for j in range(chords):
+        wrap = j + 1 == m  # the periodic closing chord
+        u0, u1 = u[j], (total if wrap else u[j + 1])
+        ax, ay = q[j, 0], q[j, 1]
+        e = q[0] if wrap else q[j + 1]
+        bx, by = e[0] - ax, e[1] - ay
+        worst = 0.0
+        for f in fracs if near[j] else fracs[1:2]:
+            x = u0 + f * (u1 - u0)
+            s = _step_span(t, k, x, s)
+            if k == 3:
+                row[0], row[1], row[2], row[3] = _cubic(x, t, s)
+            else:
+                row[0] = 1.0
+                _raise_degree(x, t, s, 1, k, row, left, right)
+            px = 0.0
+            py = 0.0
+            for i in range(k + 1):
+                px += row[i] * c[(s - k + i) % n, 0]
+                py += row[i] * c[(s - k + i) % n, 1]
+            h = ((px - ax) * bx + (py - ay) * by) / max(bx * bx + by * by, 1e-300)
+            h = min(max(h, 0.0), 1.0)
+            d = np.hypot(px - ax - h * bx, py - ay - h * by)
+            if d > worst:
+                worst = d
+        if worst > out[j]:
+            out[j] = worst
     return out
 
 
@@ -595,45 +608,116 @@ def _design(u, base, degree, mode, corner_u=(), q=None):
     return vals, cols, n, t, ((ata, atq) if dense else None)
 
 
+@njit(cache=True)
+def _cubic(x, t, s):
+    """The four nonzero cubic basis values at ``x`` on span ``s``, as :func:`basis_rows`
+    computes them, operation for operation (its triangle written out: no loops over the
+    degree and nothing through memory, half the time; the fit evaluates some 16 M of them
+    on the teapot)."""
+    l1, r1 = x - t[s], t[s + 1] - x
+    temp = 1.0 / (r1 + l1)
+    b0 = 0.0 + r1 * temp
+    b1 = l1 * temp
+    l2, r2 = x - t[s - 1], t[s + 2] - x
+    temp = b0 / (r1 + l2)
+    b0 = 0.0 + r1 * temp
+    saved = l2 * temp
+    temp = b1 / (r2 + l1)
+    b1 = saved + r2 * temp
+    b2 = l1 * temp
+    l3, r3 = x - t[s - 2], t[s + 3] - x
+    temp = b0 / (r1 + l3)
+    c0 = 0.0 + r1 * temp
+    saved = l3 * temp
+    temp = b1 / (r2 + l2)
+    c1 = saved + r2 * temp
+    saved = l2 * temp
+    temp = b2 / (r3 + l1)
+    return c0, c1, saved + r3 * temp, l1 * temp
+
+
+@njit(cache=True)
+def _step_span(t, k, x, s):
+    """The knot span of ``x`` as :func:`basis_rows` finds it (``searchsorted(t, x, 'right') - 1``
+    kept within ``[k, len(t) - k - 2]``), stepped to from span ``s``: for parameters in
+    order, a step or two instead of a bisection."""
+    while s < len(t) - k - 2 and t[s + 1] <= x:
+        s += 1
+    while s > k and t[s] > x:
+        s -= 1
+    return s
+
+
 _MODE_CODE = {FitMode.PERIODIC: 0, FitMode.OPEN: 1, FitMode.LOOP: 2}  # for the kernels
 
 
 @njit(cache=True)
 def _rows_kernel(u, t, k, n, mode, lo, hi, q, dense):
     """The design rows (as :func:`basis_rows`, with the columns wrapped for ``mode``) and,
-    where ``dense``, :func:`_normal_kernel`'s sums in the same pass and order: one kernel
-    instead of the basis array, the columns' temporaries and a second pass.
+    where ``dense``, A^T A and A^T q (summed as :func:`_normal_kernel` sums them): one kernel
+    instead of the basis array, the columns' temporaries and their Python passes.
 
     PERIODIC (0) wraps the columns modulo ``n``; the clamped modes clip ``u`` to
     ``[lo, hi]``, and LOOP (2) folds the last column onto the first."""
-    m, nt = len(u), len(t)
+    m = len(u)
     vals = np.empty((m, k + 1))
     cols = np.empty((m, k + 1), np.int64)
     left = np.empty(k + 1)
     right = np.empty(k + 1)
-    size = n if dense else 0
-    ata = np.zeros((size, size))
-    atq = np.zeros((size, q.shape[1]))
+    s = k
     for r in range(m):
         x = min(max(u[r], lo), hi)
-        s = min(max(np.searchsorted(t, x, side="right") - 1, k), nt - k - 2)
-        vals[r, 0] = 1.0
-        _raise_degree(x, t, s, 1, k, vals[r], left, right)
+        s = _step_span(t, k, x, s)
+        if k == 3:
+            vals[r, 0], vals[r, 1], vals[r, 2], vals[r, 3] = _cubic(x, t, s)
+        else:
+            vals[r, 0] = 1.0
+            _raise_degree(x, t, s, 1, k, vals[r], left, right)
         for i in range(k + 1):
             c = s - k + i
-            if mode == 0:
-                c = c % n
-            elif mode == 2 and c == n:
-                c = 0
-            cols[r, i] = c
-        if dense:
-            for i in range(k + 1):
-                ci, vi = cols[r, i], vals[r, i]
-                for d in range(q.shape[1]):
-                    atq[ci, d] += vi * q[r, d]
-                for j in range(k + 1):
-                    ata[ci, cols[r, j]] += vi * vals[r, j]
+            while mode == 0 and c >= n:  # a subtraction or so: no integer division
+                c -= n
+            cols[r, i] = 0 if mode == 2 and c == n else c
+    if not dense:
+        return vals, cols, np.zeros((0, 0)), np.zeros((0, q.shape[1]))
+    if k == 3 and n >= 4 and q.shape[1] == 2:  # a row's four columns distinct
+        ata, atq = _normal_runs(vals, cols, q, n)
+    else:
+        ata, atq = _normal_kernel(vals, cols, q, n)
     return vals, cols, ata, atq
+
+
+@njit(cache=True)
+def _normal_runs(vals, cols, q, n):
+    """:func:`_normal_kernel` for cubic rows whose four columns are distinct, sum for sum
+    (each entry still gets its rows' terms in row order), but a run of rows on one knot
+    span at a time, with the sums of a column of its block in registers: six independent
+    additions a row instead of a chain of scattered ones through memory."""
+    ata = np.zeros((n, n))
+    atq = np.zeros((n, 2))
+    m = vals.shape[0]
+    r0 = 0
+    while r0 < m:
+        r1 = r0 + 1
+        while r1 < m and cols[r1, 0] == cols[r0, 0] and cols[r1, 3] == cols[r0, 3]:
+            r1 += 1
+        c0, c1, c2, c3 = cols[r0, 0], cols[r0, 1], cols[r0, 2], cols[r0, 3]
+        for i in range(4):
+            ci = cols[r0, i]
+            a0, a1, a2, a3 = ata[ci, c0], ata[ci, c1], ata[ci, c2], ata[ci, c3]
+            qx, qy = atq[ci, 0], atq[ci, 1]
+            for r in range(r0, r1):
+                vi = vals[r, i]
+                qx += vi * q[r, 0]
+                qy += vi * q[r, 1]
+                a0 += vi * vals[r, 0]
+                a1 += vi * vals[r, 1]
+                a2 += vi * vals[r, 2]
+                a3 += vi * vals[r, 3]
+            ata[ci, c0], ata[ci, c1], ata[ci, c2], ata[ci, c3] = a0, a1, a2, a3
+            atq[ci, 0], atq[ci, 1] = qx, qy
+        r0 = r1
+    return ata, atq
 
 
 @njit(cache=True)
@@ -659,22 +743,6 @@ def _apply(vals, cols, c):
         for i in range(vals.shape[1]):
             for d in range(c.shape[1]):
                 out[r, d] += vals[r, i] * c[cols[r, i], d]
-    return out
-
-
-@njit(cache=True)
-def _sample_error(vals, cols, c, q):
-    """(m,) float64: |A @ c - q| per sample, sum for sum as :func:`_apply` and
-    ``np.linalg.norm(..., axis=1)`` (2-D), without the (m, 2) temporaries."""
-    out = np.empty(vals.shape[0])
-    for r in range(vals.shape[0]):
-        px = 0.0
-        py = 0.0
-        for i in range(vals.shape[1]):
-            px += vals[r, i] * c[cols[r, i], 0]
-            py += vals[r, i] * c[cols[r, i], 1]
-        dx, dy = px - q[r, 0], py - q[r, 1]
-        out[r] = np.sqrt(dx * dx + dy * dy)
     return out
 
 
@@ -860,8 +928,11 @@ def _check_merged(a, b, t, k, ctrl, same):
             continue
         while s < last_s and t[s + 1] <= x:
             s += 1
-        row[0] = 1.0
-        _raise_degree(x, t, s, 1, k, row, left, right)
+        if k == 3:
+            row[0], row[1], row[2], row[3] = _cubic(x, t, s)
+        else:
+            row[0] = 1.0
+            _raise_degree(x, t, s, 1, k, row, left, right)
         px = 0.0
         py = 0.0
         for m in range(k + 1):
@@ -1045,12 +1116,9 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
     for _ in range(MAX_ROUNDS):
         vals, cols, n, t, normal = _design(u, base, degree, mode, corner_u, q)
         c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC, normal)
-        # C order, as every caller passes: one compiled signature (the solve may give F order)
-        err = _sample_error(vals, cols, np.ascontiguousarray(c), np.ascontiguousarray(q))
         # between samples too: the curve at mid-parameters against the chord between them
         # (catches a swing out of a span that its samples alone would not show)
-        mid_err = _between_error(t, c, degree, mode, u, q, total, corners)
-        err = np.maximum(err, mid_err)
+        err = _fit_error(vals, cols, c, q, u, total, t, degree, mode, corners)
         worst = float(err.max())
         if best is None or worst < best[0]:
             best = (worst, t, c)

@@ -134,9 +134,26 @@ def _clear_corners(base, corner_u, u):
 
 
 def _chord_params(q, closed):
-    seg = np.linalg.norm(np.diff(np.vstack([q, q[:1]]) if closed else q, axis=0), axis=1)
-    u = np.concatenate(([0.0], np.cumsum(seg)))
+    """(u, total): chord-length parameters of the samples and the length (the closing chord
+    included when ``closed``)."""
+    u = _chord_kernel(np.ascontiguousarray(q, np.float64), closed)
     return (u[:-1], u[-1]) if closed else (u, u[-1])
+
+
+@njit(cache=True)
+def _chord_kernel(q, closed):
+    """0 and the cumulative chord lengths, as ``np.cumsum(np.linalg.norm(np.diff(q), axis=1))``
+    sums them (2-D), without the four temporaries."""
+    m = q.shape[0]
+    chords = m if closed else m - 1
+    u = np.empty(chords + 1)
+    u[0] = acc = 0.0
+    for i in range(chords):
+        j = i + 1 if i + 1 < m else 0
+        dx, dy = q[j, 0] - q[i, 0], q[j, 1] - q[i, 1]
+        acc += np.sqrt(dx * dx + dy * dy)
+        u[i + 1] = acc
+    return u
 
 
 def _complexity_knots(q, u, total, closed, spans):
@@ -542,17 +559,15 @@ def _error_kernel(vals, cols, c, q, u, total, t, k, mode, corners):
     chords = m if mode == 0 else m - 1
     near = _near_corners(corners, chords, mode == 2)
     row, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
-    fracs = np.array([0.25, 0.5, 0.75])
     s = k
     for j in range(chords):
         wrap = j + 1 == m  # the periodic closing chord
         u0, u1 = u[j], (total if wrap else u[j + 1])
         ax, ay = q[j, 0], q[j, 1]
-        e = q[0] if wrap else q[j + 1]
-        bx, by = e[0] - ax, e[1] - ay
+        bx, by = q[0 if wrap else j + 1, 0] - ax, q[0 if wrap else j + 1, 1] - ay
         worst = 0.0
-        for f in fracs if near[j] else fracs[1:2]:
-            x = u0 + f * (u1 - u0)
+        for f4 in range(1, 4) if near[j] else range(2, 3):
+            x = u0 + (0.25 * f4) * (u1 - u0)  # f4 / 4 exactly
             s = _step_span(t, k, x, s)
             if k == 3:
                 row[0], row[1], row[2], row[3] = _cubic(x, t, s)
@@ -562,8 +577,11 @@ def _error_kernel(vals, cols, c, q, u, total, t, k, mode, corners):
             px = 0.0
             py = 0.0
             for i in range(k + 1):
-                px += row[i] * c[(s - k + i) % n, 0]
-                py += row[i] * c[(s - k + i) % n, 1]
+                ci = s - k + i
+                while ci >= n:  # the curve's repeated control points: no integer division
+                    ci -= n
+                px += row[i] * c[ci, 0]
+                py += row[i] * c[ci, 1]
             h = ((px - ax) * bx + (py - ay) * by) / max(bx * bx + by * by, 1e-300)
             h = min(max(h, 0.0), 1.0)
             d = np.hypot(px - ax - h * bx, py - ay - h * by)
@@ -860,11 +878,13 @@ def check_points(contour, spacing):
     t0, t1 = t[k], t[-k - 1]
     if not t1 > t0:  # a curve of one point
         return np.asarray(contour.control_points, np.float64)[:1]
-    inner = np.unique(t[(t >= t0) & (t <= t1)])
-    frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
-    per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
     count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
-    even = np.linspace(t0, t1, count)  # ends at t1 exactly
+    ok, per_span, even = _check_params(t, k, CHECK_PER_SPAN, count)
+    if not ok:  # knots out of order: numpy's own way
+        inner = np.unique(t[(t >= t0) & (t <= t1)])
+        frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
+        per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
+        even = np.linspace(t0, t1, count)  # ends at t1 exactly
     ctrl = np.ascontiguousarray(contour.control_points, np.float64)
     ok, pts = _check_merged(per_span, even, t, k, ctrl, SAME_POINT)
     if not ok:  # not both sorted (rounding in a knot span of a few ulps): sort them
@@ -900,6 +920,40 @@ def _check_kernel(u, t, k, ctrl, same):
             out[n, 0], out[n, 1] = px, py
             n += 1
     return out[:n]
+
+
+@njit(cache=True)
+def _check_params(t, k, per, count):
+    """(ok, per_span, even): the parameters :func:`check_points` tests, as numpy makes them
+    (``per`` a knot span, ``np.linspace(0, 1, per, endpoint=False)`` of it from each distinct
+    knot of the base interval; and ``np.linspace(t0, t1, count)``), value for value, in one
+    call instead of eight numpy passes. Not ok (nothing made) where the knots are out of
+    order."""
+    nt = len(t)
+    for i in range(1, nt):
+        if t[i] < t[i - 1]:
+            return False, np.empty(0), np.empty(0)
+    t0, t1 = t[k], t[nt - k - 1]
+    inner = np.empty(nt)
+    ni = 0
+    for x in t:
+        if t0 <= x <= t1 and (ni == 0 or x != inner[ni - 1]):
+            inner[ni] = x
+            ni += 1
+    step = 1.0 / per
+    per_span = np.empty((ni - 1) * per)
+    for i in range(ni - 1):
+        d = inner[i + 1] - inner[i]
+        for j in range(per):
+            per_span[i * per + j] = inner[i] + (j * step + 0.0) * d
+    step = (t1 - t0) / (count - 1)
+    if step == 0:
+        return False, np.empty(0), np.empty(0)
+    even = np.empty(count)
+    for i in range(count - 1):
+        even[i] = i * step + t0
+    even[count - 1] = t1
+    return True, per_span, even
 
 
 @njit(cache=True)
@@ -962,7 +1016,9 @@ def is_simple(contour, spacing):
     """Whether a contour does not cross or touch itself, tested on :func:`check_points`."""
     pts = check_points(contour, spacing)
     if contour.closed:
-        return len(pts) >= 3 and bool(shapely.LinearRing(pts).is_simple)
+        # the ring's coordinates as LinearRing(pts) closes them; given closed, shapely copies
+        # them as a block (5 ns a point against 30 where it closes them itself)
+        return len(pts) >= 3 and bool(shapely.is_simple(shapely.linearrings(np.vstack([pts, pts[:1]]))))
     return len(pts) < 2 or bool(shapely.LineString(pts).is_simple)
 
 

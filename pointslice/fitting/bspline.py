@@ -23,13 +23,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 import shapely
 from numba import njit
+from scipy.linalg.lapack import dpotrf, dpotrs
 from scipy.sparse.linalg import spsolve
 
-from ..basis import basis_rows
+from ..basis import _raise_degree, basis_rows
 from ..planar import line_crossing, line_through, shoelace_area
 from ..tol import tol
 from .codes import FitMode, Mark
@@ -134,9 +134,26 @@ def _clear_corners(base, corner_u, u):
 
 
 def _chord_params(q, closed):
-    seg = np.linalg.norm(np.diff(np.vstack([q, q[:1]]) if closed else q, axis=0), axis=1)
-    u = np.concatenate(([0.0], np.cumsum(seg)))
+    """(u, total): chord-length parameters of the samples and the length (the closing chord
+    included when ``closed``)."""
+    u = _chord_kernel(np.ascontiguousarray(q, np.float64), closed)
     return (u[:-1], u[-1]) if closed else (u, u[-1])
+
+
+@njit(cache=True)
+def _chord_kernel(q, closed):
+    """0 and the cumulative chord lengths, as ``np.cumsum(np.linalg.norm(np.diff(q), axis=1))``
+    sums them (2-D), without the four temporaries."""
+    m = q.shape[0]
+    chords = m if closed else m - 1
+    u = np.empty(chords + 1)
+    u[0] = acc = 0.0
+    for i in range(chords):
+        j = i + 1 if i + 1 < m else 0
+        dx, dy = q[j, 0] - q[i, 0], q[j, 1] - q[i, 1]
+        acc += np.sqrt(dx * dx + dy * dy)
+        u[i + 1] = acc
+    return u
 
 
 def _complexity_knots(q, u, total, closed, spans):
@@ -498,70 +515,84 @@ def _densify_at_corners(q, corners, loop):
     return out, where[np.asarray(corners, np.int64)]
 
 
-def _between_error(t, c, degree, mode, u, q, total, corners=()):
-    """Per-sample bound of the curve's distance from the chords between consecutive samples.
+def _fit_error(vals, cols, c, q, u, total, t, degree, mode, corners):
+    """(m,) float64 per-sample error: |C(u_i) - Q_i|, or the curve's distance from the chord
+    that starts at the sample where that is more (:func:`_error_kernel`)."""
+    return _error_kernel(vals, cols, np.ascontiguousarray(c), np.ascontiguousarray(q), u, total, t, degree,
+                         _MODE_CODE[mode], np.ascontiguousarray(corners, np.int64))
 
-    The curve is measured half way between samples, and also a quarter and three quarters of
-    the way next to a corner (a knot of full multiplicity), where it can swing out past the
+
+@njit(cache=True)
+def _near_corners(corners, chords, loop):
+    """Mask of the chords either side of each corner (a loop's ends are a corner too)."""
+    near = np.zeros(chords, np.bool_)
+    for c in corners:
+        for d in range(-2, 2):
+            near[min(max(c + d, 0), chords - 1)] = True
+    if loop:
+        for j in (0, 1, chords - 2, chords - 1):
+            near[min(max(j, 0), chords - 1)] = True
+    return near
+
+
+@njit(cache=True)
+def _error_kernel(vals, cols, c, q, u, total, t, k, mode, corners):
+    """|A @ c - q| per sample (sum for sum as ``np.linalg.norm``), and, where more, the
+    curve's distance from the chord to the next sample (the last to the first when
+    periodic), measured half way along it, and also a quarter and three quarters of the way
+    next to a corner (a knot of full multiplicity), where the curve can swing out past the
     corner and back between two samples with the middle near the chord.
-    """
-    ctrl = np.vstack([c, c[:degree]]) if mode == FitMode.PERIODIC else (np.vstack([c, c[:1]]) if mode == FitMode.LOOP else c)
-    if mode == FitMode.PERIODIC:
-        u2 = np.concatenate((u, [total]))
-        q2 = np.vstack([q, q[:1]])
-    else:
-        u2, q2 = u, q
-    k = len(u2) - 1
-    start = np.arange(k)
-    frac = np.full(k, 0.5)
-    if len(corners) or mode == FitMode.LOOP:
-        # the chords either side of each corner (a loop's ends are a corner too)
-        near = (np.asarray(corners, np.int64)[:, None] + np.arange(-2, 2)).ravel()
-        if mode == FitMode.LOOP:
-            near = np.concatenate((near, [0, 1, k - 2, k - 1]))
-        near = np.unique(np.clip(near, 0, k - 1))
-        start = np.concatenate((start, near, near))
-        frac = np.concatenate((frac, np.full(len(near), 0.25), np.full(len(near), 0.75)))
-    return _between_kernel(t, degree, np.ascontiguousarray(ctrl), np.ascontiguousarray(q2), np.ascontiguousarray(u2),
-                           np.ascontiguousarray(start, np.int64), np.ascontiguousarray(frac, np.float64), len(q))
 
-
-@njit(cache=True)
-def _between_kernel(t, degree, ctrl, q2, u2, start, frac, n_out):
-    """:func:`_chord_deviation` at the parameters ``frac`` of the way along each chord
-    ``start`` (as the whole-array ``u2[s] + frac * (u2[s + 1] - u2[s])``)."""
-    um = np.empty(len(start))
-    for r in range(len(start)):
-        j = start[r]
-        um[r] = u2[j] + frac[r] * (u2[j + 1] - u2[j])
-    vals, first = basis_rows(um, t, degree)
-    return _chord_deviation(vals, first, ctrl, q2, start, n_out)
-
-
-@njit(cache=True)
-def _chord_deviation(vals, first, ctrl, q2, start, n_out):
-    """Max over each chord's test points of their distance from the chord (2-D), charged to
-    the sample that starts the chord."""
-    out = np.zeros(n_out)
-    for r in range(len(start)):
+    Between samples, the curve is evaluated as :func:`basis_rows` would at the parameters
+    ``u[j] + f * (u[j + 1] - u[j])`` (the knot span stepped to from the last one), on the
+    control points as the curve repeats them (index modulo their count)."""
+    m, n = q.shape[0], c.shape[0]
+    out = np.empty(m)
+    for r in range(m):
         px = 0.0
         py = 0.0
-        for i in range(vals.shape[1]):
-            px += vals[r, i] * ctrl[first[r] + i, 0]
-            py += vals[r, i] * ctrl[first[r] + i, 1]
-        j = start[r]
-        ax, ay = q2[j, 0], q2[j, 1]
-        bx, by = q2[j + 1, 0] - ax, q2[j + 1, 1] - ay
-        s = ((px - ax) * bx + (py - ay) * by) / max(bx * bx + by * by, 1e-300)
-        s = min(max(s, 0.0), 1.0)
-        d = np.hypot(px - ax - s * bx, py - ay - s * by)
-        o = min(j, n_out - 1)
-        if d > out[o]:
-            out[o] = d
+        for i in range(k + 1):
+            px += vals[r, i] * c[cols[r, i], 0]
+            py += vals[r, i] * c[cols[r, i], 1]
+        dx, dy = px - q[r, 0], py - q[r, 1]
+        out[r] = np.sqrt(dx * dx + dy * dy)
+    chords = m if mode == 0 else m - 1
+    near = _near_corners(corners, chords, mode == 2)
+    row, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
+    s = k
+    for j in range(chords):
+        wrap = j + 1 == m  # the periodic closing chord
+        u0, u1 = u[j], (total if wrap else u[j + 1])
+        ax, ay = q[j, 0], q[j, 1]
+        bx, by = q[0 if wrap else j + 1, 0] - ax, q[0 if wrap else j + 1, 1] - ay
+        worst = 0.0
+        for f4 in range(1, 4) if near[j] else range(2, 3):
+            x = u0 + (0.25 * f4) * (u1 - u0)  # f4 / 4 exactly
+            s = _step_span(t, k, x, s)
+            if k == 3:
+                row[0], row[1], row[2], row[3] = _cubic(x, t, s)
+            else:
+                row[0] = 1.0
+                _raise_degree(x, t, s, 1, k, row, left, right)
+            px = 0.0
+            py = 0.0
+            for i in range(k + 1):
+                ci = s - k + i
+                while ci >= n:  # the curve's repeated control points: no integer division
+                    ci -= n
+                px += row[i] * c[ci, 0]
+                py += row[i] * c[ci, 1]
+            h = ((px - ax) * bx + (py - ay) * by) / max(bx * bx + by * by, 1e-300)
+            h = min(max(h, 0.0), 1.0)
+            d = np.hypot(px - ax - h * bx, py - ay - h * by)
+            if d > worst:
+                worst = d
+        if worst > out[j]:
+            out[j] = worst
     return out
 
 
-def _design(u, base, degree, mode, corner_u=()):
+def _design(u, base, degree, mode, corner_u=(), q=None):
     """Design matrix rows and full knot vector for base knots ``base``.
 
     ``mode``: a :class:`FitMode`: PERIODIC (closed, smooth), OPEN (clamped), or LOOP (clamped,
@@ -576,21 +607,135 @@ def _design(u, base, degree, mode, corner_u=()):
         Control points solved for.
     t : float64 array
         Knots.
+    normal : tuple of (n, n) and (n, d) float64, or None
+        A^T A and A^T q, assembled with the rows, where ``q`` is given and n <= DENSE_MAX.
     """
-    span = np.arange(degree + 1)
     if mode == FitMode.PERIODIC:
         n = len(base) - 1
         total = base[-1]
         t = np.concatenate((base[n - degree : n] - total, base, base[1 : degree + 1] + total))
-        vals, first = basis_rows(u, t, degree)
-        return vals, (first[:, None] + span) % n, n, t
-    t = np.sort(np.concatenate(([base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1))))
-    vals, first = basis_rows(np.clip(u, base[0], base[-1]), t, degree)
-    n = len(t) - degree - 1
-    cols = first[:, None] + span
-    if mode == FitMode.LOOP:
-        return vals, np.where(cols == n - 1, 0, cols), n - 1, t
-    return vals, cols, n, t
+        lo, hi = -np.inf, np.inf
+    else:
+        t = np.sort(np.concatenate(([base[0]] * degree, base, [base[-1]] * degree, np.repeat(corner_u, degree - 1))))
+        n = len(t) - degree - 1 - (mode == FitMode.LOOP)
+        lo, hi = base[0], base[-1]
+    dense = q is not None and n <= DENSE_MAX
+    qq = np.ascontiguousarray(q if dense else np.zeros((0, 2)), np.float64)
+    vals, cols, ata, atq = _rows_kernel(np.ascontiguousarray(u, np.float64), t, degree, n, _MODE_CODE[mode], lo, hi, qq,
+                                        dense)
+    return vals, cols, n, t, ((ata, atq) if dense else None)
+
+
+@njit(cache=True)
+def _cubic(x, t, s):
+    """The four nonzero cubic basis values at ``x`` on span ``s``, as :func:`basis_rows`
+    computes them, operation for operation (its triangle written out: no loops over the
+    degree and nothing through memory, half the time; the fit evaluates some 16 M of them
+    on the teapot)."""
+    l1, r1 = x - t[s], t[s + 1] - x
+    temp = 1.0 / (r1 + l1)
+    b0 = 0.0 + r1 * temp
+    b1 = l1 * temp
+    l2, r2 = x - t[s - 1], t[s + 2] - x
+    temp = b0 / (r1 + l2)
+    b0 = 0.0 + r1 * temp
+    saved = l2 * temp
+    temp = b1 / (r2 + l1)
+    b1 = saved + r2 * temp
+    b2 = l1 * temp
+    l3, r3 = x - t[s - 2], t[s + 3] - x
+    temp = b0 / (r1 + l3)
+    c0 = 0.0 + r1 * temp
+    saved = l3 * temp
+    temp = b1 / (r2 + l2)
+    c1 = saved + r2 * temp
+    saved = l2 * temp
+    temp = b2 / (r3 + l1)
+    return c0, c1, saved + r3 * temp, l1 * temp
+
+
+@njit(cache=True)
+def _step_span(t, k, x, s):
+    """The knot span of ``x`` as :func:`basis_rows` finds it (``searchsorted(t, x, 'right') - 1``
+    kept within ``[k, len(t) - k - 2]``), stepped to from span ``s``: for parameters in
+    order, a step or two instead of a bisection."""
+    while s < len(t) - k - 2 and t[s + 1] <= x:
+        s += 1
+    while s > k and t[s] > x:
+        s -= 1
+    return s
+
+
+_MODE_CODE = {FitMode.PERIODIC: 0, FitMode.OPEN: 1, FitMode.LOOP: 2}  # for the kernels
+
+
+@njit(cache=True)
+def _rows_kernel(u, t, k, n, mode, lo, hi, q, dense):
+    """The design rows (as :func:`basis_rows`, with the columns wrapped for ``mode``) and,
+    where ``dense``, A^T A and A^T q (summed as :func:`_normal_kernel` sums them): one kernel
+    instead of the basis array, the columns' temporaries and their Python passes.
+
+    PERIODIC (0) wraps the columns modulo ``n``; the clamped modes clip ``u`` to
+    ``[lo, hi]``, and LOOP (2) folds the last column onto the first."""
+    m = len(u)
+    vals = np.empty((m, k + 1))
+    cols = np.empty((m, k + 1), np.int64)
+    left = np.empty(k + 1)
+    right = np.empty(k + 1)
+    s = k
+    for r in range(m):
+        x = min(max(u[r], lo), hi)
+        s = _step_span(t, k, x, s)
+        if k == 3:
+            vals[r, 0], vals[r, 1], vals[r, 2], vals[r, 3] = _cubic(x, t, s)
+        else:
+            vals[r, 0] = 1.0
+            _raise_degree(x, t, s, 1, k, vals[r], left, right)
+        for i in range(k + 1):
+            c = s - k + i
+            while mode == 0 and c >= n:  # a subtraction or so: no integer division
+                c -= n
+            cols[r, i] = 0 if mode == 2 and c == n else c
+    if not dense:
+        return vals, cols, np.zeros((0, 0)), np.zeros((0, q.shape[1]))
+    if k == 3 and n >= 4 and q.shape[1] == 2:  # a row's four columns distinct
+        ata, atq = _normal_runs(vals, cols, q, n)
+    else:
+        ata, atq = _normal_kernel(vals, cols, q, n)
+    return vals, cols, ata, atq
+
+
+@njit(cache=True)
+def _normal_runs(vals, cols, q, n):
+    """:func:`_normal_kernel` for cubic rows whose four columns are distinct, sum for sum
+    (each entry still gets its rows' terms in row order), but a run of rows on one knot
+    span at a time, with the sums of a column of its block in registers: six independent
+    additions a row instead of a chain of scattered ones through memory."""
+    ata = np.zeros((n, n))
+    atq = np.zeros((n, 2))
+    m = vals.shape[0]
+    r0 = 0
+    while r0 < m:
+        r1 = r0 + 1
+        while r1 < m and cols[r1, 0] == cols[r0, 0] and cols[r1, 3] == cols[r0, 3]:
+            r1 += 1
+        c0, c1, c2, c3 = cols[r0, 0], cols[r0, 1], cols[r0, 2], cols[r0, 3]
+        for i in range(4):
+            ci = cols[r0, i]
+            a0, a1, a2, a3 = ata[ci, c0], ata[ci, c1], ata[ci, c2], ata[ci, c3]
+            qx, qy = atq[ci, 0], atq[ci, 1]
+            for r in range(r0, r1):
+                vi = vals[r, i]
+                qx += vi * q[r, 0]
+                qy += vi * q[r, 1]
+                a0 += vi * vals[r, 0]
+                a1 += vi * vals[r, 1]
+                a2 += vi * vals[r, 2]
+                a3 += vi * vals[r, 3]
+            ata[ci, c0], ata[ci, c1], ata[ci, c2], ata[ci, c3] = a0, a1, a2, a3
+            atq[ci, 0], atq[ci, 1] = qx, qy
+        r0 = r1
+    return ata, atq
 
 
 @njit(cache=True)
@@ -620,22 +765,6 @@ def _apply(vals, cols, c):
 
 
 @njit(cache=True)
-def _sample_error(vals, cols, c, q):
-    """(m,) float64: |A @ c - q| per sample, sum for sum as :func:`_apply` and
-    ``np.linalg.norm(..., axis=1)`` (2-D), without the (m, 2) temporaries."""
-    out = np.empty(vals.shape[0])
-    for r in range(vals.shape[0]):
-        px = 0.0
-        py = 0.0
-        for i in range(vals.shape[1]):
-            px += vals[r, i] * c[cols[r, i], 0]
-            py += vals[r, i] * c[cols[r, i], 1]
-        dx, dy = px - q[r, 0], py - q[r, 1]
-        out[r] = np.sqrt(dx * dx + dy * dy)
-    return out
-
-
-@njit(cache=True)
 def _add_penalty(ata, closed, scale, ridge):
     """ata += scale D^T D + ridge I, D the control polygon's second differences."""
     n = ata.shape[0]
@@ -658,7 +787,7 @@ def _penalty(n, closed):
     return sp.csr_array((np.tile(np.outer(w, w).ravel(), len(i)), (rows, cols)), shape=(n, n))
 
 
-def _solve(vals, cols, n, q, closed):
+def _solve(vals, cols, n, q, closed, normal=None):
     """Least squares with a faint second-difference penalty on the control polygon.
 
     The penalty (1e-6 of the data term's scale) changes nothing where a span holds data, but
@@ -668,13 +797,15 @@ def _solve(vals, cols, n, q, closed):
     above DENSE_MAX unknowns, sparse LU.
     """
     if n <= DENSE_MAX:
-        ata, atq = _normal_kernel(vals, cols, q, n)
+        ata, atq = normal if normal is not None else _normal_kernel(vals, cols, q, n)
         diag = np.diagonal(ata)
         _add_penalty(ata, closed, 1e-6 * diag.mean() if n >= 3 else 0.0, 1e-12 * max(diag.max(), 1e-300))
-        try:
-            return scipy.linalg.cho_solve(scipy.linalg.cho_factor(ata, check_finite=False), atq, check_finite=False)
-        except np.linalg.LinAlgError:
-            return np.linalg.lstsq(ata, atq, rcond=None)[0]
+        # LAPACK's potrf / potrs as cho_factor / cho_solve call them, without their
+        # per-call checks and wrappers (a third of the solve on curves of tens of unknowns)
+        factor, info = dpotrf(ata, lower=0, clean=0)
+        if info == 0:
+            return dpotrs(factor, atq, lower=0)[0]
+        return np.linalg.lstsq(ata, atq, rcond=None)[0]
     m, k1 = vals.shape
     a = sp.csr_array((vals.ravel(), cols.ravel(), np.arange(0, m * k1 + 1, k1)), shape=(m, n))
     ata = (a.T @ a).tocsc()
@@ -747,12 +878,17 @@ def check_points(contour, spacing):
     t0, t1 = t[k], t[-k - 1]
     if not t1 > t0:  # a curve of one point
         return np.asarray(contour.control_points, np.float64)[:1]
-    inner = np.unique(t[(t >= t0) & (t <= t1)])
-    frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
-    per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
     count = int(np.clip((t1 - t0) / max(spacing, 1e-12), 16, 400000))
-    u = np.unique(np.concatenate((per_span, np.linspace(t0, t1, count), [t1])))
-    pts = _check_kernel(u, t, k, np.ascontiguousarray(contour.control_points, np.float64), SAME_POINT)
+    ok, per_span, even = _check_params(t, k, CHECK_PER_SPAN, count)
+    if not ok:  # knots out of order: numpy's own way
+        inner = np.unique(t[(t >= t0) & (t <= t1)])
+        frac = np.linspace(0.0, 1.0, CHECK_PER_SPAN, endpoint=False)
+        per_span = (inner[:-1, None] + frac * np.diff(inner)[:, None]).ravel()
+        even = np.linspace(t0, t1, count)  # ends at t1 exactly
+    ctrl = np.ascontiguousarray(contour.control_points, np.float64)
+    ok, pts = _check_merged(per_span, even, t, k, ctrl, SAME_POINT)
+    if not ok:  # not both sorted (rounding in a knot span of a few ulps): sort them
+        pts = _check_kernel(np.unique(np.concatenate((per_span, even))), t, k, ctrl, SAME_POINT)
     # the closing repeat as _distinct tests it
     if contour.closed and len(pts) > 1 and np.linalg.norm(pts[0] - pts[-1]) <= SAME_POINT:
         pts = pts[:-1]
@@ -786,6 +922,84 @@ def _check_kernel(u, t, k, ctrl, same):
     return out[:n]
 
 
+@njit(cache=True)
+def _check_params(t, k, per, count):
+    """(ok, per_span, even): the parameters :func:`check_points` tests, as numpy makes them
+    (``per`` a knot span, ``np.linspace(0, 1, per, endpoint=False)`` of it from each distinct
+    knot of the base interval; and ``np.linspace(t0, t1, count)``), value for value, in one
+    call instead of eight numpy passes. Not ok (nothing made) where the knots are out of
+    order."""
+    nt = len(t)
+    for i in range(1, nt):
+        if t[i] < t[i - 1]:
+            return False, np.empty(0), np.empty(0)
+    t0, t1 = t[k], t[nt - k - 1]
+    inner = np.empty(nt)
+    ni = 0
+    for x in t:
+        if t0 <= x <= t1 and (ni == 0 or x != inner[ni - 1]):
+            inner[ni] = x
+            ni += 1
+    step = 1.0 / per
+    per_span = np.empty((ni - 1) * per)
+    for i in range(ni - 1):
+        d = inner[i + 1] - inner[i]
+        for j in range(per):
+            per_span[i * per + j] = inner[i] + (j * step + 0.0) * d
+    step = (t1 - t0) / (count - 1)
+    if step == 0:
+        return False, np.empty(0), np.empty(0)
+    even = np.empty(count)
+    for i in range(count - 1):
+        even[i] = i * step + t0
+    even[count - 1] = t1
+    return True, per_span, even
+
+
+@njit(cache=True)
+def _check_merged(a, b, t, k, ctrl, same):
+    """:func:`_check_kernel` at ``np.unique(np.concatenate((a, b)))`` for sorted ``a`` and
+    ``b``, merged as it goes: no sort of the millions of parameters, no basis array, and the
+    knot span found by stepping on from the last one. Returns (False, empty) where ``a`` or
+    ``b`` is not sorted."""
+    for arr in (a, b):
+        for i in range(1, len(arr)):
+            if arr[i] < arr[i - 1]:
+                return False, np.empty((0, ctrl.shape[1]))
+    out = np.empty((len(a) + len(b), ctrl.shape[1]))
+    row, left, right = np.empty(k + 1), np.empty(k + 1), np.empty(k + 1)
+    n, s, i, j, last_s = 0, k, 0, 0, len(t) - k - 2
+    lx = ly = prev = 0.0
+    started = False
+    while i < len(a) or j < len(b):
+        if j >= len(b) or (i < len(a) and a[i] <= b[j]):
+            x = a[i]
+            i += 1
+        else:
+            x = b[j]
+            j += 1
+        if started and x == prev:  # a repeat, as np.unique drops it
+            continue
+        while s < last_s and t[s + 1] <= x:
+            s += 1
+        if k == 3:
+            row[0], row[1], row[2], row[3] = _cubic(x, t, s)
+        else:
+            row[0] = 1.0
+            _raise_degree(x, t, s, 1, k, row, left, right)
+        px = 0.0
+        py = 0.0
+        for m in range(k + 1):
+            px += row[m] * ctrl[s - k + m, 0]
+            py += row[m] * ctrl[s - k + m, 1]
+        dx, dy = px - lx, py - ly
+        if not started or np.sqrt(dx * dx + dy * dy) > same:
+            out[n, 0], out[n, 1] = px, py
+            n += 1
+        lx, ly, prev, started = px, py, x, True
+    return True, out[:n]
+
+
 SAME_POINT = tol.fit.same_point
 
 
@@ -802,7 +1016,9 @@ def is_simple(contour, spacing):
     """Whether a contour does not cross or touch itself, tested on :func:`check_points`."""
     pts = check_points(contour, spacing)
     if contour.closed:
-        return len(pts) >= 3 and bool(shapely.LinearRing(pts).is_simple)
+        # the ring's coordinates as LinearRing(pts) closes them; given closed, shapely copies
+        # them as a block (5 ns a point against 30 where it closes them itself)
+        return len(pts) >= 3 and bool(shapely.is_simple(shapely.linearrings(np.vstack([pts, pts[:1]]))))
     return len(pts) < 2 or bool(shapely.LineString(pts).is_simple)
 
 
@@ -954,14 +1170,11 @@ def _fit_chain(points, closed, tolerance, degree, hard_tolerance, corner_angle, 
         base = _spread_knots(base, np.concatenate((corner_u, [0.0, total])), min_span)
     best = None
     for _ in range(MAX_ROUNDS):
-        vals, cols, n, t = _design(u, base, degree, mode, corner_u)
-        c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC)
-        # C order, as every caller passes: one compiled signature (the solve may give F order)
-        err = _sample_error(vals, cols, np.ascontiguousarray(c), np.ascontiguousarray(q))
+        vals, cols, n, t, normal = _design(u, base, degree, mode, corner_u, q)
+        c = _solve(vals, cols, n, q, mode == FitMode.PERIODIC, normal)
         # between samples too: the curve at mid-parameters against the chord between them
         # (catches a swing out of a span that its samples alone would not show)
-        mid_err = _between_error(t, c, degree, mode, u, q, total, corners)
-        err = np.maximum(err, mid_err)
+        err = _fit_error(vals, cols, c, q, u, total, t, degree, mode, corners)
         worst = float(err.max())
         if best is None or worst < best[0]:
             best = (worst, t, c)
@@ -991,3 +1204,9 @@ def warm_up():
     t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
     curve = fit_chain(np.column_stack([np.cos(t), np.sin(t)]), True, 1e-3, 3, hard_tolerance=1e-2, corner_angle=40.0)
     curve.sample(count=16)  # the contours' own evaluation (nesting, export)
+    # the fallbacks a run seldom takes (unsorted check parameters; rows with a repeated column)
+    u = np.ascontiguousarray(np.linspace(curve.knots[3], curve.knots[-4], 8))
+    ctrl = np.ascontiguousarray(curve.control_points, np.float64)
+    _check_kernel(u, np.asarray(curve.knots, np.float64), 3, ctrl, SAME_POINT)
+    vals, cols, n, _, _ = _design(u, np.linspace(0.0, 1.0, 5), 3, FitMode.PERIODIC)
+    _normal_kernel(vals, cols, np.zeros((len(u), 2)), n)

@@ -91,7 +91,7 @@ def exact_distances(result, plan, shift, walls, every):
     import shapely
     from scipy.spatial import cKDTree
 
-    from pointslice.export.regions import layer_polygons, wall_rings
+    from pointslice.export.regions import flat_rings, layer_polygons
 
     out = []
     for i, (k, ztop, _) in enumerate(plan):
@@ -101,7 +101,7 @@ def exact_distances(result, plan, shift, walls, every):
         # meet, the parts of one inside the other are no boundary), every 0.002 mm and at the
         # curves' corners (knots of full multiplicity)
         layer = result.layers[k]
-        region = layer_polygons(layer, 2.5e-6, rings=wall_rings(layer, 2.5e-6))
+        region = layer_polygons(layer, 2.5e-6, rings=flat_rings(layer, 2.5e-6))
         curve = shapely.get_coordinates(shapely.segmentize(region.boundary, 0.002)) + shift[:2]
         pts = np.vstack(walls[round(ztop, 4)])
         d, _ = cKDTree(curve).query(pts)

@@ -221,8 +221,8 @@ def test_walls_go_into_the_notches_of_a_union(discs_result, arcs, tmp_path):
 
 def test_polyline_rings_hold_eps_over_20_at_corners_and_tight_bends(discs_result):
     # the rings every polyline format shares (CLI, PNG, 3MF): within eps / 20 of the B-spline
-    # at the union's notches (corners of the curve) and round the ends of a thin ellipse
-    # (radius b^2 / a = 0.03 mm there, where 0.05 mm spacing strays 0.01 mm)
+    # both ways, at the union's notches (corners of the curve) and round the ends of a thin
+    # ellipse (radius b^2 / a = 0.03 mm there, where 0.05 mm spacing strays 0.01 mm)
     import shapely
 
     from pointslice.export.common import rings
@@ -236,8 +236,15 @@ def test_polyline_rings_hold_eps_over_20_at_corners_and_tight_bends(discs_result
         layer = Layer(0, 0.05, (contour,))
         (ring,) = rings(result, layer)
         dense = contour.sample(count=200000)
-        worst = shapely.distance(shapely.LinearRing(ring.points), shapely.points(dense)).max()
+        ring_line = shapely.LinearRing(ring.points)
+        worst = shapely.distance(ring_line, shapely.points(dense)).max()
         assert worst <= EPS / 20, worst
+        # the other way: every point of the ring's chords near the curve (its dense
+        # polyline's chords, 0.0002 mm apart, lie within 1e-8 mm of it)
+        chords = shapely.points(shapely.get_coordinates(shapely.segmentize(ring_line, 0.001)))
+        tree = shapely.STRtree(shapely.linestrings(np.stack([dense[:-1], dense[1:]], axis=1)))
+        back = tree.query_nearest(chords, return_distance=True)[1].max()
+        assert back <= EPS / 20 + 1e-8, back
 
 
 @pytest.mark.parametrize("tol", [2e-4, 7.5e-4, 5e-3])

@@ -6,6 +6,7 @@ import pytest
 import shapely
 
 from pointslice import slice_model
+from pointslice.export.common import rings
 from pointslice.export.formats import ExportOptions, export
 from pointslice.export.profiles import Profile
 from pointslice.export.raster import coverage_mask
@@ -72,7 +73,12 @@ def test_png_masks_are_covered_fractions(model, tmp_path):
     assert picked
     for k in picked:
         mask = np.asarray(Image.open(paths[k]))
-        check_mask(mask, layer_polygons(r.layers[k], EPS / 20), pixel, origin, seed=k)
+        # against the polygons of the rings the PNG drew (within eps / 20 of the curves both
+        # ways, tests/test_arcs.py): against other samples of the curve a chord's sagitta
+        # moves an edge pixel by a few of 255 levels (3.9 on the torus), more than the
+        # rasteriser's own error that this checks
+        region = layer_polygons(r.layers[k], EPS / 20, rings=rings(r, r.layers[k]))
+        check_mask(mask, region, pixel, origin, seed=k)
 
 
 def test_sl1_masks_are_grey_and_material_exact(tmp_path):

@@ -45,60 +45,6 @@ class Defect(enum.Enum):
 ZERO_WIDTH = tol.export.zero_width
 
 
-def corner_polyline(contour, tolerance):
-    """(k, 2) points along a contour within ``tolerance`` of the curve, its corners among them.
-
-    As :func:`polyline` (the same spacing, sqrt(8 tol r) for radii r >= 0.2 mm, chords
-    halved where they stray more on tighter bends), but the parameters of the curve's
-    corners (knots of multiplicity >= degree, where the curve is only C0: two faces or two
-    bodies meeting) are sampled too. Evenly spaced samples cut a
-    corner by a chord: up to a quarter of the spacing deep on a right angle, more on an acute
-    notch, which an inset then follows (the walls where the teapot's handle and spout meet
-    its body were 0.008 mm off at a 0.02 mm spacing).
-    """
-    k = contour.degree
-    t = np.asarray(contour.knots, np.float64)
-    t0, t1 = t[k], t[-k - 1]
-    if not t1 > t0:
-        return polyline(contour, tolerance)
-    knots, mult = np.unique(t[(t > t0) & (t < t1)], return_counts=True)
-    spline = contour.spline()
-    even = contour.parameters(spacing=sample_spacing(tolerance))
-    pts = _bisect_chords(spline, np.union1d(even, knots[mult >= k]), tolerance)
-    if contour.closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
-        pts = pts[:-1]
-    return pts
-
-
-def _bisect_chords(spline, u, tolerance, rounds=8):
-    """The curve's points at ``u`` with the middle parameter of each chord whose middle
-    strays more than ``tolerance`` from it added, round by round: the spacing of
-    :func:`corner_polyline` holds on radii from 0.2 mm, and a tighter bend (the teapot's
-    spout lip, 0.05 mm) needs more. Each point is evaluated once (a point's value does not
-    depend on the others evaluated with it): the middles that are kept join the points."""
-    pts = np.asarray(spline(u), np.float64)
-    for _ in range(rounds):
-        half = 0.5 * (u[:-1] + u[1:])
-        at_half = np.asarray(spline(half), np.float64)
-        mid = at_half - pts[:-1]
-        chord = pts[1:] - pts[:-1]
-        length = np.maximum(np.linalg.norm(chord, axis=1), 1e-300)
-        off = np.abs(chord[:, 0] * mid[:, 1] - chord[:, 1] * mid[:, 0]) / length
-        bad = off > tolerance
-        if not bad.any() or len(u) > 400000:
-            break
-        u = np.concatenate([u, half[bad]])
-        order = np.argsort(u, kind="stable")
-        u, pts = u[order], np.concatenate([pts, at_half[bad]])[order]
-    return pts
-
-
-def wall_rings(layer, tolerance):
-    """The layer's rings (:func:`layer_rings`) drawn by :func:`corner_polyline`: for every
-    format that has no splines, and for the G-code's walls, which are offsets of them."""
-    return layer_rings(layer, tolerance, sample=corner_polyline)
-
-
 @njit(cache=True)
 def _off_chord(q, tol):
     """Is the Bezier segment ``q`` (p + 1, 2) within ``tol`` of its chord (both ways)? The
@@ -188,8 +134,9 @@ def flat_polyline(contour, tolerance):
 
 
 def flat_rings(layer, tolerance):
-    """The layer's rings (:func:`layer_rings`) drawn by :func:`flat_polyline`: the G-code's
-    walls, which are offsets of them."""
+    """The layer's rings (:func:`layer_rings`) drawn by :func:`flat_polyline`: for every
+    format that has no splines (CLI, PNG, SL1, 3MF; :func:`.common.rings`), and for the
+    G-code's walls, which are offsets of them."""
     return layer_rings(layer, tolerance, sample=flat_polyline)
 
 

@@ -52,7 +52,7 @@ def polyline(contour, tolerance):
 
     Spacing sqrt(8 tol r) keeps the sagitta below tol on arcs of radius r. The samples are
     evenly spaced, so a sharp corner (a knot of full multiplicity) is cut by a chord; the
-    exporters draw rings with :func:`pointslice.export.regions.corner_polyline`, which adds
+    exporters draw rings with :func:`pointslice.export.regions.flat_polyline`, which keeps
     the corners (this one decides roles and nesting, where a chord's depth does not matter).
     """
     pts = contour.sample(spacing=sample_spacing(tolerance))

@@ -13,6 +13,7 @@ import io
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from ..errors import require
 from .atomic import atomic_write
@@ -24,26 +25,39 @@ DXF_MILLIMETRES = 4
 def clamped(contour):
     """(knots, control points, degree) of a contour as a clamped B-spline over its base
     interval: the same curve, unchanged for an open (already clamped) contour."""
-    from scipy.interpolate import insert
-
     p = int(contour.degree)
-    t = np.asarray(contour.knots, float)
-    ctrl = np.asarray(contour.control_points, float)
+    t = np.asarray(contour.knots, np.float64)
+    ctrl = np.asarray(contour.control_points, np.float64)
     a, b = t[p], t[-p - 1]
-    ends = np.r_[t[: p + 1], t[-p - 1:]]
-    if np.all(ends[: p + 1] == a) and np.all(ends[p + 1:] == b):
+    if np.all(t[: p + 1] == a) and np.all(t[-p - 1:] == b):
         return t, ctrl, p
-    spl = contour.spline()
     for x in (a, b):
-        have = int(np.sum(spl.t == x))
-        if have < p + 1:
-            spl = insert(x, spl, m=p + 1 - have)
-    tt = spl.t
-    i0 = int(np.flatnonzero(tt == a)[0])
-    i1 = int(np.flatnonzero(tt == b)[-1])
-    knots = tt[i0: i1 + 1]
-    cc = np.asarray(spl.c)[i0: i0 + len(knots) - p - 1]
-    return knots, cc, p
+        t, ctrl = _insert(t, np.ascontiguousarray(ctrl), p, x, p + 1 - int(np.sum(t == x)))
+    i0 = int(np.flatnonzero(t == a)[0])
+    i1 = int(np.flatnonzero(t == b)[-1])
+    knots = t[i0: i1 + 1]
+    return knots, ctrl[i0: i0 + len(knots) - p - 1], p
+
+
+@njit(cache=True)
+def _insert(t, c, p, x, times):
+    """(knots, control points) with the knot ``x`` (one of ``t``, in the interior of the
+    knot vector) inserted ``times`` times (Boehm's algorithm): compiled, as scipy's
+    ``insert`` built a BSpline a call (0.3 s for the teapot's 1114 contours)."""
+    for _ in range(max(times, 0)):
+        k = np.searchsorted(t, x, side="right") - 1  # t[k] <= x < t[k + 1]
+        s = 0
+        for j in range(len(t)):
+            s += t[j] == x
+        out = np.empty((c.shape[0] + 1, c.shape[1]))
+        out[: k - p + 1] = c[: k - p + 1]
+        for i in range(k - p + 1, k - s + 1):
+            alpha = (x - t[i]) / (t[i + p] - t[i])
+            out[i] = (1.0 - alpha) * c[i - 1] + alpha * c[i]
+        out[k - s + 1:] = c[k - s:]
+        t = np.concatenate((t[: k + 1], np.array([x]), t[k + 1:]))
+        c = out
+    return t, c
 
 
 def write_dxf(result, outdir, options):

@@ -660,3 +660,20 @@ def test_format_rows_is_pythons_formatting():
     assert format_rows([b"v=", b";"], ints, (0,)) == "".join(f"v={i};" for i in ints.ravel().tolist()).encode()
     odd = np.array([[np.nan, 1.0], [np.inf, -np.inf], [3e15, -2.5]])
     assert format_rows([b"", b" ", b"|"], odd, (3, 6)) == "".join(f"{a:.3f} {b:.6f}|" for a, b in odd.tolist()).encode()
+
+
+@pytest.mark.parametrize("big", [False, True])
+def test_format_groups_cut_format_rows_at_the_groups(big):
+    """format_groups: each group's text is Python's formatting of its own rows (empty
+    groups too), on the fast path and the slow one (a huge value in the last group)."""
+    from pointslice.export.text import format_groups
+
+    rng = np.random.default_rng(5)
+    counts = [3, 0, 1, 250, 7]
+    pts = rng.uniform(-100, 100, (sum(counts), 2))
+    if big:
+        pts[-1, 0] = 3e15
+    got = format_groups([b",", b",", b""], pts, (6, 6), counts)
+    rows = [f",{x:.6f},{y:.6f}".encode() for x, y in pts.tolist()]
+    starts = np.cumsum([0] + counts)
+    assert got == [b"".join(rows[a:b]) for a, b in zip(starts[:-1], starts[1:])]

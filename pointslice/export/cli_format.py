@@ -10,7 +10,7 @@ import numpy as np
 
 from .atomic import atomic_write
 from .common import each_layer, rings
-from .text import format_rows, safe_text
+from .text import format_groups, safe_text
 
 CLI_DIR = {"hole": 0, "outer": 1, "open": 2}  # 0 clockwise, 1 counter-clockwise, 2 open
 
@@ -40,14 +40,20 @@ def write_cli(result, outdir, options):
         fh.write((_cli_header(result, False) + "\n$$GEOMETRYSTART\n").encode("ascii"))
         for layer in each_layer(result.layers):
             fh.write(f"$$LAYER/{layer.z:.6f}\n".encode())
-            for ring in rings(result, layer):
-                p = _closed_points(ring)
-                # ",x,y" a point, formatted a whole ring at once (format_rows: 5x faster than
-                # one %-format over its Python floats)
-                coords = format_rows([b",", b",", b""], p, (6, 6))
-                fh.write(b"$$POLYLINE/1,%d,%d%s\n" % (CLI_DIR[ring.role], len(p), coords))
+            fh.write(_cli_polylines(rings(result, layer)))
         fh.write(b"$$GEOMETRYEND\n")
     return [path]
+
+
+def _cli_polylines(ring_list):
+    """The ``$$POLYLINE`` lines of a layer's rings: ",x,y" a point, the whole layer's points
+    formatted by one :func:`.text.format_groups` call (a call a ring cost a third of the
+    time)."""
+    if not ring_list:
+        return b""
+    pts = [_closed_points(r) for r in ring_list]
+    coords = format_groups([b",", b",", b""], np.vstack(pts), (6, 6), [len(p) for p in pts])
+    return b"".join(b"$$POLYLINE/1,%d,%d%s\n" % (CLI_DIR[r.role], len(p), c) for r, p, c in zip(ring_list, pts, coords))
 
 
 def write_cli_binary(result, outdir, options):

@@ -72,26 +72,55 @@ def format_rows(parts, values, digits):
     bytes
         ASCII.
     """
+    return _rows_and_ends(parts, values, digits)[0]
+
+
+def format_groups(parts, values, digits, counts):
+    """:func:`format_rows` of consecutive groups of rows (``counts[i]`` rows in group
+    ``i``), one bytes each: the same text, made by one call for all the groups (a call
+    costs some 50 us besides its rows: on the teapot's CLI, a ring's 260 points on average,
+    that was a third of the time).
+
+    Parameters
+    ----------
+    parts, values, digits
+        As :func:`format_rows`, ``values`` every group's rows in order.
+    counts : sequence of int
+        Rows of each group; they add up to ``len(values)``.
+
+    Returns
+    -------
+    list of bytes
+    """
+    text, ends = _rows_and_ends(parts, values, digits)
+    cuts = np.concatenate([[0], ends])[np.cumsum(np.concatenate([[0], counts])).astype(np.int64)]
+    return [text[a:b] for a, b in zip(cuts[:-1].tolist(), cuts[1:].tolist())]
+
+
+def _rows_and_ends(parts, values, digits):
+    """(the text of :func:`format_rows`, (n,) int64: the end of each row in it)."""
     x = np.asarray(values, np.float64)
     n, k = x.shape
     dig = np.asarray(digits, np.int64)
     y = np.abs(x) * 10.0**dig
     if not np.all(y < FIXED_LIMIT):  # nan and inf too
         fmt = "".join(p.decode() + f"{{:.{d}f}}" for p, d in zip(parts, digits)) + parts[-1].decode()
-        return "".join(fmt.format(*row) for row in x.tolist()).encode()
+        rows = [fmt.format(*row).encode() for row in x.tolist()]
+        return b"".join(rows), np.cumsum([len(r) for r in rows], dtype=np.int64)
     q = np.rint(y).astype(np.int64)
     for i, j in zip(*np.nonzero(np.abs(y - np.floor(y) - 0.5) < 1e-5)):  # near a tie
         q[i, j] = int(f"{abs(float(x[i, j])):.{int(dig[j])}f}".replace(".", ""))
     lit = np.frombuffer(b"".join(parts), np.uint8)
     starts = np.cumsum([0] + [len(p) for p in parts])
     out = np.empty(n * (len(lit) + 13 * k), np.uint8)  # a value: at most sign, 11 digits, point
-    return out[: _write_rows(q, np.signbit(x), dig, lit, starts, out)].tobytes()
+    ends = np.empty(n, np.int64)
+    return out[: _write_rows(q, np.signbit(x), dig, lit, starts, out, ends)].tobytes(), ends
 
 
 @njit(cache=True, nogil=True)
-def _write_rows(q, neg, digits, lit, starts, out):
+def _write_rows(q, neg, digits, lit, starts, out, ends):
     """The rows of :func:`format_rows` into ``out`` from the rounded scaled magnitudes ``q``
-    and the signs; the number of bytes written."""
+    and the signs, each row's end into ``ends``; the number of bytes written."""
     n, k = q.shape
     pos = 0
     buf = np.empty(24, np.uint8)
@@ -116,4 +145,5 @@ def _write_rows(q, neg, digits, lit, starts, out):
             for c in range(m - 1, -1, -1):
                 out[pos] = buf[c]
                 pos += 1
+        ends[i] = pos
     return pos

@@ -6,6 +6,7 @@ G-code command or ini key. :func:`safe_text` keeps one printable line of bounded
 
 from __future__ import annotations
 
+import itertools
 import unicodedata
 from xml.sax.saxutils import escape
 
@@ -98,29 +99,51 @@ def format_groups(parts, values, digits, counts):
 
 
 def _rows_and_ends(parts, values, digits):
-    """(the text of :func:`format_rows`, (n,) int64: the end of each row in it)."""
+    """(the text of :func:`format_rows`, (n,) int64: the end of each row in it). The
+    scaling and rounding are compiled too (:func:`_scale`): as numpy calls they cost some
+    40 us a call, most of a short path's or ring's time."""
     x = np.asarray(values, np.float64)
     n, k = x.shape
-    dig = np.asarray(digits, np.int64)
-    y = np.abs(x) * 10.0**dig
-    if not np.all(y < FIXED_LIMIT):  # nan and inf too
+    scale = 10.0 ** np.asarray(digits, np.int64)
+    q = np.empty((n, k), np.int64)
+    ties = np.empty(n * k, np.int64)
+    found = _scale(x, scale, q, ties)
+    if found < 0:  # nan, inf or huge: Python formats every value
         fmt = "".join(p.decode() + f"{{:.{d}f}}" for p, d in zip(parts, digits)) + parts[-1].decode()
         rows = [fmt.format(*row).encode() for row in x.tolist()]
         return b"".join(rows), np.cumsum([len(r) for r in rows], dtype=np.int64)
-    q = np.rint(y).astype(np.int64)
-    for i, j in zip(*np.nonzero(np.abs(y - np.floor(y) - 0.5) < 1e-5)):  # near a tie
-        q[i, j] = int(f"{abs(float(x[i, j])):.{int(dig[j])}f}".replace(".", ""))
+    for i, j in zip(*np.divmod(ties[:found], k)):  # near a tie: Python rounds it
+        q[i, j] = int(f"{abs(float(x[i, j])):.{int(digits[j])}f}".replace(".", ""))
     lit = np.frombuffer(b"".join(parts), np.uint8)
-    starts = np.cumsum([0] + [len(p) for p in parts])
+    starts = np.array([0, *itertools.accumulate(len(p) for p in parts)], np.int64)
     out = np.empty(n * (len(lit) + 13 * k), np.uint8)  # a value: at most sign, 11 digits, point
     ends = np.empty(n, np.int64)
-    return out[: _write_rows(q, np.signbit(x), dig, lit, starts, out, ends)].tobytes(), ends
+    return out[: _write_rows(q, x, np.asarray(digits, np.int64), lit, starts, out, ends)].tobytes(), ends
 
 
 @njit(cache=True, nogil=True)
-def _write_rows(q, neg, digits, lit, starts, out, ends):
+def _scale(x, scale, q, ties):
+    """``q = rint(|x| scale)`` (ties to even), the flat indices of the values within 1e-5
+    of a unit of the last digit of a tie into ``ties``; their count, or -1 where a scaled
+    magnitude is not below :data:`FIXED_LIMIT` (nan and inf too)."""
+    n, k = x.shape
+    found = 0
+    for i in range(n):
+        for j in range(k):
+            y = abs(x[i, j]) * scale[j]
+            if not y < FIXED_LIMIT:
+                return -1
+            q[i, j] = np.int64(np.rint(y))
+            if abs(y - np.floor(y) - 0.5) < 1e-5:
+                ties[found] = i * k + j
+                found += 1
+    return found
+
+
+@njit(cache=True, nogil=True)
+def _write_rows(q, x, digits, lit, starts, out, ends):
     """The rows of :func:`format_rows` into ``out`` from the rounded scaled magnitudes ``q``
-    and the signs, each row's end into ``ends``; the number of bytes written."""
+    and the values' signs, each row's end into ``ends``; the number of bytes written."""
     n, k = q.shape
     pos = 0
     buf = np.empty(24, np.uint8)
@@ -131,7 +154,7 @@ def _write_rows(q, neg, digits, lit, starts, out, ends):
                 pos += 1
             if j == k:
                 break
-            if neg[i, j]:
+            if np.signbit(x[i, j]):  # -0.0 and tiny negatives too, as Python writes them
                 out[pos] = 45  # "-"
                 pos += 1
             v, d, m = np.uint64(q[i, j]), digits[j], 0  # unsigned: division without sign fix-ups

@@ -50,6 +50,20 @@ def safe_xml(text, limit=MAX_NAME):
 FIXED_LIMIT = 1e10
 
 
+def _rounded(x, dig):
+    """(|x| x 10**dig rounded to an integer as Python's ``f"{v:.{d}f}"`` rounds it, the sign
+    bits) of the values ``x`` (n, k) with ``dig`` (k,) digits: scaled in float64, and the few
+    within 1e-5 of a unit of a tie rounded by Python. None where a value is too large or not
+    finite (then Python formats them all)."""
+    y = np.abs(x) * 10.0**dig
+    if not np.all(y < FIXED_LIMIT):  # nan and inf too
+        return None
+    q = np.rint(y).astype(np.int64)
+    for i, j in zip(*np.nonzero(np.abs(y - np.floor(y) - 0.5) < 1e-5)):  # near a tie
+        q[i, j] = int(f"{abs(float(x[i, j])):.{int(dig[j])}f}".replace(".", ""))
+    return q, np.signbit(x)
+
+
 def format_rows(parts, values, digits):
     """``n`` rows of text, each ``parts[0] + v[0] + parts[1] + ... + v[k - 1] + parts[k]``,
     the values formatted as ``f"{v:.{d}f}"``, exactly Python's text (correctly rounded, ties
@@ -75,17 +89,36 @@ def format_rows(parts, values, digits):
     x = np.asarray(values, np.float64)
     n, k = x.shape
     dig = np.asarray(digits, np.int64)
-    y = np.abs(x) * 10.0**dig
-    if not np.all(y < FIXED_LIMIT):  # nan and inf too
+    rounded = _rounded(x, dig)
+    if rounded is None:
         fmt = "".join(p.decode() + f"{{:.{d}f}}" for p, d in zip(parts, digits)) + parts[-1].decode()
         return "".join(fmt.format(*row) for row in x.tolist()).encode()
-    q = np.rint(y).astype(np.int64)
-    for i, j in zip(*np.nonzero(np.abs(y - np.floor(y) - 0.5) < 1e-5)):  # near a tie
-        q[i, j] = int(f"{abs(float(x[i, j])):.{int(dig[j])}f}".replace(".", ""))
+    q, neg = rounded
     lit = np.frombuffer(b"".join(parts), np.uint8)
     starts = np.cumsum([0] + [len(p) for p in parts])
     out = np.empty(n * (len(lit) + 13 * k), np.uint8)  # a value: at most sign, 11 digits, point
-    return out[: _write_rows(q, np.signbit(x), dig, lit, starts, out)].tobytes()
+    return out[: _write_rows(q, neg, dig, lit, starts, out)].tobytes()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _put_number(out, pos, v, neg, d, buf):
+    """Write the magnitude ``v`` (|value| x 10**d, rounded) with ``d`` digits after the point,
+    and its sign, at ``out[pos]``; the position after it."""
+    if neg:
+        out[pos] = 45  # "-"
+        pos += 1
+    v, m = np.uint64(v), 0  # unsigned: division without sign fix-ups
+    while m <= d or v > 0:  # the digits from the right, the units one always
+        if m == d and d > 0:
+            buf[m] = 46  # "."
+            m += 1
+        buf[m] = np.uint8(48 + v % np.uint64(10))
+        v = v // np.uint64(10)
+        m += 1
+    for c in range(m - 1, -1, -1):
+        out[pos] = buf[c]
+        pos += 1
+    return pos
 
 
 @njit(cache=True, nogil=True)
@@ -102,18 +135,63 @@ def _write_rows(q, neg, digits, lit, starts, out):
                 pos += 1
             if j == k:
                 break
-            if neg[i, j]:
-                out[pos] = 45  # "-"
+            pos = _put_number(out, pos, q[i, j], neg[i, j], digits[j], buf)
+    return pos
+
+
+def format_lines(templates, which, values, digits):
+    """Rows of text, each from its own template: row ``r`` is ``templates[which[r]]`` with
+    numbers of ``values[r]`` put in, formatted as :func:`format_rows` formats them (exactly
+    Python's ``f"{v:.{d}f}"``).
+
+    Parameters
+    ----------
+    templates : sequence of (parts, fields)
+        ``parts``: k + 1 bytes; ``fields``: k column indices, the number after each part
+        but the last.
+    which : (n,) int
+        The template of each row.
+    values : (n, c) array_like
+        The numbers of each row (the columns no template of the row names are not read, but
+        must be finite).
+    digits : sequence of c int
+        Digits after the point of each column.
+
+    Returns
+    -------
+    bytes
+        ASCII.
+    """
+    x = np.asarray(values, np.float64)
+    dig = np.asarray(digits, np.int64)
+    which = np.asarray(which, np.int64)
+    rounded = _rounded(x, dig)
+    if rounded is None:
+        fmts = ["".join(p.decode() + f"{{{f}:.{dig[f]}f}}" for p, f in zip(parts, fields)) + parts[-1].decode()
+                for parts, fields in templates]
+        return "".join(fmts[t].format(*row) for t, row in zip(which.tolist(), x.tolist())).encode()
+    parts = [p for t in templates for p in t[0]]
+    fields = np.array([f for t in templates for f in [*t[1], -1]], np.int64)
+    first = np.cumsum([0] + [len(t[0]) for t in templates])
+    lit = np.frombuffer(b"".join(parts), np.uint8)
+    part_at = np.cumsum([0] + [len(p) for p in parts])
+    size = np.diff(part_at[first]) + 13 * np.array([len(t[1]) for t in templates])  # the longest row
+    out = np.empty(int(size[which].sum()), np.uint8)
+    return out[: _write_lines(which, *rounded, dig, lit, part_at, fields, first, out)].tobytes()
+
+
+@njit(cache=True, nogil=True)
+def _write_lines(which, q, neg, digits, lit, part_at, fields, first, out):
+    """The rows of :func:`format_lines` into ``out``; the number of bytes written."""
+    pos = 0
+    buf = np.empty(24, np.uint8)
+    for r in range(len(which)):
+        t = which[r]
+        for p in range(first[t], first[t + 1]):
+            for c in range(part_at[p], part_at[p + 1]):
+                out[pos] = lit[c]
                 pos += 1
-            v, d, m = np.uint64(q[i, j]), digits[j], 0  # unsigned: division without sign fix-ups
-            while m <= d or v > 0:  # the digits from the right, the units one always
-                if m == d and d > 0:
-                    buf[m] = 46  # "."
-                    m += 1
-                buf[m] = np.uint8(48 + v % np.uint64(10))
-                v = v // np.uint64(10)
-                m += 1
-            for c in range(m - 1, -1, -1):
-                out[pos] = buf[c]
-                pos += 1
+            f = fields[p]
+            if f >= 0:
+                pos = _put_number(out, pos, q[r, f], neg[r, f], digits[f], buf)
     return pos

@@ -206,6 +206,51 @@ def fit_arcs(points, tol):
     return PathPieces(*_fit(p, float(tol)))
 
 
+@njit(cache=True, nogil=True)
+def _fit_many(p, offsets, tol):
+    """:func:`_fit` of each path ``p[offsets[k]:offsets[k + 1]]``, one after the other: the
+    pieces' ends index ``p``; how many pieces each path has."""
+    n = len(offsets) - 1
+    ends = np.empty(len(p), np.int64)
+    arcs = np.zeros(len(p), np.bool_)
+    cen = np.full((len(p), 2), np.nan)
+    ccw = np.zeros(len(p), np.bool_)
+    counts = np.zeros(n, np.int64)
+    m = 0
+    for k in range(n):
+        if offsets[k + 1] - offsets[k] < 2:
+            continue
+        e, a, c, w = _fit(np.ascontiguousarray(p[offsets[k]:offsets[k + 1]]), tol)
+        counts[k] = len(e)
+        ends[m:m + len(e)] = e + offsets[k]
+        arcs[m:m + len(e)], cen[m:m + len(e)], ccw[m:m + len(e)] = a, c, w
+        m += len(e)
+    return ends[:m], arcs[:m], cen[:m], ccw[:m], counts
+
+
+def fit_arcs_many(points, offsets, tol):
+    """:func:`fit_arcs` of several paths in one call (the walls of a layer).
+
+    Parameters
+    ----------
+    points : (N, 2) float64
+        The paths' samples one after the other.
+    offsets : (n + 1,) int
+        Path ``k`` is ``points[offsets[k]:offsets[k + 1]]``.
+    tol : float
+
+    Returns
+    -------
+    pieces : PathPieces
+        Every path's pieces one after the other, ``end`` indexing ``points``.
+    counts : (n,) int64
+        How many pieces each path has (none for a path of fewer than 2 samples).
+    """
+    p = np.ascontiguousarray(points, np.float64)
+    ends, arcs, cen, ccw, counts = _fit_many(p, np.asarray(offsets, np.int64), float(tol))
+    return PathPieces(ends, arcs, cen, ccw), counts
+
+
 def arc_sweep(start, end, centre, ccw):
     """Signed turn (radians) from ``start`` to ``end`` about ``centre`` in the G2/G3 sense:
     in (0, 2 pi) counter-clockwise, in (-2 pi, 0) clockwise; arrays of (m, 2) or (2,)."""

@@ -30,13 +30,14 @@ import numpy as np
 import shapely
 
 from ..errors import ParameterError
-from .arcs import arc_sweep, fit_arcs
+from .arcs import fit_arcs_many
 from .atomic import atomic_write
 from .common import check_positive, layer_span, layers_done
+from .gcode_writer import Block, Writer, line_rows, piece_rows
 from .raster import map_layers
 from .regions import flat_rings, layer_polygons
 from .text import safe_text
-from .toolpath import Kind, infill_lines, order_paths, perimeters, polygons_only, solid_part
+from .toolpath import Kind, infill_lines, order_open, order_paths, perimeters, polygons_only, solid_part
 
 #: Within a layer, a gap shorter than this many infill spacings is bridged by extruding
 #: along it (when it stays inside the infill area) instead of travelling.
@@ -114,77 +115,6 @@ def bead_area(width, height):
     return (width - height) * height + np.pi * height**2 / 4 if width > height else np.pi * width**2 / 4
 
 
-class _Writer:
-    """G-code lines, with the nozzle's state, so that travels retract and lift as needed."""
-
-    def __init__(self, prof):
-        self.prof = prof
-        self.lines = []
-        self.pos = None
-        self.z = 0.0
-        self.moves = 0
-
-    def emit(self, *lines):
-        self.lines.extend(lines)
-
-    def travel(self, xy, z, length=None):
-        """Go to ``xy`` at height ``z`` without extruding; retract and lift when it is long
-        (``length``: the hop's, where the caller has it)."""
-        p = self.prof
-        f_travel = p.travel_speed * 60
-        if length is None and self.pos is not None:
-            length = np.hypot(*(np.asarray(xy) - self.pos))
-        far = self.pos is None or length > p.retract_before_travel
-        retract = far and p.retract_length > 0
-        if retract:
-            self.emit(f"G1 E{-p.retract_length:.5f} F{p.retract_speed * 60:.0f}")
-        lift = p.retract_lift if far else 0.0
-        if lift > 0 or z != self.z:
-            self.emit(f"G1 Z{z + lift:.4f} F{f_travel:.0f}")
-        self.emit(f"G0 X{xy[0]:.4f} Y{xy[1]:.4f} F{f_travel:.0f}")
-        if lift > 0:
-            self.emit(f"G1 Z{z:.4f} F{f_travel:.0f}")
-        if retract:
-            self.emit(f"G1 E{p.retract_length:.5f} F{p.retract_speed * 60:.0f}")
-        self.pos, self.z = np.asarray(xy, float), z
-        self.moves += 1
-
-    def extrude(self, pts, e_per_mm, feed):
-        if len(pts) < 2:
-            return
-        e = (np.hypot(*np.diff(pts, axis=0).T) * e_per_mm).tolist()  # Python floats format 5x faster
-        xy = pts[1:].tolist()
-        (x, y), d = xy[0], e[0]
-        self.emit(f"G1 X{x:.4f} Y{y:.4f} E{d:.5f} F{feed:.0f}")  # the feed rate is modal after this
-        self.lines.extend([f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}" for (x, y), d in zip(xy[1:], e[1:])])
-        self.pos = np.asarray(pts[-1], float)
-        self.moves += len(e)
-
-    def extrude_pieces(self, pts, pieces, e_per_mm, feed):
-        """Extrude along ``pts`` (k, 2) as the lines and arcs of ``pieces`` (:func:`fit_arcs`):
-        G1 for a line, G2 (clockwise) / G3 (counter-clockwise) with the centre as I, J
-        relative to the piece's start for an arc."""
-        if len(pieces.end) == 0:
-            return
-        starts = np.concatenate([[0], pieces.end[:-1]])
-        a, b = pts[starts], pts[pieces.end]
-        length = np.hypot(*(b - a).T)
-        arc = pieces.arc
-        if arc.any():
-            c = pieces.centre[arc]
-            r = np.hypot(*(a[arc] - c).T)
-            length[arc] = r * np.abs(arc_sweep(a[arc], b[arc], c, pieces.ccw[arc]))
-        e = (length * e_per_mm).tolist()
-        ij = np.where(arc[:, None], pieces.centre - a, 0.0).tolist()
-        code = np.where(arc, np.where(pieces.ccw, "G3", "G2"), "G1").tolist()
-        lines = [f"{g} X{x:.4f} Y{y:.4f} I{i:.4f} J{j:.4f} E{d:.5f}" if g != "G1" else f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}"
-                 for g, (x, y), (i, j), d in zip(code, b.tolist(), ij, e)]
-        lines[0] += f" F{feed:.0f}"  # the feed rate is modal after this
-        self.lines.extend(lines)
-        self.pos = np.asarray(pts[-1], float)
-        self.moves += len(lines)
-
-
 def _speed(prof, kind, first):
     if first:
         return prof.first_layer_speed
@@ -240,72 +170,98 @@ def _layer_paths(regions, exact, i, prof, angle):
 
 
 def _inside(area, lines):
-    """(what a hop between the infill ``lines`` must stay in to be extruded: the area grown
-    by 1e-6 mm, None where there are no lines; the lines), made on the planning thread;
-    :func:`_infill` prepares it on the writing one."""
-    return (area.buffer(1e-6) if lines else None), lines
+    """(what a hop between the infill ``lines`` (:func:`.toolpath.infill_lines`) must stay
+    in to be extruded: the area grown by 1e-6 mm, None where there are no lines; the lines),
+    made on the planning thread; :func:`_infill` prepares it on the writing one."""
+    return (area.buffer(1e-6) if len(lines[1]) > 1 else None), lines
 
 
-def _infill(writer, inside, lines, spacing, kind, z, e_per_mm, feed):
-    """Infill lines in nearest-neighbour order; short hops that stay ``inside`` (the
-    :func:`_inside` of the area) are extruded (connected infill) instead of travelled."""
-    from .toolpath import ToolPath
-
-    paths, _ = order_paths([ToolPath(s, kind, False) for s in lines], writer.pos if writer.pos is not None else (0, 0))
-    if not paths:
-        return
-    writer.emit(f";TYPE:{kind}")
+def _infill(out, inside, lines, spacing, kind, z, e_per_mm, feed):
+    """The :class:`.gcode_writer.Block` of infill lines in nearest-neighbour order (None
+    where there are none); short hops that stay ``inside`` (the :func:`_inside` of the
+    area) are extruded (connected infill) instead of travelled."""
+    pts, off = order_open(*lines, out.pos if out.pos is not None else (0, 0))
+    if len(off) < 2:
+        return None
     shapely.prepare(inside)  # many hops against one polygon
     # the hops between consecutive paths are known once the order is: tested all at once
-    starts = np.array([p.points[0] for p in paths])
-    ends = np.array([p.points[-1] for p in paths])
-    before = np.vstack([writer.pos if writer.pos is not None else starts[:1], ends[:-1]])
+    starts, ends = pts[off[:-1]], pts[off[1:] - 1]
+    before = np.vstack([out.pos if out.pos is not None else starts[:1], ends[:-1]])
     near = np.hypot(*(starts - before).T) < CONNECT_SPACINGS * spacing
-    if writer.pos is None or writer.z != z:
+    if out.pos is None or out.z != z:
         near[0] = False
-    bridge = np.zeros(len(paths), bool)
+    bridge = np.zeros(len(starts), bool)
     if near.any():
         hops = shapely.linestrings(np.stack([before[near], starts[near]], axis=1))
         bridge[near] = shapely.covers(inside, hops)
-    _extrude_paths(writer, paths, before, bridge, z, e_per_mm, feed)
+    return _extruded(out, pts, off, before[0], bridge, z, e_per_mm, feed, out.template([f";TYPE:{kind}\n".encode()]))
 
 
-def _extrude_paths(writer, paths, before, bridge, z, e_per_mm, feed):
-    """Each path extruded, reached by extruding the hop to it where ``bridge`` says, else by
-    a travel; the segments' lengths (hops included) taken a whole layer's paths at once, the
-    same numbers as path by path."""
-    counts = np.array([len(p.points) for p in paths])
-    q = np.concatenate([before[:1]] + [p.points for p in paths])  # hop k ends at row starts[k] + 1
-    xy = q.tolist()
+def _extruded(out, pts, off, pos, bridge, z, e_per_mm, feed, lead):
+    """The paths ``pts``, ``off`` (a ragged array) extruded one after the other from
+    ``pos``, each reached by extruding the hop to it where ``bridge`` says, else by a
+    travel, as a :class:`.gcode_writer.Block` (``lead`` before the first)."""
+    q = np.vstack([pos, pts])  # the hop to path k ends at row off[k] + 1
     seg = np.hypot(*np.diff(q, axis=0).T)
-    e = (seg * e_per_mm).tolist()
-    seg = seg.tolist()
-    starts = (np.cumsum(counts) - counts).tolist()
-    f = f" F{feed:.0f}"  # the feed rate is modal after a path's first extrusion
-    lines = writer.lines
-    for s, n, joined in zip(starts, counts.tolist(), bridge.tolist()):
-        if not joined:
-            # the hop from the previous path's end (before[0] the writer's place)
-            writer.travel(q[s + 1], z, seg[s] if writer.pos is not None else None)
-            s += 1
-            n -= 1
-        if n < 1:
-            continue
-        (x, y), d = xy[s + 1], e[s]
-        lines.append(f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}{f}")
-        lines.extend([f"G1 X{x:.4f} Y{y:.4f} E{d:.5f}" for (x, y), d in zip(xy[s + 2:s + 1 + n], e[s + 1:s + n])])
-        writer.moves += n
-        writer.pos = q[s + n]
+    travel = ~bridge
+    far = seg[off[:-1]] > out.prof.retract_before_travel
+    if out.pos is None:
+        far[0] = True
+    keep = np.ones(len(seg), bool)
+    keep[off[:-1][travel]] = False  # a travelled hop is no extrusion
+    counts = np.diff(off) - travel
+    values = np.zeros((int(keep.sum()), 5))
+    values[:, :2], values[:, 4] = q[1:][keep], seg[keep] * e_per_mm
+    g1, g1f = out.move_templates(feed)[:2]
+    which = np.full(len(values), g1)
+    which[(np.cumsum(counts) - counts)[counts > 0]] = g1f  # the feed rate is modal after it
+    leads = np.full(len(counts), -1)
+    leads[0] = lead
+    code = out.codes(z, travel, far)
+    out.pos = q[-1]
+    return Block(pts[off[:-1]], code, counts, which, values, leads)
 
 
-def _simplified(loop, tol):
-    """A closed loop (first point repeated last) simplified within ``tol`` (Douglas-Peucker),
-    its start kept."""
-    return shapely.get_coordinates(shapely.simplify(shapely.LineString(loop), tol, preserve_topology=False))
+def _walls(out, walls, z, first, e_per_mm, fit_tol):
+    """The :class:`.gcode_writer.Block` of a layer's wall loops (None where there are none)
+    in nearest-neighbour order, each from the vertex nearest the nozzle, as lines and arcs
+    within ``fit_tol`` (lines only where the profile has no arcs), a ``;TYPE:`` line where
+    the kind changes."""
+    p = out.prof
+    walls, _ = order_paths(walls, out.pos if out.pos is not None else p.bed_centre)
+    if not walls:
+        return None
+    loops = np.concatenate([q for wall in walls for q in (wall.points, wall.points[:1])])
+    off = np.concatenate([[0], np.cumsum([len(wall.points) + 1 for wall in walls])])
+    hop = loops[off[:-1]]
+    templates = [out.move_templates(_speed(p, wall.kind, first) * 60) for wall in walls]
+    if p.arcs:
+        pieces, counts = fit_arcs_many(loops, off, fit_tol)
+        which, values = piece_rows(loops, off, pieces, counts, e_per_mm, templates)
+    else:
+        which, values, counts = line_rows(*_simplified(loops, off, fit_tol), e_per_mm, templates)
+    kinds = [wall.kind for wall in walls]
+    lead = [out.template([f";TYPE:{k}\n".encode()]) if k != was else -1 for was, k in zip([None, *kinds[:-1]], kinds)]
+    before = np.vstack([out.pos if out.pos is not None else hop[:1], hop[:-1]])
+    far = np.hypot(*(hop - before).T) > p.retract_before_travel
+    if out.pos is None:
+        far[0] = True
+    code = out.codes(z, np.ones(len(walls), bool), far)
+    out.pos = hop[-1]  # a loop ends where it began
+    return Block(hop, code, counts, which, values, np.array(lead))
 
 
-def gcode_lines(result, prof, center_on_bed=True):
-    """The G-code of a sliced model, as a list of lines, and the number of moves."""
+def _simplified(loops, off, tol):
+    """Closed loops (first point repeated last; a ragged array) each simplified within
+    ``tol`` (Douglas-Peucker), its start kept, as a ragged array."""
+    lines = shapely.linestrings(loops, indices=np.repeat(np.arange(len(off) - 1), np.diff(off)))
+    pts, index = shapely.get_coordinates(shapely.simplify(lines, tol, preserve_topology=False), return_index=True)
+    return pts, np.concatenate([[0], np.cumsum(np.bincount(index, minlength=len(off) - 1))])
+
+
+def gcode_text(result, prof, center_on_bed=True):
+    """The G-code of a sliced model, as text (a line feed after each line), and the number
+    of moves."""
     w = prof.extrusion_width
     shift = placement(result.bbox, prof, center_on_bed)
     plan = print_layers(result, prof.first_layer_height)
@@ -313,7 +269,7 @@ def gcode_lines(result, prof, center_on_bed=True):
     wall_tol, fit_tol = wall_tolerances(prof, eps)
     regions, exact = _regions(result, plan, shift, eps / 10, wall_tol)
     fil_area = np.pi * (prof.filament_diameter / 2) ** 2
-    out = _Writer(prof)
+    out = Writer(prof)
     out.emit(f"; generated by pointslice from {safe_text(result.model.source, ascii_only=True)}",
              f"; profile = {safe_text(prof.name, ascii_only=True)}",
              f"; layer_height = {result.params.layer_height:g}", f"; first_layer_height = {prof.first_layer_height:g}",
@@ -337,37 +293,35 @@ def gcode_lines(result, prof, center_on_bed=True):
         if i == prof.disable_fan_first_layers and prof.fan_speed > 0:
             out.emit(f"M106 S{round(prof.fan_speed * 2.55)}")
         walls, skins, (sparse_inside, sparse_lines, spacing) = paths
-        walls, _ = order_paths(walls, out.pos if out.pos is not None else prof.bed_centre)
         out.emit(f";WIDTH:{w:g}")
-        kind = None
-        for p in walls:
-            if p.kind != kind:
-                out.emit(f";TYPE:{p.kind}")
-                kind = p.kind
-            out.travel(p.points[0], z)
-            loop = np.vstack([p.points, p.points[:1]])
-            feed = _speed(prof, p.kind, first) * 60
-            if prof.arcs:
-                out.extrude_pieces(loop, fit_arcs(loop, fit_tol), e_per_mm, feed)
-            else:
-                out.extrude(_simplified(loop, fit_tol), e_per_mm, feed)
+        blocks = [_walls(out, walls, z, first, e_per_mm, fit_tol)]
         for kind, inside, lines in skins:
-            _infill(out, inside, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60)
-        _infill(out, sparse_inside, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm, _speed(prof, Kind.SPARSE, first) * 60)
+            blocks.append(_infill(out, inside, lines, w, kind, z, e_per_mm, _speed(prof, kind, first) * 60))
+        blocks.append(_infill(out, sparse_inside, sparse_lines, spacing, Kind.SPARSE, z, e_per_mm,
+                              _speed(prof, Kind.SPARSE, first) * 60))
+        out.paths(z, blocks)
+        out.flush()
         layers_done(i + 1, len(plan))
     if prof.retract_length > 0:
         out.emit(f"G1 E{-prof.retract_length:.5f} F{prof.retract_speed * 60:.0f}")
     top = plan[-1][1] if plan else 0.0
     out.emit(f"G1 Z{min(top + 5, prof.build_volume[2]):.4f} F{prof.travel_speed * 60:.0f}", "M107",
              prof.end_gcode.rstrip())
-    return out.lines, out.moves
+    out.flush()
+    return "".join(out.chunks), out.moves
+
+
+def gcode_lines(result, prof, center_on_bed=True):
+    """The G-code of a sliced model, as a list of lines, and the number of moves."""
+    text, moves = gcode_text(result, prof, center_on_bed)
+    return text[:-1].split("\n"), moves
 
 
 def write_gcode(result, outdir, options):
     prof = options.profile
     check_build_volume(result.bbox, prof, options.center_on_bed, layer_span(result)[0])
-    lines, _ = gcode_lines(result, prof, options.center_on_bed)
+    text, _ = gcode_text(result, prof, options.center_on_bed)
     out = Path(outdir) / "layers.gcode"
     with atomic_write(out) as fh:
-        fh.write("\n".join(lines) + "\n")
+        fh.write(text)
     return [out]

@@ -60,10 +60,30 @@ def polygons_only(geom):
     return parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
 
 
+def ramp(counts):
+    """0, 1, ..., counts[0] - 1, 0, 1, ..., counts[1] - 1, ...: each row's place in its run."""
+    counts = np.asarray(counts, np.int64)
+    return np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+
+
+def _no_lines():
+    return np.zeros((0, 2)), np.zeros(1, np.int64)
+
+
 def infill_lines(region, spacing, angle):
-    """Rectilinear infill segments clipped to a region, at ``angle`` degrees."""
+    """Rectilinear infill segments clipped to a region, at ``angle`` degrees, in serpentine
+    order (every other one reversed, so the head does not fly back each time).
+
+    Returns
+    -------
+    points : (N, 2) float64
+        The segments' points, one after the other.
+    offsets : (n + 1,) int64
+        Segment ``k`` is ``points[offsets[k]:offsets[k + 1]]`` (a ragged array: the 29k
+        segments of a teapot as one array, not one each).
+    """
     if region.is_empty:
-        return []
+        return _no_lines()
     rot = shapely.affinity.rotate(region, -angle, origin=(0, 0))
     if not rot.is_valid:
         # a near-zero-width sliver that was valid can cross itself once rotated; an invalid
@@ -75,17 +95,27 @@ def infill_lines(region, spacing, angle):
     ends = np.empty((len(ys), 2, 2))
     ends[:, 0, 0], ends[:, 1, 0], ends[:, :, 1] = x0 - 1, x1 + 1, ys[:, None]
     lines = shapely.multilinestrings(shapely.linestrings(ends))
-    clipped = shapely.affinity.rotate(rot.intersection(lines), angle, origin=(0, 0))
-    parts = [g for g in shapely.get_parts(clipped) if isinstance(g, shapely.LineString) and not g.is_empty]
-    if not parts:
-        return []
+    parts = shapely.get_parts(shapely.affinity.rotate(rot.intersection(lines), angle, origin=(0, 0)))
+    # the line strings (a linear ring is one too), not the points where a chord touches
+    parts = parts[np.isin(shapely.get_type_id(parts), (1, 2)) & ~shapely.is_empty(parts)]
+    if not len(parts):
+        return _no_lines()
     # every segment must lie in the region: a last guard against overlay trouble
     guard = region.buffer(1e-4)
     shapely.prepare(guard)  # many segments against one polygon
-    keep = shapely.covers(guard, np.array(parts, dtype=object))
-    segs = [np.asarray(g.coords) for g, k in zip(parts, keep) if k]
-    # serpentine order: every other line reversed, so the head does not fly back each time
-    return [s if k % 2 == 0 else s[::-1] for k, s in enumerate(segs)]
+    parts = parts[shapely.covers(guard, parts)]
+    counts = shapely.get_num_coordinates(parts)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    return shapely.get_coordinates(parts)[_serpentine(offsets)], offsets
+
+
+def _serpentine(offsets):
+    """Row order that reverses every other run of the ragged array ``offsets`` (the odd
+    ones)."""
+    counts = np.diff(offsets)
+    odd = np.repeat(np.arange(len(counts)) % 2 == 1, counts)
+    rows = np.arange(offsets[-1])
+    return np.where(odd, np.repeat(offsets[:-1] + offsets[1:] - 1, counts) - rows, rows)
 
 
 #: Segments per quarter circle of a round join: the join's chords stay within
@@ -209,3 +239,27 @@ def order_paths(paths, start):
             pos = q[-1]
         out.append(ToolPath(q, p.kind, p.closed))
     return out, pos
+
+
+def order_open(points, offsets, start):
+    """:func:`order_paths` of open paths held as a ragged array (:func:`infill_lines`):
+    each entered from its nearer end, the same order and the same points.
+
+    Returns
+    -------
+    points : (N, 2) float64
+    offsets : (n + 1,) int64
+        The paths in their order, reversed where entered at the end.
+    """
+    n = len(offsets) - 1
+    if n == 0:
+        return points, offsets
+    ends = np.empty((2 * n, 2))
+    ends[0::2], ends[1::2] = points[offsets[:-1]], points[offsets[1:] - 1]  # an open path's entries
+    order, entry = _nearest_order(ends, np.repeat(np.arange(n), 2), n, np.asarray(start, np.float64),
+                                  np.zeros(n, np.bool_))
+    counts = np.diff(offsets)[order]
+    step = ramp(counts)
+    flip = np.repeat(entry % 2 == 1, counts)  # entered at its last point
+    rows = np.where(flip, np.repeat(offsets[1:][order] - 1, counts) - step, np.repeat(offsets[:-1][order], counts) + step)
+    return points[rows], np.concatenate([[0], np.cumsum(counts)])

@@ -304,9 +304,11 @@ def write_png(result, outdir, options):
 
 def map_layers(fn, layers):
     """``fn`` over the layers, in order, on a thread per core: the coverage kernel and zlib
-    run without the GIL. Submitted in windows of a few per thread, so that finished images
-    do not pile up in memory."""
+    run without the GIL. A few per thread are kept submitted ahead of the one taken, so that
+    finished images do not pile up in memory and the threads never wait for the caller to
+    take a whole window (the G-code's writer takes each layer's paths as it writes it)."""
     import os
+    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
     layers = list(layers)
@@ -316,5 +318,9 @@ def map_layers(fn, layers):
         return
     window = 4 * workers
     with ThreadPoolExecutor(workers) as pool:
-        for i in range(0, len(layers), window):
-            yield from pool.map(fn, layers[i:i + window])
+        ahead = deque(pool.submit(fn, layer) for layer in layers[:window])
+        for layer in layers[window:]:
+            yield ahead.popleft().result()
+            ahead.append(pool.submit(fn, layer))
+        while ahead:
+            yield ahead.popleft().result()

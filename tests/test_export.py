@@ -660,3 +660,22 @@ def test_format_rows_is_pythons_formatting():
     assert format_rows([b"v=", b";"], ints, (0,)) == "".join(f"v={i};" for i in ints.ravel().tolist()).encode()
     odd = np.array([[np.nan, 1.0], [np.inf, -np.inf], [3e15, -2.5]])
     assert format_rows([b"", b" ", b"|"], odd, (3, 6)) == "".join(f"{a:.3f} {b:.6f}|" for a, b in odd.tolist()).encode()
+
+
+def test_format_lines_is_pythons_formatting():
+    """format_lines writes each row by its own template as Python's f-strings do: G-code
+    moves, arcs, literal lines and a feed-rate suffix, random values and decimal ties mixed,
+    and the slow path (a nan) too."""
+    from pointslice.export.text import format_lines
+
+    rng = np.random.default_rng(5)
+    values = rng.uniform(-300, 300, (5000, 5))
+    values[::5] = np.round(values[::5], 4) + 5e-5  # near a tie at 4 digits
+    templates = [([b"G1 X", b" Y", b" E", b"\n"], (0, 1, 4)), ([b"G2 X", b" Y", b" I", b" J", b" E", b" F1200\n"], (0, 1, 2, 3, 4)),
+                 ([b";TYPE:Perimeter\n"], ()), ([b"G0 X", b" Y", b" F9000\n"], (0, 1))]
+    python = ["G1 X{0:.4f} Y{1:.4f} E{4:.5f}\n", "G2 X{0:.4f} Y{1:.4f} I{2:.4f} J{3:.4f} E{4:.5f} F1200\n",
+              ";TYPE:Perimeter\n", "G0 X{0:.4f} Y{1:.4f} F9000\n"]
+    which = rng.integers(0, len(templates), len(values))
+    for v in (values, np.vstack([values[:-1], [[np.nan, 1, 2, 3, 4]]])):
+        want = "".join(python[t].format(*row) for t, row in zip(which.tolist(), v.tolist())).encode()
+        assert format_lines(templates, which, v, (4, 4, 4, 4, 5)) == want

@@ -252,3 +252,19 @@ def test_no_center_inside_the_bed(tmp_path):
     (path,) = export(r, tmp_path, ["gcode"], ExportOptions(PROFILE, center_on_bed=False))["gcode"]
     xy = np.array([m.end[:2] for m in extrusions(run_gcode(path.read_text()))])
     assert np.allclose([xy[:, 0].min(), xy[:, 0].max()], [50 - 10, 50 + 10], atol=0.5)
+
+
+def test_order_open_is_order_paths():
+    """The ragged-array order of open paths (the infill's) visits the same paths, from the
+    same ends, as the ToolPath one."""
+    from pointslice.export.toolpath import ToolPath, order_open, order_paths
+
+    rng = np.random.default_rng(2)
+    counts = rng.integers(2, 5, 300)
+    pts = rng.uniform(0, 100, (counts.sum(), 2))
+    off = np.concatenate([[0], np.cumsum(counts)])
+    want, _ = order_paths([ToolPath(pts[a:b], "x", False) for a, b in zip(off[:-1], off[1:])], (50, 50))
+    got, got_off = order_open(pts, off, (50, 50))
+    assert len(got_off) == len(want) + 1
+    for p, a, b in zip(want, got_off[:-1], got_off[1:]):
+        np.testing.assert_array_equal(got[a:b], p.points)

@@ -85,26 +85,44 @@ TIP_MARGIN = 0.6
 def curves_cross(before, after, x, iterations=8):
     """Where the parabolas through the samples ``before`` and ``after`` a run cross, found by
     Newton steps from the crossing ``x`` of their lines; ``x`` where the steps fail."""
-    fits = []
-    for pts in (before, after):
-        c, d, _ = line_through(pts)
-        nrm = np.array([-d[1], d[0]])
-        fits.append((c, d, nrm, np.polyfit((pts - c) @ d, (pts - c) @ nrm, 2)))
+    fits = [_side_parabola(pts) for pts in (before, after)]
     s = np.array([(x - c) @ d for c, d, _, _ in fits])
     for _ in range(iterations):
-        at, jac = [], []
-        for (c, d, nrm, coef), si in zip(fits, s):
-            at.append(c + si * d + np.polyval(coef, si) * nrm)
-            jac.append(d + np.polyval(np.polyder(coef), si) * nrm)
-        mat = np.column_stack([jac[0], -jac[1]])
+        (a0, j0), (a1, j1) = (_on_parabola(fit, si) for fit, si in zip(fits, s.tolist()))
+        mat = np.array([[j0[0], -j1[0]], [j0[1], -j1[1]]])
         if abs(np.linalg.det(mat)) < 0.2:
             return x
-        step = np.linalg.solve(mat, at[1] - at[0])
+        step = np.linalg.solve(mat, np.array([a1[0] - a0[0], a1[1] - a0[1]]))
         s = s + step
         if np.abs(step).max() < 1e-9:
             break
     point = fits[0][0] + s[0] * fits[0][1] + np.polyval(fits[0][3], s[0]) * fits[0][2]
     return point if np.linalg.norm(point - x) < 1.0 else x
+
+
+def _side_parabola(pts):
+    """(centre, direction, normal, coefficients): the parabola through ``pts`` in the frame
+    of their line (:func:`.planar.line_through`)."""
+    c, d, _ = line_through(pts)
+    nrm = np.array([-d[1], d[0]])
+    return c, d, nrm, np.polyfit((pts - c) @ d, (pts - c) @ nrm, 2)
+
+
+def _horner(coef, t):
+    """``np.polyval(coef, t)`` for a float ``t``, operation for operation (from 0, y * t + c)."""
+    y = 0.0
+    for c in coef:
+        y = y * t + c
+    return y
+
+
+def _on_parabola(fit, t):
+    """The point of the side parabola ``fit`` (:func:`_side_parabola`) at ``t`` and its
+    derivative there, as (x, y) float pairs: the arithmetic of the whole-vector form (c + t d
+    + p(t) n, d + p'(t) n) on Python floats, without a dozen 2-vector temporaries a step."""
+    (cx, cy), (dx, dy), (nx, ny), coef = (v.tolist() for v in fit)
+    p, dp = _horner(coef, t), _horner([coef[0] * 2.0, coef[1] * 1.0], t)
+    return (cx + t * dx + p * nx, cy + t * dy + p * ny), (dx + dp * nx, dy + dp * ny)
 
 
 #: cells: the rms off its line of a side shorter than four samples

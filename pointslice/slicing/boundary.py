@@ -80,21 +80,24 @@ def _moore(mask, seen, sy, sx, limit):
 
 
 @njit(cache=True)
-def _facing_out(path, seen, mask):
-    """The path's cells with an outside 4-neighbour, and how many distinct cells they are.
+def _facing_out(path, seen, mask, lo):
+    """The path's cells with an outside 4-neighbour, as (x, y) + ``lo`` (the model grid's
+    cells), and how many distinct cells they are: one pass for a boolean selection, a column
+    swap and a shift (70 us a chain in numpy, a third of the trace).
 
     Clears ``mask`` at the cells counted (it is not needed after the trace).
     """
-    keep = np.zeros(len(path), np.bool_)
-    distinct = 0
+    out = np.empty((len(path), 2), np.int64)
+    kept = distinct = 0
     for i in range(len(path)):
         y, x = path[i, 0], path[i, 1]
         if seen[y, x - 1] or seen[y, x + 1] or seen[y - 1, x] or seen[y + 1, x]:
-            keep[i] = True
+            out[kept, 0], out[kept, 1] = x + lo[0], y + lo[1]
+            kept += 1
             if mask[y, x]:
                 mask[y, x] = False
                 distinct += 1
-    return keep, distinct
+    return out[:kept], distinct
 
 
 @njit(cache=True)
@@ -162,10 +165,10 @@ def _trace(cells):
     path = _moore(mask, seen, int(sy), int(sx), 4 * len(cells) + 8)
     # keep the cells the paper's 4-connected outside flood fill reaches: those with an outside
     # 4-neighbour (the trace also steps through cells that touch the outside only diagonally)
-    keep, distinct = _facing_out(path, seen, mask)
+    border, distinct = _facing_out(path, seen, mask, lo)
     _clear(mask, seen, cells, lo, path)
     _SCRATCH["dirty"] = False
-    return path[keep][:, ::-1] + lo, distinct
+    return border, distinct
 
 
 def trace_outer(cells):
@@ -195,7 +198,7 @@ def remove_corners(chain):
     if len(chain) <= 4:
         return chain
     chain = np.ascontiguousarray(chain, np.int64)
-    return chain[_corners_kept(chain)]
+    return _take_rows(chain, _corners_kept(chain))
 
 
 @njit(cache=True)
@@ -204,10 +207,12 @@ def _corners_kept(chain):
     n = len(chain)
     corner = np.zeros(n, np.bool_)
     for i in range(n):
-        p, q = chain[(i - 1) % n], chain[(i + 1) % n]
-        d1 = abs(p[0] - chain[i, 0]) + abs(p[1] - chain[i, 1])
-        d2 = abs(q[0] - chain[i, 0]) + abs(q[1] - chain[i, 1])
-        corner[i] = d1 == 1 and d2 == 1 and abs(p[0] - q[0]) == 1 and abs(p[1] - q[1]) == 1
+        # scalar reads, not row views (each view a reference count; half the pass)
+        p, q = (i - 1) % n, (i + 1) % n
+        px, py, qx, qy, x, y = chain[p, 0], chain[p, 1], chain[q, 0], chain[q, 1], chain[i, 0], chain[i, 1]
+        d1 = abs(px - x) + abs(py - y)
+        d2 = abs(qx - x) + abs(qy - y)
+        corner[i] = d1 == 1 and d2 == 1 and abs(px - qx) == 1 and abs(py - qy) == 1
     if corner.all() or not corner.any():
         return np.arange(n) if corner.all() else np.nonzero(~corner)[0]
     # from the first non-corner on: every other cell of each run of corners, its first included
@@ -230,7 +235,17 @@ def dedupe_closed(chain):
     if len(chain) < 2:
         return chain
     chain = np.ascontiguousarray(chain, np.int64)
-    return chain[_distinct_cells(chain)]
+    return _take_rows(chain, _distinct_cells(chain))
+
+
+@njit(cache=True)
+def _take_rows(chain, idx):
+    """``chain[idx]`` for a (n, 2) int64 chain, compiled: numpy's fancy indexing of the rows
+    cost as much as finding them."""
+    out = np.empty((len(idx), 2), np.int64)
+    for k in range(len(idx)):
+        out[k, 0], out[k, 1] = chain[idx[k], 0], chain[idx[k], 1]
+    return out
 
 
 @njit(cache=True)

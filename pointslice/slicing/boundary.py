@@ -341,7 +341,7 @@ def unfold_flat(xy, chain, marks, closed):
         As given where the chain is open or encloses area.
     """
     n = len(xy)
-    if not closed:
+    if not closed or _surely_ring(np.ascontiguousarray(xy, np.float64), FLAT_WIDTH):
         return xy, chain, marks, closed
     perimeter = float(np.linalg.norm(xy - np.roll(xy, 1, axis=0), axis=1).sum())
     area = abs(shoelace_area(xy))
@@ -365,8 +365,31 @@ def unfold_flat(xy, chain, marks, closed):
     return xy[idx], chain[idx], None if marks is None else marks[idx], False
 
 
+@njit(cache=True)
+def _surely_ring(xy, flat_width):
+    """Whether :func:`unfold_flat`'s ring test (area at least half ``flat_width`` times the
+    perimeter, and over 1e-6) passes whatever the order of its sums: one compiled pass, its
+    sums' rounding bounded (n + 2 units of 2^-53 of the magnitudes added, for this sum and for
+    numpy's), instead of a roll, a norm and two dot products a chain; False where it cannot
+    tell, and the numpy form decides as before."""
+    n = len(xy)
+    per = s1 = s2 = mag = 0.0
+    for i in range(n):
+        h, k = (i - 1) % n, (i + 1) % n
+        dx, dy = xy[i, 0] - xy[h, 0], xy[i, 1] - xy[h, 1]
+        per += np.sqrt(dx * dx + dy * dy)
+        a, b = xy[i, 0] * xy[k, 1], xy[k, 0] * xy[i, 1]
+        s1 += a
+        s2 += b
+        mag += abs(a) + abs(b)
+    slack = (n + 2) * 4.5e-16
+    area = 0.5 * abs(s1 - s2) - slack * mag
+    return area >= 0.5 * flat_width * per * (1.0 + slack) and area > 1e-6
+
+
 def warm_up():
     """Compile (or load from numba's cache) this module's kernels on a tiny input."""
     trace_outer(np.array([[1, 1], [2, 1], [2, 2]], np.int64))
     # a staircase of five cells: the corner and the repeat kernels
     remove_corners(dedupe_closed(np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2], [2, 2]], np.int64)))
+    _surely_ring(np.zeros((3, 2)), FLAT_WIDTH)

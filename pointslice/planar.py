@@ -22,6 +22,16 @@ def line_through(pts):
     return centre, vt[0], sv[-1] / np.sqrt(len(pts))
 
 
+def lines_through(stack):
+    """:func:`line_through` of each of equally long point sets, ``stack`` (m, k, 2): one stacked
+    SVD (the same LAPACK call on each, the same sums), bit for bit the one-by-one results at
+    a fraction of numpy's per-call cost on a handful of points."""
+    centre = stack.mean(axis=1)
+    _, sv, vt = np.linalg.svd(stack - centre[:, None, :])
+    rms = sv[:, -1] / np.sqrt(stack.shape[1])
+    return [(centre[i], vt[i, 0], rms[i]) for i in range(len(stack))]
+
+
 def line_crossing(p1, d1, p2, d2, min_sin):
     """Where the lines p1 + s d1 and p2 + t d2 (unit directions) cross: (point, |sin| of their
     angle), or None when |sin| < ``min_sin`` (nearly parallel: no corner to find)."""

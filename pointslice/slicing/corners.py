@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from ..fitting.codes import Mark
-from ..planar import line_crossing, line_through
+from ..planar import line_crossing, line_through, lines_through
 from ..tol import tol
 from .cells import LayerCells
 from .refine import ABOVE, COUNT, MIN_POINTS, MIN_SLOPE
@@ -131,7 +131,7 @@ def _fillet(xy, c, cell_xy, lookup, pairs, cell_points, closed):
     pts = _third_points(c, before, after, cell_xy, lookup, pairs, cell_points)
     if pts is None or len(pts) < MIN_POINTS:
         return None
-    (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
+    (p1, d1, r1), (p2, d2, r2) = lines_through(xy[np.stack((before, after))])
     if max(r1, r2) > 0.1:
         return None
     hit = line_crossing(p1, d1, p2, d2, 0.2)
@@ -376,7 +376,7 @@ def _step(xy, c, n, locate=None):
     """(index where the feet go, indices of the samples they replace, the two feet), or None."""
     lo, hi = SIDE
     before, after = np.arange(c - hi, c - lo + 1) % n, np.arange(c + lo, c + hi + 1) % n
-    (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
+    (p1, d1, r1), (p2, d2, r2) = lines_through(xy[np.stack((before, after))])
     if max(r1, r2) > 0.1 or abs(d1[0] * d2[1] - d1[1] * d2[0]) > 0.1:
         return None
     # a step runs on the way it came; a chain turning back (the tip of a wedge thinner than a
@@ -421,7 +421,7 @@ def _notch(xy, c, n, riser):
     (index where the feet go, indices of the samples they replace, the two feet), or None."""
     lo, hi = SIDE
     before, after = np.arange(c - hi, c - lo + 1) % n, np.arange(c + lo, c + hi + 1) % n
-    (p1, d1, r1), (p2, d2, r2) = line_through(xy[before]), line_through(xy[after])
+    (p1, d1, r1), (p2, d2, r2) = lines_through(xy[np.stack((before, after))])
     if max(r1, r2) > NOTCH_SIDE_RMS:
         return None
     pts = riser(c, before, after)

@@ -635,8 +635,7 @@ def height_crossings(pts, dz, start, reach=0.5 + CELL_MARGIN):
     idx = np.repeat(start[boxes] - first, size) + np.arange(size.sum())
     x, y, h = pts[idx, 0], pts[idx, 1], dz[idx]
     a = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
-    coef = _height_fields(np.add.reduceat(a[:, :, None] * a[:, None, :], first),
-                          np.add.reduceat(a * h[:, None], first), a, h, first, size)
+    coef = _height_fields(*_normal_sums(a, h, first, size), a, h, first, size)
     box = np.repeat(np.arange(len(boxes)), size)
     residual = np.einsum("ij,ij->i", a, coef[box]) - h
     fits = np.sqrt(np.bincount(box, residual * residual, len(boxes)) / size) <= MAX_HEIGHT_RESIDUAL
@@ -647,6 +646,75 @@ def height_crossings(pts, dz, start, reach=0.5 + CELL_MARGIN):
     placed = boxes[fits][ok]
     shift[placed], found[placed] = p[ok], True
     return shift, found
+
+
+def _normal_sums(a, h, first, size):
+    """Each box's normal equations, the sums over its rows of ``a``: (m, 6, 6) a^T a and
+    (m, 6) a^T h, as ``np.add.reduceat`` of the outer products gives them, without its
+    (n, 6, 6) temporary: a compiled pass (:func:`_reduceat_kernel`) where every box has 9 rows
+    or more, which keeps to the branches of numpy's sum that it mirrors."""
+    if len(size) and size.min() >= 9:
+        w = a.shape[1]
+        sums = _reduceat_kernel(np.ascontiguousarray(a, np.float64), np.ascontiguousarray(h, np.float64),
+                                np.ascontiguousarray(first, np.int64), np.ascontiguousarray(size, np.int64))
+        return sums[:, : w * w].reshape(-1, w, w), sums[:, w * w :]
+    return np.add.reduceat(a[:, :, None] * a[:, None, :], first), np.add.reduceat(a * h[:, None], first)
+
+
+@njit(cache=True)
+def _terms(a, h, k, out):
+    """Row ``k``'s terms of the normal equations: a_i a_j (at i w + j), then a_i h."""
+    w = a.shape[1]
+    for i in range(w):
+        for j in range(w):
+            out[i * w + j] = a[k, i] * a[k, j]
+        out[w * w + i] = a[k, i] * h[k]
+
+
+@njit(cache=True)
+def _pairwise(a, h, lo, n, res, r, t):
+    """numpy's pairwise sum (``pairwise_sum_DOUBLE``, n >= 8) of rows ``lo:lo + n``' terms,
+    into ``res``: eight running sums in blocks of 128, combined as a tree, the rest in order;
+    longer runs halved on a multiple of 8. ``r`` (8, terms) and ``t`` (terms,): work arrays."""
+    if n > 128:
+        n2 = n // 2
+        n2 -= n2 % 8
+        left, right = np.empty(len(res)), np.empty(len(res))
+        _pairwise(a, h, lo, n2, left, r, t)
+        _pairwise(a, h, lo + n2, n - n2, right, r, t)
+        for c in range(len(res)):
+            res[c] = left[c] + right[c]
+        return
+    for j in range(8):
+        _terms(a, h, lo + j, r[j])
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            _terms(a, h, lo + i + j, t)
+            for c in range(len(t)):
+                r[j, c] += t[c]
+        i += 8
+    for c in range(len(res)):
+        res[c] = ((r[0, c] + r[1, c]) + (r[2, c] + r[3, c])) + ((r[4, c] + r[5, c]) + (r[6, c] + r[7, c]))
+    while i < n:
+        _terms(a, h, lo + i, t)
+        for c in range(len(t)):
+            res[c] += t[c]
+        i += 1
+
+
+@njit(cache=True)
+def _reduceat_kernel(a, h, first, size):
+    # reduceat keeps each run's first row and adds the pairwise sum of the others to it
+    w = a.shape[1]
+    out = np.empty((len(first), w * w + w))
+    r, t, rest = np.empty((8, w * w + w)), np.empty(w * w + w), np.empty(w * w + w)
+    for b in range(len(first)):
+        _terms(a, h, first[b], out[b])
+        _pairwise(a, h, first[b] + 1, size[b] - 1, rest, r, t)
+        for c in range(w * w + w):
+            out[b, c] += rest[c]
+    return out
 
 
 def _height_fields(gram, rhs, a, h, first, size):
@@ -695,6 +763,7 @@ def warm_up():
     _refine_kernel(np.zeros((0, 9), np.int64), np.zeros((0, MOMENTS)), np.zeros((9, 2)), np.zeros((4, 4), np.int64),
                    np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0), np.zeros(0, np.uint8), np.zeros(0))
     _moments(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), 0)
+    _reduceat_kernel(np.ones((9, 6)), np.ones(9), np.zeros(1, np.int64), np.full(1, 9, np.int64))
     for closed in (True, False):
         bend(np.zeros((8, 2)), np.zeros(8), closed)
     # the per-surface fits, as a layer of several surfaces calls them

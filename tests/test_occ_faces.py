@@ -244,3 +244,36 @@ def test_converted_trims_lie_on_the_edges(shared_model):
             d = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(gp_Pnt(*q)).Vertex(), wire)
             d.Perform()
             assert d.Value() <= tol, (k, q, d.Value(), tol)
+
+
+def test_curve_points_match_opencascade(shared_model):
+    """The p-curves and edges evaluated from their own data agree with OpenCascade's Value:
+    lines to the bit, B-splines (rational ones too: the turbine's) to rounding."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d
+    from OCP.GeomAbs import GeomAbs_BSplineCurve, GeomAbs_Line
+    from OCP.gp import gp_Pnt, gp_Pnt2d
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    seen = set()
+    for face in occ._faces(occ.read_shape(shared_model("turbine.stp"))):
+        ex = TopExp_Explorer(face, TopAbs_EDGE)
+        while ex.More():
+            edge = TopoDS.Edge(ex.Current())
+            ex.Next()
+            curves = [(BRepAdaptor_Curve2d(edge, face), gp_Pnt2d)]
+            if not BRep_Tool.Degenerated_s(edge):
+                curves.append((BRepAdaptor_Curve(edge), gp_Pnt))
+            for curve, kind in curves:
+                ts = np.linspace(curve.FirstParameter(), curve.LastParameter(), 37)
+                got = occ._curve_points(curve, ts, kind)
+                want = np.array([curve.Value(t).Coord() for t in ts])
+                if curve.GetType() == GeomAbs_Line:
+                    assert np.array_equal(got, want)
+                else:
+                    assert np.abs(got - want).max() <= 1e-13 * max(1.0, np.abs(want).max())
+                seen.add((curve.GetType(), kind, curve.IsRational() if curve.GetType() == GeomAbs_BSplineCurve
+                          else None))
+    assert {(GeomAbs_Line, gp_Pnt2d, None), (GeomAbs_BSplineCurve, gp_Pnt, True)} <= seen, seen

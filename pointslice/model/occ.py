@@ -230,16 +230,61 @@ def _wire_points(wire, face, targets=False):
         edge = ex.Current()
         c2 = BRepAdaptor_Curve2d(edge, face)
         ts = _edge_params(edge, c2)
-        # one call per point is what OCP offers; map and Coord keep the Python around it thin
-        pieces.append(np.array(list(map(gp_Pnt2d.Coord, map(c2.Value, ts.tolist()))), np.float64).reshape(-1, 2))
+        pieces.append(_curve_points(c2, ts, gp_Pnt2d))
         goal = None
         if targets and not BRep_Tool.Degenerated_s(edge):
-            c3 = BRepAdaptor_Curve(edge)
-            goal = (np.array(list(map(gp_Pnt.Coord, map(c3.Value, ts.tolist()))), np.float64).reshape(-1, 3),
-                    BRep_Tool.Tolerance_s(edge))
+            goal = (_curve_points(BRepAdaptor_Curve(edge), ts, gp_Pnt), BRep_Tool.Tolerance_s(edge))
         goals.append(goal)
         ex.Next()
     return pieces, goals
+
+
+def _curve_points(curve, ts, point_type):
+    """(n, d) float64: a curve adaptor's points at the parameters ``ts``.
+
+    Lines and non-periodic B-splines are evaluated here, from their own data: OCP offers one
+    call a point (2.7 us, the trims' largest cost). A line gives OpenCascade's bits
+    (``ElCLib``: location + u * direction, the same operations); a B-spline moves by
+    rounding (OpenCascade evaluates a span's cached polynomial, here the basis). Other curves,
+    and periodic B-splines (whose parameters may run past their knots), point by point.
+
+    Parameters
+    ----------
+    curve : BRepAdaptor_Curve2d or BRepAdaptor_Curve
+    ts : (n,) float64
+    point_type : gp_Pnt2d or gp_Pnt
+        The type of the curve's points.
+    """
+    from OCP.GeomAbs import GeomAbs_BSplineCurve, GeomAbs_Line
+
+    kind = curve.GetType()
+    if kind == GeomAbs_Line:
+        line = curve.Line()
+        loc, step = np.array(line.Location().Coord()), np.array(line.Direction().Coord())
+        return ts[:, None] * step + loc
+    if kind == GeomAbs_BSplineCurve:
+        bs = curve.BSpline()
+        if not bs.IsPeriodic():
+            return _bspline_points(bs, ts)
+    # map and Coord keep the Python around OCP's one call a point thin
+    dim = 2 if point_type.__name__.endswith("2d") else 3
+    return np.array(list(map(point_type.Coord, map(curve.Value, ts.tolist()))), np.float64).reshape(-1, dim)
+
+
+def _bspline_points(bs, ts):
+    """(n, d) float64: a non-periodic (rational) B-spline curve's points at ``ts``."""
+    from ..basis import basis_rows
+
+    n, k = bs.NbPoles(), bs.Degree()
+    poles = np.array([bs.Pole(i).Coord() for i in range(1, n + 1)], np.float64)
+    seq = bs.KnotSequence()
+    knots = np.array([seq.Value(i) for i in range(seq.Lower(), seq.Upper() + 1)], np.float64)
+    vals, first = basis_rows(np.ascontiguousarray(ts, np.float64), knots, k)
+    idx = first[:, None] + np.arange(k + 1)
+    if bs.IsRational():
+        vals = vals * np.array([bs.Weight(i) for i in range(1, n + 1)])[idx]
+        return np.einsum("mk,mkd->md", vals, poles[idx]) / vals.sum(axis=1)[:, None]
+    return np.einsum("mk,mkd->md", vals, poles[idx])
 
 
 #: Newton steps of :func:`_onto_edges`, and the residual (relative to the coordinates) a point
@@ -439,7 +484,15 @@ def _diagonal(shape):
 
 
 def _candidates(face, name, tolerance, area):
-    """Surfaces for one face, best first, each lazily: (route, make() -> (Surface, deviation))."""
+    """Surfaces for one face, best first, each lazily: (route, make() -> (Surface, deviation)).
+
+    A B-spline or Bezier face is taken as it is first, with its own p-curves: NurbsConvert
+    leaves its surface as it is anyway, but approximates its line p-curves again by projecting
+    the edges onto the surface (``ProjLib_ComputeApproxOnPolarSurface``), which was most of the
+    turbine's conversion time (0.9 s on three faces) and gives nothing the authored p-curves
+    lack. The conversion follows where the trimmed area says the own form is wrong (a periodic
+    B-spline whose p-curves lie past its first period, for one).
+    """
     def converted():
         conv, bs = _convert(face, area)
         deg, ku, kv, ctrl, w = _surface_arrays(bs)
@@ -463,7 +516,9 @@ def _candidates(face, name, tolerance, area):
         loops, _ = repaired_loops(_trims(face))
         return replace(surf, trims=tuple(loops)), dev
 
-    return ((FaceRoute.CONVERTED, converted), (FaceRoute.OWN_BSPLINE, own), (FaceRoute.INTERPOLANT, interpolant))
+    first = ((FaceRoute.OWN_BSPLINE, own), (FaceRoute.CONVERTED, converted)) if _bspline_of(face) is not None \
+        else ((FaceRoute.CONVERTED, converted), (FaceRoute.OWN_BSPLINE, own))
+    return first + ((FaceRoute.INTERPOLANT, interpolant),)
 
 
 def face_surface(face, index, tolerance):

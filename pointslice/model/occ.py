@@ -319,12 +319,7 @@ def _onto_edges(surf: Surface, pieces, targets):
     limit = ONTO_RESIDUAL * max(1.0, float(np.abs(goal).max()))
     for _ in range(ONTO_STEPS):
         s, su, sv = surf.derivatives(x[:, 0], x[:, 1])
-        jac = np.stack([su, sv], axis=2)  # (k, 3, 2)
-        jtj = np.einsum("kia,kib->kab", jac, jac)
-        rhs = np.einsum("kia,ki->ka", jac, goal - s)
-        ok = np.abs(np.linalg.det(jtj)) > 1e-300
-        delta = np.zeros_like(x)
-        delta[ok] = np.linalg.solve(jtj[ok], rhs[ok][..., None])[..., 0]
+        delta = _gauss_newton_step(su, sv, goal - s)
         x = np.c_[np.clip(x[:, 0] + delta[:, 0], u0, u1), np.clip(x[:, 1] + delta[:, 1], v0, v1)]
         if np.abs(delta).max() < 1e-12 * max(u1 - u0, v1 - v0):
             break
@@ -334,6 +329,21 @@ def _onto_edges(surf: Surface, pieces, targets):
         n = len(pieces[i])
         pieces[i] = np.where(done[at:at + n, None], x[at:at + n], pieces[i])
         at += n
+
+
+def _gauss_newton_step(su, sv, r):
+    """(k, 2) float64: the least-squares (du, dv) with du su + dv sv nearest r, row by row.
+
+    The 2 x 2 normal equations by Cramer's rule, in whole arrays (``np.linalg.solve`` on a
+    stack of 2 x 2 systems cost more than the derivatives here); a row whose determinant is
+    (numerically) zero does not move.
+    """
+    a, b, c = np.einsum("ki,ki->k", su, su), np.einsum("ki,ki->k", su, sv), np.einsum("ki,ki->k", sv, sv)
+    p, q = np.einsum("ki,ki->k", su, r), np.einsum("ki,ki->k", sv, r)
+    det = a * c - b * b
+    ok = np.abs(det) > 1e-300
+    det = np.where(ok, det, 1.0)
+    return np.where(ok[:, None], np.c_[(c * p - b * q) / det, (a * q - b * p) / det], 0.0)
 
 
 def _trims(face, exact=None):

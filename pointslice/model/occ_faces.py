@@ -115,19 +115,15 @@ def trimmed_area(surf: Surface, cells=AREA_CELLS):
     -------
     float
     """
-    from .trims import trim_region
-
     (u0, u1), (v0, v1) = surf.domain
     domain = shapely.box(u0, v0, u1, v1)
     if not surf.trims:
         region = domain
     else:
-        region = trim_region(surf)
+        region = _simplified_region(surf.trims, cells)
+        if region.is_empty:
+            return 0.0
         a0, b0, a1, b1 = region.bounds
-        # Douglas-Peucker (fast; trim loops carry up to 2000 points an edge), checked after
-        region = shapely.simplify(region, 1e-3 * min(a1 - a0, b1 - b0) / cells, preserve_topology=False)
-        if not region.is_valid:
-            region = shapely.make_valid(region)
         if not (a0 >= u0 and b0 >= v0 and a1 <= u1 and b1 <= v1):
             region = region.intersection(domain)  # the part outside the domain is not sampled
     if region.is_empty:
@@ -147,23 +143,37 @@ def trimmed_area(surf: Surface, cells=AREA_CELLS):
     keep = area > 0
     if not keep.any():
         return 0.0
-    step = 1e-4 * np.array([us[1] - us[0], vs[1] - vs[0]])
-    return float(np.sum(_area_element(surf, shapely.get_x(centre[keep]), shapely.get_y(centre[keep]), step)
-                        * area[keep]))
+    return float(np.sum(_area_element(surf, shapely.get_x(centre[keep]), shapely.get_y(centre[keep])) * area[keep]))
 
 
-def _area_element(surf: Surface, u, v, step):
-    """(m,) float64: |S_u x S_v| at scattered parameters, by central differences of ``step``.
+def _simplified_region(loops, cells):
+    """The trim loops' region (even-odd, as :func:`trims.trim_region`), each loop simplified first.
 
-    The compiled point evaluation is far quicker than the sparse derivative matrices here, and
-    a step of 1e-4 cell keeps the difference error near 1e-8 relative. Differences are taken
-    inside the domain (one-sided at its edges).
+    Douglas-Peucker to a thousandth of a cell of the loops' box moves the area by far less than
+    the tolerance, and done on each loop before the overlay (trim loops carry up to 2000
+    points an edge: 189k on the propeller, 4.8k simplified) it spares GEOS the validity checks
+    and the symmetric difference of the full loops.
     """
-    (u0, u1), (v0, v1) = surf.domain
-    ua, ub = np.clip(u - step[0], u0, u1), np.clip(u + step[0], u0, u1)
-    va, vb = np.clip(v - step[1], v0, v1), np.clip(v + step[1], v0, v1)
-    su = (surf.evaluate(ub, v) - surf.evaluate(ua, v)) / (ub - ua)[:, None]
-    sv = (surf.evaluate(u, vb) - surf.evaluate(u, va)) / (vb - va)[:, None]
+    from .trims import polygonal
+
+    pts = np.concatenate([np.asarray(lp, np.float64).reshape(-1, 2) for lp in loops])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 3:
+        return shapely.MultiPolygon()
+    tol = 1e-3 * float(np.min(pts.max(axis=0) - pts.min(axis=0))) / cells
+    region = shapely.MultiPolygon()
+    for loop in loops:
+        lp = np.asarray(loop, np.float64).reshape(-1, 2)
+        lp = lp[np.all(np.isfinite(lp), axis=1)]
+        if len(lp) >= 3:
+            part = polygonal(shapely.simplify(shapely.Polygon(lp), tol, preserve_topology=False))
+            region = polygonal(shapely.symmetric_difference(region, part))
+    return region
+
+
+def _area_element(surf: Surface, u, v):
+    """(m,) float64: |S_u x S_v| at scattered parameters, from the compiled derivatives."""
+    _, su, sv = surf.derivatives(u, v)
     return np.linalg.norm(np.cross(su, sv), axis=1)
 
 

@@ -278,35 +278,3 @@ def test_curve_points_match_opencascade(shared_model):
                           else None))
     assert {(GeomAbs_Line, gp_Pnt2d, None), (GeomAbs_BSplineCurve, gp_Pnt, True)} <= seen, seen
 
-
-def test_bspline_faces_keep_their_own_trims(shared_model):
-    # A B-spline face is used as it is, with its own p-curves (NurbsConvert would only project
-    # its edges onto it again: 0.9 s on turbine.stp faces 25, 30 and 44). Its trim vertices,
-    # through the surface, lie on its outer wire within the edges' own tolerance.
-    from OCP.BRep import BRep_Tool
-    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
-    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
-    from OCP.BRepTools import BRepTools
-    from OCP.gp import gp_Pnt
-    from OCP.TopAbs import TopAbs_EDGE
-    from OCP.TopExp import TopExp_Explorer
-    from OCP.TopoDS import TopoDS
-
-    shape = shape_divided(occ.read_shape(shared_model("turbine.stp")))
-    routes = []
-    surfaces, _ = occ.shape_to_surfaces(shape, routes=routes)
-    faces = list(occ._faces(shape))
-    assert len(surfaces) == len(faces)
-    for k in (25, 30, 44):
-        assert occ._kind(faces[k]) == "BSplineSurface" and routes[k] is FaceRoute.OWN_BSPLINE
-        wire = BRepTools.OuterWire_s(faces[k])
-        ex, tol = TopExp_Explorer(wire, TopAbs_EDGE), 0.0
-        while ex.More():
-            tol = max(tol, BRep_Tool.Tolerance_s(TopoDS.Edge(ex.Current())))
-            ex.Next()
-        uv = surfaces[k].trims[0][::7]
-        for q in surfaces[k].evaluate(uv[:, 0], uv[:, 1]):
-            d = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(gp_Pnt(*q)).Vertex(), wire)
-            d.Perform()
-            assert d.Value() <= tol, (k, q, d.Value(), tol)
-        assert grid_area(surfaces[k]) == pytest.approx(face_area(faces[k]), rel=5e-3)

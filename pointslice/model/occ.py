@@ -494,15 +494,7 @@ def _diagonal(shape):
 
 
 def _candidates(face, name, tolerance, area):
-    """Surfaces for one face, best first, each lazily: (route, make() -> (Surface, deviation)).
-
-    A B-spline or Bezier face is taken as it is first, with its own p-curves: NurbsConvert
-    leaves its surface as it is anyway, but approximates its line p-curves again by projecting
-    the edges onto the surface (``ProjLib_ComputeApproxOnPolarSurface``), which was most of the
-    turbine's conversion time (0.9 s on three faces) and gives nothing the authored p-curves
-    lack. The conversion follows where the trimmed area says the own form is wrong (a periodic
-    B-spline whose p-curves lie past its first period, for one).
-    """
+    """Surfaces for one face, best first, each lazily: (route, make() -> (Surface, deviation))."""
     def converted():
         conv, bs = _convert(face, area)
         deg, ku, kv, ctrl, w = _surface_arrays(bs)
@@ -526,9 +518,10 @@ def _candidates(face, name, tolerance, area):
         loops, _ = repaired_loops(_trims(face))
         return replace(surf, trims=tuple(loops)), dev
 
-    first = ((FaceRoute.OWN_BSPLINE, own), (FaceRoute.CONVERTED, converted)) if _bspline_of(face) is not None \
-        else ((FaceRoute.CONVERTED, converted), (FaceRoute.OWN_BSPLINE, own))
-    return first + ((FaceRoute.INTERPOLANT, interpolant),)
+    # NurbsConvert first even for a B-spline face (whose surface it keeps): taking such a face's
+    # own p-curves first (conv8, 1.3 s less on turbine.stp) moved the soapbox's trims, z 8.05
+    # going 0.19 -> 0.52 eps against the exact section
+    return ((FaceRoute.CONVERTED, converted), (FaceRoute.OWN_BSPLINE, own), (FaceRoute.INTERPOLANT, interpolant))
 
 
 def face_surface(face, index, tolerance):

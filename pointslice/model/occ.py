@@ -230,16 +230,61 @@ def _wire_points(wire, face, targets=False):
         edge = ex.Current()
         c2 = BRepAdaptor_Curve2d(edge, face)
         ts = _edge_params(edge, c2)
-        # one call per point is what OCP offers; map and Coord keep the Python around it thin
-        pieces.append(np.array(list(map(gp_Pnt2d.Coord, map(c2.Value, ts.tolist()))), np.float64).reshape(-1, 2))
+        pieces.append(_curve_points(c2, ts, gp_Pnt2d))
         goal = None
         if targets and not BRep_Tool.Degenerated_s(edge):
-            c3 = BRepAdaptor_Curve(edge)
-            goal = (np.array(list(map(gp_Pnt.Coord, map(c3.Value, ts.tolist()))), np.float64).reshape(-1, 3),
-                    BRep_Tool.Tolerance_s(edge))
+            goal = (_curve_points(BRepAdaptor_Curve(edge), ts, gp_Pnt), BRep_Tool.Tolerance_s(edge))
         goals.append(goal)
         ex.Next()
     return pieces, goals
+
+
+def _curve_points(curve, ts, point_type):
+    """(n, d) float64: a curve adaptor's points at the parameters ``ts``.
+
+    Lines and non-periodic B-splines are evaluated here, from their own data: OCP offers one
+    call a point (2.7 us, the trims' largest cost). A line gives OpenCascade's bits
+    (``ElCLib``: location + u * direction, the same operations); a B-spline moves by
+    rounding (OpenCascade evaluates a span's cached polynomial, here the basis). Other curves,
+    and periodic B-splines (whose parameters may run past their knots), point by point.
+
+    Parameters
+    ----------
+    curve : BRepAdaptor_Curve2d or BRepAdaptor_Curve
+    ts : (n,) float64
+    point_type : gp_Pnt2d or gp_Pnt
+        The type of the curve's points.
+    """
+    from OCP.GeomAbs import GeomAbs_BSplineCurve, GeomAbs_Line
+
+    kind = curve.GetType()
+    if kind == GeomAbs_Line:
+        line = curve.Line()
+        loc, step = np.array(line.Location().Coord()), np.array(line.Direction().Coord())
+        return ts[:, None] * step + loc
+    if kind == GeomAbs_BSplineCurve:
+        bs = curve.BSpline()
+        if not bs.IsPeriodic():
+            return _bspline_points(bs, ts)
+    # map and Coord keep the Python around OCP's one call a point thin
+    dim = 2 if point_type.__name__.endswith("2d") else 3
+    return np.array(list(map(point_type.Coord, map(curve.Value, ts.tolist()))), np.float64).reshape(-1, dim)
+
+
+def _bspline_points(bs, ts):
+    """(n, d) float64: a non-periodic (rational) B-spline curve's points at ``ts``."""
+    from ..basis import basis_rows
+
+    n, k = bs.NbPoles(), bs.Degree()
+    poles = np.array([bs.Pole(i).Coord() for i in range(1, n + 1)], np.float64)
+    seq = bs.KnotSequence()
+    knots = np.array([seq.Value(i) for i in range(seq.Lower(), seq.Upper() + 1)], np.float64)
+    vals, first = basis_rows(np.ascontiguousarray(ts, np.float64), knots, k)
+    idx = first[:, None] + np.arange(k + 1)
+    if bs.IsRational():
+        vals = vals * np.array([bs.Weight(i) for i in range(1, n + 1)])[idx]
+        return np.einsum("mk,mkd->md", vals, poles[idx]) / vals.sum(axis=1)[:, None]
+    return np.einsum("mk,mkd->md", vals, poles[idx])
 
 
 #: Newton steps of :func:`_onto_edges`, and the residual (relative to the coordinates) a point
@@ -274,12 +319,7 @@ def _onto_edges(surf: Surface, pieces, targets):
     limit = ONTO_RESIDUAL * max(1.0, float(np.abs(goal).max()))
     for _ in range(ONTO_STEPS):
         s, su, sv = surf.derivatives(x[:, 0], x[:, 1])
-        jac = np.stack([su, sv], axis=2)  # (k, 3, 2)
-        jtj = np.einsum("kia,kib->kab", jac, jac)
-        rhs = np.einsum("kia,ki->ka", jac, goal - s)
-        ok = np.abs(np.linalg.det(jtj)) > 1e-300
-        delta = np.zeros_like(x)
-        delta[ok] = np.linalg.solve(jtj[ok], rhs[ok][..., None])[..., 0]
+        delta = _gauss_newton_step(su, sv, goal - s)
         x = np.c_[np.clip(x[:, 0] + delta[:, 0], u0, u1), np.clip(x[:, 1] + delta[:, 1], v0, v1)]
         if np.abs(delta).max() < 1e-12 * max(u1 - u0, v1 - v0):
             break
@@ -289,6 +329,21 @@ def _onto_edges(surf: Surface, pieces, targets):
         n = len(pieces[i])
         pieces[i] = np.where(done[at:at + n, None], x[at:at + n], pieces[i])
         at += n
+
+
+def _gauss_newton_step(su, sv, r):
+    """(k, 2) float64: the least-squares (du, dv) with du su + dv sv nearest r, row by row.
+
+    The 2 x 2 normal equations by Cramer's rule, in whole arrays (``np.linalg.solve`` on a
+    stack of 2 x 2 systems cost more than the derivatives here); a row whose determinant is
+    (numerically) zero does not move.
+    """
+    a, b, c = np.einsum("ki,ki->k", su, su), np.einsum("ki,ki->k", su, sv), np.einsum("ki,ki->k", sv, sv)
+    p, q = np.einsum("ki,ki->k", su, r), np.einsum("ki,ki->k", sv, r)
+    det = a * c - b * b
+    ok = np.abs(det) > 1e-300
+    det = np.where(ok, det, 1.0)
+    return np.where(ok[:, None], np.c_[(c * p - b * q) / det, (a * q - b * p) / det], 0.0)
 
 
 def _trims(face, exact=None):
@@ -463,6 +518,9 @@ def _candidates(face, name, tolerance, area):
         loops, _ = repaired_loops(_trims(face))
         return replace(surf, trims=tuple(loops)), dev
 
+    # NurbsConvert first even for a B-spline face (whose surface it keeps): taking such a face's
+    # own p-curves first (conv8, 1.3 s less on turbine.stp) moved the soapbox's trims, z 8.05
+    # going 0.19 -> 0.52 eps against the exact section
     return ((FaceRoute.CONVERTED, converted), (FaceRoute.OWN_BSPLINE, own), (FaceRoute.INTERPOLANT, interpolant))
 
 
